@@ -209,10 +209,13 @@ def evaluate(
 
     The CSV is bop_toolkit's: ``scene_id,im_id,obj_id,score,R,t,time``, R nine
     row-major numbers and t three, in millimetres, separated by spaces.
-    ``metrics``: any of ``ad``, ``rete`` (``re5``, ``re5te1``), ``mssd``,
-    ``mspd``, ``vsd`` (needs depth images); ``ar`` is filled when mssd, mspd
-    and vsd are all computed.
+    ``metrics``: any of ``ad`` (ADD(-S) at 0.1·d), ``rete`` (``re5``,
+    ``re5_te1cm``), ``mssd`` (``mssd`` at 0.2·d, ``ar_mssd``), ``mspd``
+    (``mspd`` at 10 px, ``ar_mspd``), ``vsd`` (``ar_vsd``; skipped where the
+    split has no depth images); ``ar`` is filled when ``ar_vsd``, ``ar_mssd``
+    and ``ar_mspd`` all are.
 
-    Returns ``{"overall": scores, "objects": {obj_id: scores},
-    "targets": {obj_id: count}}``, scores being ``{name: recall in [0, 1]}``.
+    Returns what ``gs2pose eval --json`` writes, with integer object ids:
+    ``{"overall": scores, "objects": {obj_id: scores}}``, scores being
+    ``{"n": ground-truth instances, name: recall in [0, 1], ...}``.
     """

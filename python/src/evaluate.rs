@@ -15,14 +15,15 @@ use crate::errors::{to_py_err, IntoPyResult};
 /// The CSV is bop_toolkit's: ``scene_id,im_id,obj_id,score,R,t,time``, R nine
 /// row-major numbers and t three, in millimetres, separated by spaces.
 /// ``metrics``: any of ``ad`` (ADD, ADD-S for symmetric objects, at 0.1·d),
-/// ``rete`` (``re5``: rotation < 5°, ``re5te1``: and translation < 1 cm),
-/// ``mssd``, ``mspd``, ``vsd`` (needs the split's depth images); ``ar``
-/// (AR_BOP19) is filled when mssd, mspd and vsd are all computed.
+/// ``rete`` (``re5``: rotation < 5°, ``re5_te1cm``: and translation < 1 cm),
+/// ``mssd`` (``mssd`` at 0.2·d, ``ar_mssd``), ``mspd`` (``mspd`` at 10 px,
+/// ``ar_mspd``), ``vsd`` (``ar_vsd``; skipped where the split has no depth
+/// images); ``ar`` (AR_BOP19) is filled when all three averages are.
 ///
-/// Returns ``{"overall": scores, "objects": {obj_id: scores},
-/// "targets": {obj_id: count}}``, scores being ``{name: recall in [0, 1]}``
-/// for the computed names only, ``targets`` the number of ground-truth
-/// instances each object's recall is over.
+/// Returns what ``gs2pose eval --json`` writes, with integer object ids:
+/// ``{"overall": scores, "objects": {obj_id: scores}}``, scores being
+/// ``{"n": ground-truth instances, name: recall in [0, 1], ...}`` for the
+/// computed names only.
 #[pyfunction]
 #[pyo3(signature = (dataset_path, csv_path, *, metrics = vec!["ad".to_owned(), "rete".to_owned(), "mssd".to_owned(), "mspd".to_owned(), "vsd".to_owned()], split = "test", targets_path = None))]
 pub fn evaluate<'py>(
@@ -64,22 +65,13 @@ pub fn evaluate<'py>(
     let out = PyDict::new(py);
     out.set_item("overall", scores_dict(py, &report.overall)?)?;
     out.set_item("objects", objects)?;
-    out.set_item("targets", &report.target_counts)?;
     Ok(out)
 }
 
 fn scores_dict<'py>(py: Python<'py>, scores: &Scores) -> PyResult<Bound<'py, PyDict>> {
     let dict = PyDict::new(py);
-    let named = [
-        ("ad", scores.ad),
-        ("re5", scores.re5),
-        ("re5te1", scores.re5te1),
-        ("mssd", scores.mssd),
-        ("mspd", scores.mspd),
-        ("vsd", scores.vsd),
-        ("ar", scores.ar),
-    ];
-    for (name, value) in named {
+    dict.set_item("n", scores.n)?;
+    for (name, value) in scores.recalls() {
         if let Some(value) = value {
             dict.set_item(name, value)?;
         }

@@ -7,7 +7,8 @@ import pytest
 import gs2pose
 from conftest import LMO
 
-FAST_METRICS = ["ad", "rete", "mssd", "mspd"]  # LM-O here has no depth, so no vsd
+FAST_METRICS = ["ad", "rete", "mssd", "mspd"]
+RECALLS = {"ad", "re5", "re5_te1cm", "mssd", "mspd", "ar_mssd", "ar_mspd"}
 
 
 def write_results(path, lmo, offset_mm=(0.0, 0.0, 0.0)):
@@ -26,15 +27,17 @@ def write_results(path, lmo, offset_mm=(0.0, 0.0, 0.0)):
 def test_ground_truth_scores_one(lmo, tmp_path):
     csv = tmp_path / "gt_lmo-test.csv"
     write_results(csv, lmo)
-    report = gs2pose.evaluate(LMO, csv, metrics=FAST_METRICS)
-    expected_keys = {"ad", "re5", "re5te1", "mssd", "mspd"}
-    assert set(report["overall"]) == expected_keys
-    assert all(v == 1.0 for v in report["overall"].values())
+    # The default metrics include vsd, which LM-O here (no depth) skips.
+    report = gs2pose.evaluate(LMO, csv)
+    overall = report["overall"]
+    assert set(overall) == RECALLS | {"n"}
+    assert all(overall[k] == 1.0 for k in RECALLS)
+    assert overall["n"] == sum(t.inst_count for t in lmo.targets())
     target_objects = {t.obj_id for t in lmo.targets()}
     assert set(report["objects"]) == target_objects
     for scores in report["objects"].values():
-        assert set(scores) == expected_keys and all(v == 1.0 for v in scores.values())
-    assert sum(report["targets"].values()) == sum(t.inst_count for t in lmo.targets())
+        assert set(scores) == RECALLS | {"n"} and all(scores[k] == 1.0 for k in RECALLS)
+    assert sum(s["n"] for s in report["objects"].values()) == overall["n"]
 
 
 def test_shifted_poses_fail_the_translation_metrics(lmo, tmp_path):
@@ -43,7 +46,7 @@ def test_shifted_poses_fail_the_translation_metrics(lmo, tmp_path):
     # is 261 mm) even for ADD-S on the symmetric objects 10 and 11.
     write_results(csv, lmo, offset_mm=(0.0, 0.0, 200.0))
     overall = gs2pose.evaluate(str(LMO), str(csv), metrics=["ad", "rete"])["overall"]
-    assert overall == {"ad": 0.0, "re5": 1.0, "re5te1": 0.0}
+    assert overall == {"n": 728, "ad": 0.0, "re5": 1.0, "re5_te1cm": 0.0}
 
 
 def test_unknown_metric_is_value_error(tmp_path):

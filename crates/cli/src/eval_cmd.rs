@@ -21,11 +21,14 @@ pub struct EvalArgs {
     /// Targets file [default: DATASET/test_targets_bop19.json].
     #[arg(long)]
     targets: Option<PathBuf>,
-    /// Comma-separated metrics: ad (ADD/ADD-S), rete (re5, re5te1), mssd,
-    /// mspd, vsd (needs depth images). AR_BOP19 needs mssd, mspd and vsd.
+    /// Comma-separated metrics: ad (ADD/ADD-S at 0.1·d), rete (re5,
+    /// re5_te1cm), mssd (mssd at 0.2·d, ar_mssd), mspd (mspd at 10 px,
+    /// ar_mspd), vsd (ar_vsd; skipped where the split has no depth images).
+    /// ar, the BOP19 average recall, needs mssd, mspd and vsd.
     #[arg(long, value_delimiter = ',', default_value = "ad,rete,mssd,mspd,vsd")]
     metrics: Vec<Metric>,
-    /// Also write the scores as JSON: {"overall": {...}, "objects": {"1": {...}, ...}}.
+    /// Also write the scores as JSON: {"overall": {...}, "objects": {"1": {...}, ...}},
+    /// each with n (ground-truth instances) and the recalls computed.
     #[arg(long)]
     json: Option<PathBuf>,
 }
@@ -38,13 +41,9 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         None => dataset.targets_bop19()?,
     };
     let results = bop::read_results(&args.results)?;
-    let report = eval::evaluate(&dataset, &split, &results, &targets, &EvalOptions::bop19(&args.metrics)).with_context(|| {
-        if args.metrics.contains(&Metric::Vsd) {
-            "evaluation failed (vsd reads the split's depth/ images; without them pass --metrics ad,rete,mssd,mspd)"
-        } else {
-            "evaluation failed"
-        }
-    })?;
+    let options = EvalOptions::bop19(&args.metrics);
+    let report = eval::evaluate(&dataset, &split, &results, &targets, &options)
+        .context("evaluation failed")?;
     print!("{report}");
     if let Some(path) = &args.json {
         report.write_json(path)?;

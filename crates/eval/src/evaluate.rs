@@ -19,7 +19,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::str::FromStr;
 
-use bop::{Dataset, DepthMap, Frame, GtInstance, ResultRow, Split, Target};
+use bop::{Dataset, DepthMap, Frame, GtInstance, ResultRow, Scene, Split, Target};
 use lie::{Camera, Se3};
 use synth::Model;
 
@@ -36,7 +36,7 @@ use crate::vsd::{bop19_vsd_taus, render_depth, vsd, BOP19_VSD_DELTA_M};
 const AD_THRESHOLD: f64 = 0.1;
 /// `re5`: rotation error below 5°.
 const RE_THRESHOLD_DEG: f64 = 5.0;
-/// `re5te1`: and translation error below 1 cm.
+/// `re5_te1cm`: and translation error below 1 cm.
 const TE_THRESHOLD_M: f64 = 0.01;
 /// MSPD errors are scaled to an image 640 pixels wide before thresholding.
 const MSPD_REFERENCE_WIDTH_PX: f64 = 640.0;
@@ -47,28 +47,35 @@ pub(crate) fn arange(start: f64, step: f64, count: u32) -> Vec<f64> {
     (0..count).map(|i| start + f64::from(i) * step).collect()
 }
 
-/// MSSD and VSD thresholds, fractions of the diameter (and of 1 for VSD).
+/// MSSD and VSD thresholds of AR_BOP19, fractions of the diameter (and of
+/// 1 for VSD).
 fn bop19_fraction_thresholds() -> Vec<f64> {
     arange(0.05, 0.05, 10)
 }
 
-/// MSPD thresholds, pixels at 640 px image width.
+/// MSPD thresholds of AR_BOP19, pixels at 640 px image width.
 fn bop19_mspd_thresholds_px() -> Vec<f64> {
     arange(5.0, 5.0, 10)
 }
+
+/// `mssd` is the recall at this threshold of its grid: 0.2·diameter.
+const MSSD_DEFAULT_THRESHOLD: usize = 3;
+/// `mspd` is the recall at this threshold of its grid: 10 px.
+const MSPD_DEFAULT_THRESHOLD: usize = 1;
 
 /// A family of pose errors to compute.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Metric {
     /// ADD, or ADD-S (ADI) for objects with symmetries: report key `ad`.
     Ad,
-    /// Rotation and translation error: report keys `re5` and `re5te1`.
+    /// Rotation and translation error: report keys `re5` and `re5_te1cm`.
     Rete,
-    /// Maximum Symmetry-aware Surface Distance: `mssd`.
+    /// Maximum Symmetry-aware Surface Distance: `mssd` and `ar_mssd`.
     Mssd,
-    /// Maximum Symmetry-aware Projection Distance: `mspd`.
+    /// Maximum Symmetry-aware Projection Distance: `mspd` and `ar_mspd`.
     Mspd,
-    /// Visible Surface Discrepancy (needs depth images): `vsd`.
+    /// Visible Surface Discrepancy: `ar_vsd`. Needs depth images; skipped
+    /// (see [`Report::missing_depth`]) when the split has none.
     Vsd,
 }
 
@@ -183,6 +190,31 @@ pub fn evaluate(
         check_result(row, &models_info)?;
     }
     let targets_by_image = organise_targets(targets)?;
+    let scenes: BTreeMap<u32, Scene> = targets_by_image
+        .keys()
+        .map(|&scene_id| Ok((scene_id, split.scene(scene_id)?)))
+        .collect::<Result<_>>()?;
+    // VSD compares with the measured depth. A split without any (such as
+    // the RGB-only LM-O copy) is scored on the other metrics, and the report
+    // says why VSD is missing.
+    let missing_depth = options
+        .has(Metric::Vsd)
+        .then(|| {
+            scenes
+                .values()
+                .map(|scene| scene.dir().join("depth"))
+                .find(|dir| !dir.is_dir())
+        })
+        .flatten();
+    let options = &EvalOptions {
+        metrics: options
+            .metrics
+            .iter()
+            .copied()
+            .filter(|&m| m != Metric::Vsd || missing_depth.is_none())
+            .collect(),
+        ..options.clone()
+    };
     let mut estimates: BTreeMap<(u32, u32, u32), Vec<&ResultRow>> = BTreeMap::new();
     for row in results {
         estimates
@@ -194,7 +226,7 @@ pub fn evaluate(
     let models = load_models(dataset, &models_info, targets, options)?;
     let mut tally = Tally::default();
     for (&scene_id, images) in &targets_by_image {
-        let scene = split.scene(scene_id)?;
+        let scene = &scenes[&scene_id];
         for (&im_id, im_targets) in images {
             let frame = scene.frame(im_id)?;
             let image = ImageContext::new(frame, im_targets, options)?;
@@ -226,7 +258,9 @@ pub fn evaluate(
             }
         }
     }
-    Ok(tally.report(&targets_by_image, options))
+    let mut report = tally.report(&targets_by_image, options);
+    report.missing_depth = missing_depth;
+    Ok(report)
 }
 
 /// The models of the target objects.
@@ -499,7 +533,7 @@ impl<'a> ImageContext<'a> {
                 })
                 .collect();
             let matches = match_poses(&rete, gt_valid, [RE_THRESHOLD_DEG, TE_THRESHOLD_M]);
-            tally.add(ScoreKind::Re5Te1, obj_id, vec![matched(&matches)]);
+            tally.add(ScoreKind::Re5Te1cm, obj_id, vec![matched(&matches)]);
         }
         if options.has(Metric::Mssd) {
             let cands = candidates(&mut |est, gt| {
@@ -604,15 +638,57 @@ fn matched(matches: &[Option<usize>]) -> usize {
     matches.iter().flatten().count()
 }
 
-/// One number of the report and the criteria its recall averages over.
+/// A family of recalls of the report, each counted at one or more criteria
+/// (thresholds, or pairs of τ and threshold for VSD).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 enum ScoreKind {
     Ad,
     Re5,
-    Re5Te1,
+    Re5Te1cm,
     Mssd,
     Mspd,
     Vsd,
+}
+
+impl ScoreKind {
+    fn of(metric: Metric) -> &'static [ScoreKind] {
+        match metric {
+            Metric::Ad => &[ScoreKind::Ad],
+            Metric::Rete => &[ScoreKind::Re5, ScoreKind::Re5Te1cm],
+            Metric::Mssd => &[ScoreKind::Mssd],
+            Metric::Mspd => &[ScoreKind::Mspd],
+            Metric::Vsd => &[ScoreKind::Vsd],
+        }
+    }
+
+    fn criteria(self) -> usize {
+        match self {
+            ScoreKind::Ad | ScoreKind::Re5 | ScoreKind::Re5Te1cm => 1,
+            ScoreKind::Mssd => bop19_fraction_thresholds().len(),
+            ScoreKind::Mspd => bop19_mspd_thresholds_px().len(),
+            ScoreKind::Vsd => bop19_vsd_taus().len() * bop19_fraction_thresholds().len(),
+        }
+    }
+
+    /// Sets the report's numbers of this family from the recall at each criterion.
+    fn fill(self, scores: &mut Scores, recalls: &[f64]) {
+        let average =
+            (!recalls.is_empty()).then(|| recalls.iter().sum::<f64>() / recalls.len() as f64);
+        match self {
+            ScoreKind::Ad => scores.ad = recalls.first().copied(),
+            ScoreKind::Re5 => scores.re5 = recalls.first().copied(),
+            ScoreKind::Re5Te1cm => scores.re5_te1cm = recalls.first().copied(),
+            ScoreKind::Mssd => {
+                scores.mssd = recalls.get(MSSD_DEFAULT_THRESHOLD).copied();
+                scores.ar_mssd = average;
+            }
+            ScoreKind::Mspd => {
+                scores.mspd = recalls.get(MSPD_DEFAULT_THRESHOLD).copied();
+                scores.ar_mspd = average;
+            }
+            ScoreKind::Vsd => scores.ar_vsd = average,
+        }
+    }
 }
 
 /// Counts of valid ground-truth instances and of matched ones.
@@ -620,7 +696,7 @@ enum ScoreKind {
 struct Tally {
     /// Valid ground-truth instances per object.
     targets: BTreeMap<u32, usize>,
-    /// Matched valid instances per score, object and criterion.
+    /// Matched valid instances per family, object and criterion.
     true_positives: BTreeMap<ScoreKind, BTreeMap<u32, Vec<usize>>>,
 }
 
@@ -637,54 +713,43 @@ impl Tally {
         }
     }
 
-    /// Mean over the criteria of the recall, per object and pooled.
+    /// The recalls per object and pooled over all objects.
     fn report(&self, targets_by_image: &TargetsByImage, options: &EvalOptions) -> Report {
-        let object_ids: Vec<u32> = {
-            let mut ids: Vec<u32> = targets_by_image
-                .values()
-                .flat_map(|images| images.values().flat_map(|objects| objects.keys().copied()))
-                .collect();
-            ids.sort_unstable();
-            ids.dedup();
-            ids
-        };
-        let kinds: Vec<ScoreKind> = options
-            .metrics
-            .iter()
-            .flat_map(|m| match m {
-                Metric::Ad => vec![ScoreKind::Ad],
-                Metric::Rete => vec![ScoreKind::Re5, ScoreKind::Re5Te1],
-                Metric::Mssd => vec![ScoreKind::Mssd],
-                Metric::Mspd => vec![ScoreKind::Mspd],
-                Metric::Vsd => vec![ScoreKind::Vsd],
+        let mut objects: BTreeMap<u32, Scores> = targets_by_image
+            .values()
+            .flat_map(|images| images.values().flat_map(|objects| objects.keys().copied()))
+            .map(|obj_id| {
+                let n = self.targets.get(&obj_id).copied().unwrap_or(0);
+                (
+                    obj_id,
+                    Scores {
+                        n,
+                        ..Scores::default()
+                    },
+                )
             })
             .collect();
-        let total_targets: usize = self.targets.values().sum();
-        let mut overall = Scores::default();
-        let mut objects: BTreeMap<u32, Scores> = object_ids
-            .iter()
-            .map(|&id| (id, Scores::default()))
-            .collect();
-        for kind in kinds {
-            let per_object = self.true_positives.get(&kind);
-            let criteria = per_object
-                .and_then(|m| m.values().next())
-                .map_or(0, Vec::len);
-            let pooled: Vec<usize> = (0..criteria)
-                .map(|c| per_object.map_or(0, |m| m.values().map(|v| v[c]).sum()))
-                .collect();
-            set(&mut overall, kind, mean_recall(&pooled, total_targets));
-            for (&obj_id, scores) in objects.iter_mut() {
-                let tps = per_object
-                    .and_then(|m| m.get(&obj_id))
-                    .cloned()
-                    .unwrap_or_default();
-                set(
-                    scores,
-                    kind,
-                    mean_recall(&tps, self.targets.get(&obj_id).copied().unwrap_or(0)),
-                );
+        let mut overall = Scores {
+            n: objects.values().map(|s| s.n).sum(),
+            ..Scores::default()
+        };
+        for &kind in options.metrics.iter().flat_map(|&m| ScoreKind::of(m)) {
+            let none_matched = vec![0; kind.criteria()];
+            let mut pooled = none_matched.clone();
+            for (obj_id, scores) in objects.iter_mut() {
+                let tps = self
+                    .true_positives
+                    .get(&kind)
+                    .and_then(|per_object| per_object.get(obj_id))
+                    .unwrap_or(&none_matched);
+                for (sum, tp) in pooled.iter_mut().zip(tps) {
+                    *sum += tp;
+                }
+                let object_recalls = recalls(tps, scores.n);
+                kind.fill(scores, &object_recalls);
             }
+            let pooled_recalls = recalls(&pooled, overall.n);
+            kind.fill(&mut overall, &pooled_recalls);
         }
         overall.fill_ar();
         for scores in objects.values_mut() {
@@ -693,35 +758,21 @@ impl Tally {
         Report {
             overall,
             objects,
-            target_counts: object_ids
-                .iter()
-                .map(|&id| (id, self.targets.get(&id).copied().unwrap_or(0)))
-                .collect(),
+            missing_depth: None,
         }
     }
 }
 
-/// bop_toolkit's `calc_recall` (0 without targets), averaged over the
-/// criteria; no criteria (no estimate was ever scored) also gives 0.
-fn mean_recall(true_positives: &[usize], targets: usize) -> f64 {
-    if targets == 0 || true_positives.is_empty() {
-        return 0.0;
-    }
-    let sum: f64 = true_positives
+/// bop_toolkit's `calc_recall` at each criterion: 0 without targets.
+fn recalls(true_positives: &[usize], targets: usize) -> Vec<f64> {
+    true_positives
         .iter()
-        .map(|&tp| tp as f64 / targets as f64)
-        .sum();
-    sum / true_positives.len() as f64
-}
-
-fn set(scores: &mut Scores, kind: ScoreKind, value: f64) {
-    let slot = match kind {
-        ScoreKind::Ad => &mut scores.ad,
-        ScoreKind::Re5 => &mut scores.re5,
-        ScoreKind::Re5Te1 => &mut scores.re5te1,
-        ScoreKind::Mssd => &mut scores.mssd,
-        ScoreKind::Mspd => &mut scores.mspd,
-        ScoreKind::Vsd => &mut scores.vsd,
-    };
-    *slot = Some(value);
+        .map(|&tp| {
+            if targets == 0 {
+                0.0
+            } else {
+                tp as f64 / targets as f64
+            }
+        })
+        .collect()
 }

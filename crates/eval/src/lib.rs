@@ -1,6 +1,7 @@
 //! BOP pose evaluation that agrees with bop_toolkit: ADD(-S) at 0.1·d,
-//! rotation < 5° (and translation < 1 cm), MSSD, MSPD, VSD and AR_BOP19,
-//! per object and over all targets.
+//! rotation < 5° (and translation < 1 cm), MSSD at 0.2·d, MSPD at 10 px,
+//! the BOP19 average recalls of MSSD, MSPD and VSD and their mean AR, per
+//! object and over all targets. [`Scores`] names the report's keys.
 //!
 //! ```no_run
 //! # fn main() -> eval::Result<()> {
@@ -29,6 +30,11 @@
 //!   an error within that of a threshold may be judged the other way.
 //! - Rotation error is the geodesic angle (via the logarithm) rather than
 //!   `acos` of the trace, identical up to rounding.
+//! - The MSPD scale 640 / width uses each frame's image width (from
+//!   `camera.json`, else the colour image); bop_toolkit takes the split's
+//!   nominal `im_size`. They differ only for datasets of mixed sizes.
+//! - VSD is skipped, with a note in the report, when a target scene has no
+//!   `depth/` folder; bop_toolkit fails there.
 //! - VSD renders with the `synth` crate's rasterizer instead of
 //!   bop_toolkit's OpenGL renderer; edge pixels may differ.
 

@@ -2,15 +2,18 @@
 
 use std::collections::BTreeMap;
 use std::fmt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
 use crate::error::{EvalError, Result};
 
-/// Recall scores in [0, 1]; `None` for what was not computed.
+/// The recalls of one object (or of all), each in [0, 1]; `None` for what
+/// was not computed. The field names are the JSON keys.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Scores {
+    /// Valid ground-truth instances evaluated: the recalls' denominator.
+    pub n: usize,
     /// ADD recall at 0.1·diameter, ADD-S for objects with symmetries.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ad: Option<f64>,
@@ -19,36 +22,45 @@ pub struct Scores {
     pub re5: Option<f64>,
     /// Rotation error below 5° and translation error below 1 cm.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub re5te1: Option<f64>,
-    /// MSSD recall averaged over 0.05..0.50·diameter.
+    pub re5_te1cm: Option<f64>,
+    /// MSSD recall at 0.2·diameter.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mssd: Option<f64>,
-    /// MSPD recall averaged over 5..50 px (at 640 px width).
+    /// MSPD recall at 10 px (errors scaled to a 640 px wide image).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mspd: Option<f64>,
-    /// VSD recall averaged over τ and the thresholds 0.05..0.50.
+    /// MSSD recall averaged over 0.05..0.50·diameter (AR_MSSD of BOP19).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub vsd: Option<f64>,
-    /// AR_BOP19: the mean of `vsd`, `mssd` and `mspd`, when all three exist.
+    pub ar_mssd: Option<f64>,
+    /// MSPD recall averaged over 5..50 px at 640 px width (AR_MSPD).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ar_mspd: Option<f64>,
+    /// VSD recall averaged over τ and the thresholds 0.05..0.50 (AR_VSD).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ar_vsd: Option<f64>,
+    /// AR_BOP19: the mean of `ar_vsd`, `ar_mssd` and `ar_mspd`, when all three exist.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ar: Option<f64>,
 }
 
 impl Scores {
     pub(crate) fn fill_ar(&mut self) {
-        if let (Some(vsd), Some(mssd), Some(mspd)) = (self.vsd, self.mssd, self.mspd) {
+        if let (Some(vsd), Some(mssd), Some(mspd)) = (self.ar_vsd, self.ar_mssd, self.ar_mspd) {
             self.ar = Some((vsd + mssd + mspd) / 3.0);
         }
     }
 
-    fn columns(&self) -> [(&'static str, Option<f64>); 7] {
+    /// Every recall with its JSON key, in the order of the table.
+    pub fn recalls(&self) -> [(&'static str, Option<f64>); 9] {
         [
             ("ad", self.ad),
             ("re5", self.re5),
-            ("re5te1", self.re5te1),
+            ("re5_te1cm", self.re5_te1cm),
             ("mssd", self.mssd),
             ("mspd", self.mspd),
-            ("vsd", self.vsd),
+            ("ar_mssd", self.ar_mssd),
+            ("ar_mspd", self.ar_mspd),
+            ("ar_vsd", self.ar_vsd),
             ("ar", self.ar),
         ]
     }
@@ -64,9 +76,10 @@ pub struct Report {
     pub overall: Scores,
     /// Per object of the targets file.
     pub objects: BTreeMap<u32, Scores>,
-    /// Valid ground-truth instances (the recall denominators) per object.
+    /// VSD was asked for but this folder of the split, a target scene's
+    /// `depth/`, does not exist: VSD (`ar_vsd`, `ar`) was skipped.
     #[serde(skip)]
-    pub target_counts: BTreeMap<u32, usize>,
+    pub missing_depth: Option<PathBuf>,
 }
 
 impl Report {
@@ -87,39 +100,42 @@ impl fmt::Display for Report {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let shown: Vec<&str> = self
             .overall
-            .columns()
+            .recalls()
             .iter()
             .filter(|(_, v)| v.is_some())
             .map(|(name, _)| *name)
             .collect();
-        write!(f, "{:>8} {:>8}", "object", "targets")?;
+        write!(f, "{:>8} {:>8}", "object", "n")?;
         for name in &shown {
-            write!(f, " {name:>7}")?;
+            write!(f, " {name:>9}")?;
         }
         writeln!(f)?;
-        let row = |f: &mut fmt::Formatter<'_>, label: &str, targets: usize, scores: &Scores| {
-            write!(f, "{label:>8} {targets:>8}")?;
-            for (name, value) in scores.columns() {
+        let row = |f: &mut fmt::Formatter<'_>, label: &str, scores: &Scores| {
+            write!(f, "{label:>8} {:>8}", scores.n)?;
+            for (name, value) in scores.recalls() {
                 if shown.contains(&name) {
                     match value {
-                        Some(v) => write!(f, " {v:>7.4}")?,
-                        None => write!(f, " {:>7}", "-")?,
+                        Some(v) => write!(f, " {v:>9.4}")?,
+                        None => write!(f, " {:>9}", "-")?,
                     }
                 }
             }
             writeln!(f)
         };
         for (obj_id, scores) in &self.objects {
-            let targets = self.target_counts.get(obj_id).copied().unwrap_or(0);
-            row(f, &obj_id.to_string(), targets, scores)?;
+            row(f, &obj_id.to_string(), scores)?;
         }
-        row(f, "all", self.target_counts.values().sum(), &self.overall)?;
-        if self.overall.ar.is_none() && (self.overall.mssd.is_some() || self.overall.mspd.is_some())
-        {
+        row(f, "all", &self.overall)?;
+        if let Some(dir) = &self.missing_depth {
             writeln!(
                 f,
-                "AR_BOP19 not computed: it needs VSD, MSSD and MSPD (VSD needs depth images)."
+                "VSD skipped: the split has no depth images ({} does not exist), so no ar_vsd and no ar.",
+                dir.display()
             )?;
+        } else if self.overall.ar.is_none()
+            && (self.overall.ar_mssd.is_some() || self.overall.ar_mspd.is_some())
+        {
+            writeln!(f, "ar (AR_BOP19) needs the metrics vsd, mssd and mspd.")?;
         }
         Ok(())
     }

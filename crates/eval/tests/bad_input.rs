@@ -195,10 +195,53 @@ fn a_target_the_ground_truth_does_not_have() {
 }
 
 #[test]
-fn vsd_without_depth_images_names_the_missing_file() {
+fn vsd_is_skipped_on_a_split_without_depth_images() {
     let (lmo, row) = first_row();
-    let err = eval_err(&lmo, &[row], &lmo.targets, &[Metric::Vsd]);
-    assert!(err.to_string().contains("depth"), "{err}");
+    let report = run(&lmo, &[row], &[Metric::Vsd, Metric::Mssd]);
+    assert_eq!(
+        report.missing_depth,
+        Some(lmo_root().join("test/000002/depth"))
+    );
+    assert_eq!((report.overall.ar_vsd, report.overall.ar), (None, None));
+    assert!(report.overall.ar_mssd.is_some());
+}
+
+#[test]
+fn vsd_with_a_depth_folder_missing_an_image_names_the_file() {
+    // LM-O with an empty depth/ folder: the split claims depth, so a
+    // missing image is an error rather than a reason to skip VSD.
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let lmo_dir = lmo_root();
+    for file in [
+        "models",
+        "models_eval",
+        "camera.json",
+        "test_targets_bop19.json",
+    ] {
+        std::os::unix::fs::symlink(lmo_dir.join(file), root.join(file)).unwrap();
+    }
+    let scene = Path::new("test/000002");
+    std::fs::create_dir_all(root.join(scene).join("depth")).unwrap();
+    for file in ["scene_camera.json", "scene_gt.json", "scene_gt_info.json"] {
+        std::os::unix::fs::symlink(lmo_dir.join(scene).join(file), root.join(scene).join(file))
+            .unwrap();
+    }
+    let dataset = Dataset::open(root).unwrap();
+    let split = dataset.split("test").unwrap();
+    let targets = dataset.targets_bop19().unwrap();
+    let err = evaluate(
+        &dataset,
+        &split,
+        &[],
+        &targets,
+        &EvalOptions::bop19(&[Metric::Vsd]),
+    )
+    .unwrap_err();
+    // Images are evaluated in order of their id.
+    let first_im_id = targets.iter().map(|t| t.im_id).min().unwrap();
+    let first_image = format!("depth/{first_im_id:06}.png");
+    assert!(err.to_string().contains(&first_image), "{err}");
 }
 
 #[test]

@@ -5,7 +5,7 @@
 mod common;
 
 use bop::Target;
-use common::{gt_results, lmo, run, Lmo, NO_DEPTH};
+use common::{gt_results, lmo, lmo_root, run, Lmo, NO_DEPTH};
 use eval::{evaluate, EvalOptions, GtValidity, Metric, ModelPoints, Scores};
 use lie::{Se3, So3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -31,38 +31,70 @@ fn diameter_m(lmo: &Lmo, obj_id: u32) -> f64 {
     lmo.dataset.models_info().unwrap()[&obj_id].diameter_m
 }
 
+/// What the CLI does on the GT of LM-O: the poses written as a BOP results
+/// CSV, read back, evaluated with every metric (VSD is skipped: this copy
+/// has no depth images).
 #[test]
-fn ground_truth_poses_score_one_everywhere() {
+fn ground_truth_poses_from_a_csv_score_one_everywhere() {
     let lmo = lmo();
-    let report = run(&lmo, &gt_results(&lmo, |_, gt| *gt), &NO_DEPTH);
-    assert_eq!(report.target_counts.values().sum::<usize>(), 728);
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("gt_lmo-test.csv");
+    bop::write_results(&csv, &gt_results(&lmo, |_, gt| *gt)).unwrap();
+    let results = bop::read_results(&csv).unwrap();
+    let report = run(&lmo, &results, &Metric::ALL);
+
+    assert_eq!(report.overall.n, 728);
     assert_eq!(
         report.objects.keys().copied().collect::<Vec<_>>(),
         [1, 5, 6, 8, 9, 10, 11, 12]
     );
-    let ones = Scores {
+    assert_eq!(report.objects.values().map(|s| s.n).sum::<usize>(), 728);
+    let ones = |n| Scores {
+        n,
         ad: Some(1.0),
         re5: Some(1.0),
-        re5te1: Some(1.0),
+        re5_te1cm: Some(1.0),
         mssd: Some(1.0),
         mspd: Some(1.0),
-        vsd: None,
+        ar_mssd: Some(1.0),
+        ar_mspd: Some(1.0),
+        ar_vsd: None,
         ar: None,
     };
-    assert_eq!(report.overall, ones);
+    assert_eq!(report.overall, ones(728));
     for (obj_id, scores) in &report.objects {
-        assert_eq!(*scores, ones, "object {obj_id}");
+        assert_eq!(*scores, ones(scores.n), "object {obj_id}");
     }
-    // The JSON has exactly the two maps, objects keyed by their id as text,
-    // and leaves out what was not computed.
+    assert_eq!(
+        report.missing_depth,
+        Some(lmo_root().join("test/000002/depth"))
+    );
+
+    // The JSON has exactly the two maps, objects keyed by their id as
+    // text, and exactly these keys (what was not computed is left out).
     let json: serde_json::Value = serde_json::from_str(&report.to_json()).unwrap();
     let top: Vec<&String> = json.as_object().unwrap().keys().collect();
     assert_eq!(top, ["objects", "overall"]);
+    let keys = [
+        "ad",
+        "ar_mspd",
+        "ar_mssd",
+        "mspd",
+        "mssd",
+        "n",
+        "re5",
+        "re5_te1cm",
+    ];
+    let overall_keys: Vec<&String> = json["overall"].as_object().unwrap().keys().collect();
+    assert_eq!(overall_keys, keys);
+    let ape_keys: Vec<&String> = json["objects"]["1"].as_object().unwrap().keys().collect();
+    assert_eq!(ape_keys, keys);
+    assert_eq!(json["overall"]["n"], 728);
     assert_eq!(json["objects"]["10"]["mssd"], 1.0);
-    assert!(json["overall"].get("vsd").is_none() && json["overall"].get("ar").is_none());
-    // The table says why there is no AR.
+
+    // The table has a row per object and one for all, and says why VSD is missing.
     let table = report.to_string();
-    assert!(table.contains("AR_BOP19 not computed"), "{table}");
+    assert!(table.contains("VSD skipped"), "{table}");
     assert!(
         table
             .lines()
@@ -81,10 +113,10 @@ fn a_six_degree_rotation_fails_re5_and_four_degrees_passes() {
     };
     let six = run(&lmo, &gt_results(&lmo, turn(6.0)), &[Metric::Rete]);
     assert_eq!(six.overall.re5, Some(0.0));
-    assert_eq!(six.overall.re5te1, Some(0.0));
+    assert_eq!(six.overall.re5_te1cm, Some(0.0));
     let four = run(&lmo, &gt_results(&lmo, turn(4.0)), &[Metric::Rete]);
     assert_eq!(four.overall.re5, Some(1.0));
-    assert_eq!(four.overall.re5te1, Some(1.0));
+    assert_eq!(four.overall.re5_te1cm, Some(1.0));
 }
 
 #[test]
@@ -94,8 +126,8 @@ fn shifts_around_a_tenth_of_the_diameter() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     // A pure shift moves every point by its length: ADD = 0.11·d > 0.1·d.
     // MSSD = 0.11 (of d) for the identity and larger for a symmetry, so it
-    // is correct for the 8 thresholds 0.15..0.50 of 10: recall 0.8.
-    // The shift is ≥ 1.1 cm (every LM-O diameter is > 10 cm): re5te1 = 0.
+    // is correct at 0.2·d and at the 8 thresholds 0.15..0.50 of 10: AR 0.8.
+    // The shift is ≥ 1.1 cm (every LM-O diameter is > 10 cm): re5_te1cm = 0.
     let far = run(
         &lmo,
         &gt_results(&lmo, |obj_id, gt| {
@@ -111,8 +143,9 @@ fn shifts_around_a_tenth_of_the_diameter() {
             assert_eq!(scores.ad, Some(0.0), "object {obj_id}");
         }
         assert_eq!(scores.re5, Some(1.0), "object {obj_id}");
-        assert_eq!(scores.re5te1, Some(0.0), "object {obj_id}");
-        assert_eq!(scores.mssd, Some(0.8), "object {obj_id}");
+        assert_eq!(scores.re5_te1cm, Some(0.0), "object {obj_id}");
+        assert_eq!(scores.mssd, Some(1.0), "object {obj_id}");
+        assert_eq!(scores.ar_mssd, Some(0.8), "object {obj_id}");
     }
     // 0.09·d along the optical axis: ADD = 0.09·d < 0.1·d, and ADD-S ≤ ADD.
     let near = run(
@@ -180,11 +213,50 @@ fn a_discrete_symmetry_is_no_error_for_add_s_and_mssd() {
     for obj_id in SYMMETRIC {
         let scores = report.objects[&obj_id];
         assert_eq!(
-            (scores.ad, scores.mssd, scores.mspd),
-            (Some(1.0), Some(1.0), Some(1.0)),
+            [
+                scores.ad,
+                scores.mssd,
+                scores.ar_mssd,
+                scores.mspd,
+                scores.ar_mspd
+            ],
+            [Some(1.0); 5],
             "object {obj_id}"
         );
     }
+}
+
+#[test]
+fn a_target_without_an_estimate_is_a_miss() {
+    let lmo = lmo();
+    // Drop the estimates of the first three can (object 5) targets: their
+    // instances stay in the denominators and count as not found.
+    let dropped: Vec<(u32, u32)> = lmo
+        .targets
+        .iter()
+        .filter(|t| t.obj_id == 5)
+        .take(3)
+        .map(|t| (t.scene_id, t.im_id))
+        .collect();
+    let mut results = gt_results(&lmo, |_, gt| *gt);
+    results.retain(|r| !(r.obj_id == 5 && dropped.contains(&(r.scene_id, r.im_id))));
+    let report = run(&lmo, &results, &NO_DEPTH);
+
+    let can = report.objects[&5];
+    let n = can.n as f64;
+    assert!(can.n > 3);
+    let found = Some((n - 3.0) / n);
+    assert_eq!(
+        [can.ad, can.re5, can.re5_te1cm, can.mssd, can.mspd],
+        [found; 5]
+    );
+    // Every threshold of the AR grids misses the same three.
+    for ar in [can.ar_mssd, can.ar_mspd] {
+        approx::assert_relative_eq!(ar.unwrap(), (n - 3.0) / n, epsilon = 1e-12);
+    }
+    assert_eq!(report.overall.n, 728);
+    assert_eq!(report.overall.ad, Some(725.0 / 728.0));
+    assert_eq!(report.objects[&1].ad, Some(1.0));
 }
 
 #[test]
@@ -262,6 +334,6 @@ fn instances_below_a_visibility_minimum_drop_out_of_the_targets() {
         &options,
     )
     .unwrap();
-    assert_eq!(report.target_counts.values().sum::<usize>(), 722);
+    assert_eq!(report.overall.n, 722);
     assert_eq!(report.overall.ad, Some(1.0));
 }

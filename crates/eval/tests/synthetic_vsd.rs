@@ -36,7 +36,8 @@ fn synthetic_dataset(root: &std::path::Path) -> Dataset {
     Dataset::open(root).unwrap()
 }
 
-fn evaluate_shifted(dataset: &Dataset, shift_diameters: f64) -> Report {
+/// The ground truth moved by `shift` times each object's diameter.
+fn evaluate_shifted(dataset: &Dataset, shift: Vector3<f64>) -> Report {
     let split = dataset.split("test").unwrap();
     let targets = dataset.targets_bop19().unwrap();
     let info = dataset.models_info().unwrap();
@@ -45,7 +46,7 @@ fn evaluate_shifted(dataset: &Dataset, shift_diameters: f64) -> Report {
         let scene = scene.unwrap();
         for frame in scene.frames() {
             for gt in &frame.gt {
-                let shift = Vector3::z() * shift_diameters * info[&gt.obj_id].diameter_m;
+                let shift = shift * info[&gt.obj_id].diameter_m;
                 results.push(ResultRow {
                     scene_id: frame.scene_id,
                     im_id: frame.im_id,
@@ -79,18 +80,33 @@ fn ground_truth_has_full_vsd_and_ar_and_a_far_shift_has_none() {
     // The estimate's depth equals the ground truth's, and both match the
     // measured depth to within the difference of the two meshes (≪ δ):
     // every pixel is visible in both, aligned, so VSD = 0 at every τ.
-    let exact = evaluate_shifted(&dataset, 0.0);
-    assert!(exact.target_counts.values().sum::<usize>() > 0);
-    assert_eq!(exact.overall.vsd, Some(1.0));
+    let exact = evaluate_shifted(&dataset, Vector3::zeros());
+    assert!(exact.overall.n > 0);
+    assert_eq!(exact.missing_depth, None);
+    assert_eq!(exact.overall.ar_vsd, Some(1.0));
     assert_eq!(exact.overall.ar, Some(1.0));
-    assert!(exact.to_string().lines().next().unwrap().contains("ar"));
+    assert!(exact.to_string().lines().next().unwrap().contains("ar_vsd"));
 
     // 0.6·d farther away: where the ground truth is visible the estimate is
     // 0.6·d (more than every τ·d) behind it, and elsewhere it is hidden
     // behind the measured surface or outside the ground truth's mask, so
     // nothing is correct. MSSD is 0.6 > 0.5 too.
-    let far = evaluate_shifted(&dataset, 0.6);
-    assert_eq!(far.overall.vsd, Some(0.0));
-    assert_eq!(far.overall.mssd, Some(0.0));
-    assert_eq!(far.overall.ar, Some(far.overall.mspd.unwrap() / 3.0));
+    let far = evaluate_shifted(&dataset, Vector3::z() * 0.6);
+    assert_eq!(far.overall.ar_vsd, Some(0.0));
+    assert_eq!(far.overall.ar_mssd, Some(0.0));
+    assert_eq!(far.overall.ar, Some(far.overall.ar_mspd.unwrap() / 3.0));
+
+    // 0.12·d sideways: MSSD is 0.12·d, right at 0.15..0.50 (AR_MSSD 0.8);
+    // VSD and MSPD land in between. AR is the mean of the three averages.
+    let mid = evaluate_shifted(&dataset, Vector3::x() * 0.12);
+    let o = mid.overall;
+    let (vsd, mssd, mspd) = (o.ar_vsd.unwrap(), o.ar_mssd.unwrap(), o.ar_mspd.unwrap());
+    approx::assert_relative_eq!(mssd, 0.8, epsilon = 1e-12);
+    assert!(vsd > 0.0 && vsd < 1.0, "AR_VSD {vsd}");
+    assert!(mspd > 0.0 && mspd < 1.0, "AR_MSPD {mspd}");
+    assert_eq!(o.ar, Some((vsd + mssd + mspd) / 3.0));
+    for (obj_id, s) in &mid.objects {
+        let mean = (s.ar_vsd.unwrap() + s.ar_mssd.unwrap() + s.ar_mspd.unwrap()) / 3.0;
+        assert_eq!(s.ar, Some(mean), "object {obj_id}");
+    }
 }
