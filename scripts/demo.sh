@@ -1,12 +1,9 @@
 #!/usr/bin/env bash
-# Sets up a fresh Debian 12 machine and runs the main job on the data in assets/.
+# Sets up a fresh Debian 12 machine and runs the main job on the data in
+# assets/: GS2POSE on two real LM-O frames (16 targets), from the shipped
+# Pose-Unet and from GT + 10°/10 mm, scored with the BOP metrics.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/setup.sh
-mkdir -p out
-cargo run --release --locked -p cli -- render \
-  --model assets/models/donut_sh0.ply \
-  --K "600 600 320 240" --size 640x480 \
-  --cam-from-obj "1 0 0 0 -0.866025 -0.5 0 0.5 -0.866025 0 0.035 0.45" \
-  --out out/donut
-echo "demo: wrote out/donut_{rgb,alpha,depth,nocs}.png"
+cargo run --release --locked -p cli -- demo --out out/demo
+echo "demo: results, logs, scores and overlay PNGs are in out/demo/"

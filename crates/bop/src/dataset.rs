@@ -131,8 +131,13 @@ impl Dataset {
 
     /// The BOP19 test targets, `test_targets_bop19.json`.
     pub fn targets_bop19(&self) -> Result<Vec<Target>> {
-        read_json(&self.root.join("test_targets_bop19.json"))
+        read_targets(&self.root.join("test_targets_bop19.json"))
     }
+}
+
+/// A targets file of the `test_targets_bop19.json` shape, at any path.
+pub fn read_targets(path: &Path) -> Result<Vec<Target>> {
+    read_json(path)
 }
 
 /// A split folder such as `test/`: numbered scenes.

@@ -32,7 +32,7 @@ mod models_info;
 mod results;
 mod scene;
 
-pub use dataset::{Dataset, DatasetCamera, Split, Target};
+pub use dataset::{read_targets, Dataset, DatasetCamera, Split, Target};
 pub use error::{BopError, Result};
 pub use images::{DepthMap, Mask};
 pub use mesh::Mesh;

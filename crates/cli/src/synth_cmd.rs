@@ -33,6 +33,12 @@ pub struct SynthArgs {
     width: u32,
     #[arg(long, default_value_t = 480)]
     height: u32,
+    /// Unannotated clutter objects per frame (about half in front of an annotated one).
+    #[arg(long, default_value_t = 3)]
+    clutter: u32,
+    /// Camera distance range "MIN,MAX" in millimetres [default: LM-O's 350,1500].
+    #[arg(long)]
+    distance_mm: Option<String>,
 }
 
 #[derive(Args)]
@@ -45,15 +51,20 @@ pub struct MasksArgs {
 }
 
 pub fn run_synth(args: &SynthArgs) -> Result<()> {
-    let config = synth::SynthConfig {
+    let mut config = synth::SynthConfig {
         objects: args.objects.clone(),
         scenes: args.scenes,
         frames_per_scene: args.frames,
         seed: args.seed,
         light_variation: args.light_variation,
         camera: synth::lmo_camera(args.width, args.height),
+        clutter_per_frame: args.clutter,
         ..synth::SynthConfig::new(&args.models, &args.out)
     };
+    if let Some(range) = &args.distance_mm {
+        let [lo, hi] = crate::parse::numbers::<2>(range, "--distance-mm")?;
+        config.poses.distance_m = [lo * 1e-3, hi * 1e-3];
+    }
     let bar = frame_bar();
     let summary = synth::generate(&config, |done, total| advance(&bar, done, total))?;
     bar.finish_and_clear();

@@ -44,7 +44,7 @@ pub struct CropWindow {
 impl CropWindow {
     /// The window around `box_obj` (min, max corners, object frame, metres)
     /// seen from `cam_from_obj`.
-    pub(crate) fn around(
+    pub fn around(
         camera: &Camera,
         box_obj: ([f32; 3], [f32; 3]),
         cam_from_obj: &Se3,

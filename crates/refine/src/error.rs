@@ -21,8 +21,6 @@ pub enum RefineError {
     CropOutsideImage { x0: i64, x1: i64, y0: i64, y1: i64, width: u32, height: u32 },
     #[error("option `{field}` = {value} is out of range")]
     InvalidOption { field: &'static str, value: f64 },
-    #[error("GS-ICP is not available yet (crates/icp has no registration API); switch `stages.icp` off")]
-    IcpUnavailable,
     #[error("the trace is empty: set `trace_iterations` before refining")]
     EmptyTrace,
     #[error("camera: {0}")]

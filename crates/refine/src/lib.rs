@@ -37,7 +37,8 @@
 //! has ‖Δτ‖ < `min_step` (1e-4). The switches in [`Stages`] drop phases for
 //! the ablation: `camera: false` skips the left phases, `object: false`
 //! freezes the pose in the right ones (a light phase then learns only the
-//! SH), `light: false` freezes the SH. GS-ICP (`icp`) is not available yet.
+//! SH), `light: false` freezes the SH. GS-ICP runs before the refiner, in
+//! the `pipeline` crate.
 //!
 //! # Guard, outliers, units
 //!

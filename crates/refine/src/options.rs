@@ -17,11 +17,10 @@ pub enum Perturbation {
     Right,
 }
 
-/// The stages of the paper's ablation, each switchable in [`Stages`].
+/// The photometric stages of the paper's ablation, each switchable in
+/// [`Stages`] (GS-ICP, which runs before them, is the `pipeline` crate's).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum StageKind {
-    /// GS-ICP: ray-cast point-cloud registration before the photometric stages.
-    Icp,
     /// Camera refiner (left perturbation).
     Camera,
     /// Object refiner (right perturbation).
@@ -78,12 +77,9 @@ impl PlannedPhase {
     }
 }
 
-/// Which stages run (the paper's ablation table).
+/// Which photometric stages run (the paper's ablation table).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Stages {
-    /// GS-ICP. Not available yet: `true` makes [`crate::Refiner::refine`]
-    /// fail with [`RefineError::IcpUnavailable`].
-    pub icp: bool,
     pub camera: bool,
     pub object: bool,
     /// Without it a light phase still refines the pose, with the SH frozen.
@@ -92,7 +88,7 @@ pub struct Stages {
 
 impl Default for Stages {
     fn default() -> Self {
-        Self { icp: false, camera: true, object: true, light: true }
+        Self { camera: true, object: true, light: true }
     }
 }
 
@@ -187,6 +183,18 @@ impl Default for RefineOptions {
 }
 
 impl RefineOptions {
+    /// The same schedule stretched or shrunk to `total` iterations: every
+    /// phase keeps its share (at least one iteration each).
+    pub fn with_total_iterations(mut self, total: u32) -> Self {
+        let sum: u32 = self.phases.iter().map(|p| p.iterations).sum();
+        if sum > 0 {
+            for p in &mut self.phases {
+                p.iterations = ((f64::from(p.iterations) * f64::from(total) / f64::from(sum)).round() as u32).max(1);
+            }
+        }
+        self
+    }
+
     /// The phases that run under [`Self::stages`], in order.
     pub fn plan(&self) -> Vec<PlannedPhase> {
         self.phases

@@ -135,9 +135,6 @@ impl Refiner {
     ) -> Result<RefineResult> {
         let started = Instant::now();
         options.validate()?;
-        if options.stages.icp {
-            return Err(RefineError::IcpUnavailable);
-        }
         if !init.matrix().iter().all(|v| v.is_finite()) {
             return Err(RefineError::NonFiniteInit);
         }

@@ -56,9 +56,6 @@ fn refuses_bad_input() {
     let cut = ObservedFrame { rgb: short, ..observed };
     assert!(matches!(run(&cut, &model, &host, truth(), &options), RefineError::SizeMismatch { field: "rgb", .. }));
 
-    let icp = RefineOptions { stages: refine::Stages { icp: true, ..Default::default() }, ..RefineOptions::default() };
-    assert!(matches!(run(&observed, &model, &host, truth(), &icp), RefineError::IcpUnavailable));
-
     let mut bad_lr = RefineOptions::default();
     bad_lr.phases[1].lr_rotation = f64::NAN;
     assert!(matches!(run(&observed, &model, &host, truth(), &bad_lr), RefineError::InvalidOption { .. }));

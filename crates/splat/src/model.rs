@@ -136,6 +136,19 @@ impl GaussianModel {
         self
     }
 
+    /// The same model with its SH cut to `degree` (no change when it is
+    /// already at or below it): the higher bands are dropped, the lower kept
+    /// exactly. Shrinks a model file ~4× from degree 3 to 1.
+    pub fn truncated_sh(mut self, degree: u32) -> Self {
+        if degree >= self.sh_degree {
+            return self;
+        }
+        let (old, new) = (self.sh_coeffs_per_gaussian(), sh_coeffs_for_degree(degree));
+        self.sh = self.sh.chunks_exact(old).flat_map(|c| c[..new].iter().copied()).collect();
+        self.sh_degree = degree;
+        self
+    }
+
     pub fn len(&self) -> usize {
         self.means.len()
     }
@@ -156,6 +169,20 @@ fn all_finite<const N: usize>(v: &[f32; N]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn truncated_sh_keeps_the_low_bands_of_every_gaussian() {
+        let mut model = two_gaussians(3);
+        model.sh = (0..32).map(|i| [i as f32, 0.5 * i as f32, -(i as f32)]).collect();
+        let cut = model.clone().truncated_sh(1);
+        assert_eq!(cut.sh_degree, 1);
+        assert_eq!(cut.sh.len(), 2 * 4);
+        for g in 0..2 {
+            assert_eq!(&cut.sh[g * 4..g * 4 + 4], &model.sh[g * 16..g * 16 + 4]);
+        }
+        cut.validate().unwrap();
+        assert_eq!(model.clone().truncated_sh(3).sh, model.sh);
+    }
 
     fn two_gaussians(sh_degree: u32) -> GaussianModel {
         let k = sh_coeffs_for_degree(sh_degree);

@@ -22,7 +22,7 @@ use crate::error::{Result, SynthError};
 use crate::gt::{object_gt, ObjectGt, Visibility};
 use crate::layout::{background_plane, place_in_front, place_in_view, random_cuboid, Placed, PoseRanges};
 use crate::models::{load_models, model_path, models_info};
-use crate::raster::{rasterize, Instance, Model};
+use crate::raster::{rasterize, GBuffer, Instance, Model};
 use crate::shade::{shade, Light};
 
 /// LM-O's camera (`camera.json`), 640×480.
@@ -92,7 +92,7 @@ impl SynthConfig {
         }
     }
 
-    fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         let invalid = |field, reason: String| Err(SynthError::InvalidConfig { field, reason });
         let range_ok = |[lo, hi]: [f64; 2]| lo.is_finite() && hi.is_finite() && lo <= hi;
         if self.scenes == 0 || self.frames_per_scene == 0 {
@@ -136,11 +136,45 @@ pub struct SynthSummary {
 }
 
 /// The models a run draws.
-struct Assets {
+pub(crate) struct Assets {
     /// The annotated objects, in `objects` order.
     targets: Vec<(u32, Model)>,
     /// Other models of the folder, used as clutter.
     clutter: Vec<Model>,
+}
+
+impl Assets {
+    /// The annotated objects of `config` (all of `info` when it lists none)
+    /// and, as clutter, every other model of the folder.
+    pub(crate) fn load(config: &SynthConfig, info: &BTreeMap<u32, bop::ModelInfo>) -> Result<Self> {
+        let objects: Vec<u32> = if config.objects.is_empty() { info.keys().copied().collect() } else { config.objects.clone() };
+        let mut targets_models = load_models(&config.models_dir, info, objects.iter().copied())?;
+        let clutter_ids: Vec<u32> = info.keys().copied().filter(|id| !objects.contains(id)).collect();
+        let clutter = load_models(&config.models_dir, info, clutter_ids)?.into_values().collect();
+        let targets = objects.iter().filter_map(|id| targets_models.remove(id).map(|m| (*id, m))).collect();
+        Ok(Self { targets, clutter })
+    }
+
+    /// The annotated objects' ids, in `objects` order.
+    pub(crate) fn target_ids(&self) -> impl Iterator<Item = u32> + '_ {
+        self.targets.iter().map(|(id, _)| *id)
+    }
+}
+
+/// An annotated object as drawn in a [`ComposedFrame`].
+pub(crate) struct Annotated<'a> {
+    pub obj_id: u32,
+    pub model: &'a Model,
+    pub cam_from_obj: Se3,
+    /// Its index in the frame's [`GBuffer::instance`].
+    pub instance: u32,
+}
+
+/// A frame's colour image and what it shows, before depth is measured.
+pub(crate) struct ComposedFrame<'a> {
+    pub rgb: RgbImage,
+    pub gbuffer: GBuffer,
+    pub annotated: Vec<Annotated<'a>>,
 }
 
 /// One rendered frame.
@@ -157,15 +191,13 @@ struct RenderedFrame {
 pub fn generate(config: &SynthConfig, mut on_frame: impl FnMut(usize, usize)) -> Result<SynthSummary> {
     config.validate()?;
     let info = models_info(&config.models_dir)?;
-    let objects: Vec<u32> = if config.objects.is_empty() { info.keys().copied().collect() } else { config.objects.clone() };
-    let mut targets_models = load_models(&config.models_dir, &info, objects.iter().copied())?;
-    let clutter_ids: Vec<u32> = info.keys().copied().filter(|id| !objects.contains(id)).collect();
-    let clutter = load_models(&config.models_dir, &info, clutter_ids)?.into_values().collect();
-    let targets = objects.iter().filter_map(|id| targets_models.remove(id).map(|m| (*id, m))).collect();
-    let assets = Assets { targets, clutter };
+    let assets = Assets::load(config, &info)?;
 
     let root = &config.out_dir;
     copy_models(&config.models_dir, &root.join("models"), info.keys().copied())?;
+    // BOP evaluates on `models_eval/`; the full models serve as well (the
+    // metrics only need points spread over the surface).
+    copy_models(&config.models_dir, &root.join("models_eval"), info.keys().copied())?;
     write_camera_json(&root.join("camera.json"), &config.camera, config.depth_scale)?;
 
     let total = (config.scenes * config.frames_per_scene) as usize;
@@ -219,18 +251,20 @@ fn copy_models(from: &Path, to: &Path, obj_ids: impl Iterator<Item = u32>) -> Re
     Ok(())
 }
 
-fn render_frame(config: &SynthConfig, assets: &Assets, rng: &mut ChaCha8Rng) -> RenderedFrame {
+/// Places the annotated objects, clutter and a background, and shades the
+/// colour image, drawing from `rng` in a fixed order.
+pub(crate) fn compose_frame<'a>(config: &SynthConfig, assets: &'a Assets, rng: &mut ChaCha8Rng) -> ComposedFrame<'a> {
     let camera = &config.camera;
     let ranges = &config.poses;
     let distance = rng.random_range(ranges.distance_m[0]..=ranges.distance_m[1]);
 
     let mut placed: Vec<Placed> = Vec::new();
     let mut poses: Vec<Se3> = Vec::new();
-    let mut annotated: Vec<(u32, usize)> = Vec::new();
+    let mut annotated: Vec<(u32, &'a Model, usize)> = Vec::new();
     let mut drawn: Vec<&Model> = Vec::new();
     for (obj_id, model) in &assets.targets {
         if let Some((pose, sphere)) = place_in_view(rng, camera, ranges, model, distance, &placed) {
-            annotated.push((*obj_id, drawn.len()));
+            annotated.push((*obj_id, model, drawn.len()));
             drawn.push(model);
             poses.push(pose);
             placed.push(sphere);
@@ -270,14 +304,22 @@ fn render_frame(config: &SynthConfig, assets: &Assets, rng: &mut ChaCha8Rng) -> 
         let c = linear[(y * camera.width + x) as usize];
         image::Rgb(c.map(|v| ((linear_to_srgb(v) + config.rgb_noise * Distribution::<f32>::sample(&StandardNormal, rng)).clamp(0.0, 1.0) * 255.0).round() as u8))
     });
-    let depth_m = degrade_depth(camera, &gbuffer, &config.depth_noise, rng);
+    let annotated = annotated
+        .iter()
+        .map(|&(obj_id, model, index)| Annotated { obj_id, model, cam_from_obj: poses[index], instance: index as u32 })
+        .collect();
+    ComposedFrame { rgb, gbuffer, annotated }
+}
 
+fn render_frame(config: &SynthConfig, assets: &Assets, rng: &mut ChaCha8Rng) -> RenderedFrame {
+    let camera = &config.camera;
+    let ComposedFrame { rgb, gbuffer, annotated } = compose_frame(config, assets, rng);
+    let depth_m = degrade_depth(camera, &gbuffer, &config.depth_noise, rng);
     let objects = annotated
         .iter()
-        .map(|&(obj_id, index)| {
-            let cam_from_obj = poses[index];
-            let visibility = Visibility::ZBuffer { frame: &gbuffer, index: index as u32 };
-            (GtPose { obj_id, cam_from_obj }, object_gt(camera, drawn[index], &cam_from_obj, visibility, Some(&depth_m)))
+        .map(|a| {
+            let visibility = Visibility::ZBuffer { frame: &gbuffer, index: a.instance };
+            (GtPose { obj_id: a.obj_id, cam_from_obj: a.cam_from_obj }, object_gt(camera, a.model, &a.cam_from_obj, visibility, Some(&depth_m)))
         })
         .collect();
     RenderedFrame { rgb, depth_m, objects }

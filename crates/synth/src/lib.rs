@@ -21,6 +21,7 @@ mod gt;
 mod layout;
 mod masks;
 mod models;
+pub mod nocs_data;
 mod raster;
 mod shade;
 
@@ -32,5 +33,6 @@ pub use gt::{object_gt, ObjectGt, Visibility, BOP_VISIB_DELTA_M};
 pub use layout::PoseRanges;
 pub use masks::{compute_masks, frame_gt, MasksSummary};
 pub use models::{load_models, model_path, models_info};
+pub use nocs_data::{cut_crop, generate_nocs_data, object_nocs, CropSquare, NocsCrop, NocsDataConfig, NocsDataSummary};
 pub use raster::{rasterize, GBuffer, Instance, Model};
 pub use shade::{shade, Light};

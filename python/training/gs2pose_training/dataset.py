@@ -2,7 +2,8 @@
 `rgb,mask,nocs,obj_id`, paths relative to the folder) of square crops at the
 net's input size: RGB (8-bit sRGB PNG), mask (8-bit PNG, non-zero = object),
 NOCS target (8-bit RGB PNG, value/255 = normalised object coordinate) and
-the BOP object id."""
+the BOP object id. Extra columns (`gs2pose nocs-data` adds `visib_fract`)
+are ignored. The crops are small, so all of them are decoded once, up front."""
 from __future__ import annotations
 
 import csv
@@ -25,12 +26,24 @@ def network_input(rgb: torch.Tensor, mask: torch.Tensor, mean=IMAGENET_MEAN, std
     return torch.cat([(rgb - mean_t) / std_t, mask], dim=0)
 
 
-class NocsCrops(Dataset):
-    """Items: (image [4,S,S], obj_index, NOCS target [3,S,S], mask [1,S,S])."""
+def jitter_colour(rgb: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    """A random gain per channel (±20 %), brightness offset (±0.1) and pixel
+    noise (σ 0.02) on [3,S,S] sRGB: the synthetic crops' shading is cleaner
+    than a real camera's."""
+    gain = 1.0 + 0.2 * (2.0 * torch.rand(3, 1, 1, generator=generator) - 1.0)
+    offset = 0.1 * (2.0 * torch.rand(1, generator=generator) - 1.0)
+    noise = 0.02 * torch.randn(rgb.shape, generator=generator)
+    return (rgb * gain + offset + noise).clamp(0.0, 1.0)
 
-    def __init__(self, root: Path, object_ids: list[int], size: int):
+
+class NocsCrops(Dataset):
+    """Items: (image [4,S,S], obj_index, NOCS target [3,S,S], mask [1,S,S]);
+    `augment` jitters the colours of every item drawn."""
+
+    def __init__(self, root: Path, object_ids: list[int], size: int, augment: bool = False):
         self.root = Path(root)
         self.size = size
+        self.augment = augment
         self.index_of = {obj_id: i for i, obj_id in enumerate(object_ids)}
         with open(self.root / "samples.csv", newline="") as f:
             self.rows = list(csv.DictReader(f))
@@ -40,6 +53,7 @@ class NocsCrops(Dataset):
                 raise ValueError(f"{self.root / 'samples.csv'}: line {n} lacks {sorted(missing)}")
             if int(row["obj_id"]) not in self.index_of:
                 raise ValueError(f"{self.root / 'samples.csv'}: line {n}: object {row['obj_id']} is not in {object_ids}")
+        self.items = [self._load(row) for row in self.rows]
 
     def __len__(self) -> int:
         return len(self.rows)
@@ -52,9 +66,14 @@ class NocsCrops(Dataset):
         array = np.asarray(image, dtype=np.float32) / 255.0
         return torch.from_numpy(array if array.ndim == 3 else array[..., None]).permute(2, 0, 1)
 
-    def __getitem__(self, i: int):
-        row = self.rows[i]
+    def _load(self, row: dict[str, str]):
         rgb = self._read(row["rgb"], "RGB")
         mask = (self._read(row["mask"], "L") > 0).float()
         nocs = self._read(row["nocs"], "RGB")
-        return network_input(rgb, mask), torch.tensor(self.index_of[int(row["obj_id"])]), nocs, mask
+        return rgb, torch.tensor(self.index_of[int(row["obj_id"])]), nocs, mask
+
+    def __getitem__(self, i: int):
+        rgb, obj_index, nocs, mask = self.items[i]
+        if self.augment:
+            rgb = jitter_colour(rgb)
+        return network_input(rgb, mask), obj_index, nocs, mask

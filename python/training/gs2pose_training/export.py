@@ -1,7 +1,11 @@
 """ONNX export with the metadata `crates/coarse/src/posenet.rs` reads (keys
-and meanings documented there; kept in sync by hand)."""
+and meanings documented there; kept in sync by hand).
+
+python -m gs2pose_training.export --checkpoint pose_unet.onnx.pt --out pose_unet.onnx
+"""
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -29,7 +33,9 @@ def metadata(size: int, object_ids: list[int], nocs_boxes_m: dict[int, tuple[lis
 
 def export_onnx(model: PoseUnet, path: Path, size: int, meta: dict[str, str], opset: int = 17) -> None:
     """Writes `model` for batch 1 at input `size`, inputs `image` and
-    `obj_index`, outputs `nocs` and `confidence`, with `meta` as metadata."""
+    `obj_index`, outputs `nocs` and `confidence`, with `meta` as metadata.
+    Weights stay f32: the models trained here are a few MB, and ONNX
+    Runtime's CPU kernels would upcast f16 weights anyway."""
     model.eval()
     image = torch.zeros(1, 4, size, size)
     obj_index = torch.zeros(1, dtype=torch.int64)
@@ -39,3 +45,26 @@ def export_onnx(model: PoseUnet, path: Path, size: int, meta: dict[str, str], op
     onnx.helper.set_model_props(proto, meta)
     onnx.checker.check_model(proto)
     onnx.save(proto, str(path))
+
+
+def export_checkpoint(checkpoint: Path, out: Path) -> None:
+    """The ONNX file of a checkpoint written by `train.py`."""
+    saved = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    config = saved["config"]
+    model = PoseUnet(len(config["object_ids"]), depth=config["depth"], width=config["width"])
+    model.load_state_dict(saved["state_dict"])
+    boxes = {int(k): v for k, v in config["boxes"].items()}
+    export_onnx(model, out, config["size"], metadata(config["size"], config["object_ids"], boxes, config["crop_scale"]))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--checkpoint", type=Path, required=True, help="a checkpoint of train.py (<out>.pt)")
+    parser.add_argument("--out", type=Path, required=True)
+    args = parser.parse_args()
+    export_checkpoint(args.checkpoint, args.out)
+    print(f"{args.out}: {args.out.stat().st_size / 1e6:.1f} MB")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,6 +1,14 @@
-"""Trains Pose-Unet on a folder of NOCS crops (see `dataset.py`) with the
-reference settings (SGD lr 5e-4, momentum 0.9, weight decay 1e-4, batch 8)
-and exports it to ONNX.
+"""Trains Pose-Unet on a folder of NOCS crops (see `dataset.py`, written by
+`gs2pose nocs-data`) and exports it to ONNX.
+
+The reference settings are SGD lr 5e-4, momentum 0.9, weight decay 1e-4,
+batch 8 (`--optimizer sgd --lr 5e-4 --batch 8`). With a CPU budget of under
+an hour Adam at 1e-3 learns far more per step, so it is the default; the
+learning rate follows a cosine over the run (over `--steps`, or over
+`--minutes` when a time budget is given). A checkpoint (`<out>.pt`) is
+written every `--checkpoint-every` steps and at the end, so an interrupted
+run still leaves a model that `python -m gs2pose_training.export` turns
+into ONNX.
 
 python -m gs2pose_training.train --data DIR --objects 1,5,6 --boxes models_info.json --out pose_unet.onnx
 """
@@ -8,33 +16,54 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import time
 from pathlib import Path
 
 import torch
 from torch.utils.data import DataLoader
 
 from .dataset import NocsCrops
-from .export import export_onnx, metadata
+from .export import export_checkpoint
 from .model import PoseUnet, confidence_loss, masked_l1
 
 
-def train_steps(model: PoseUnet, batches, steps: int, device: str = "cpu", lr: float = 5e-4) -> list[float]:
-    """Runs `steps` SGD steps over `batches` (cycled); returns the losses."""
-    optimizer = torch.optim.SGD(model.parameters(), lr=lr, momentum=0.9, weight_decay=1e-4)
+def make_optimizer(model: PoseUnet, name: str, lr: float) -> torch.optim.Optimizer:
+    if name == "sgd":
+        return torch.optim.SGD(model.parameters(), lr=lr, momentum=0.9, weight_decay=1e-4)
+    if name == "adam":
+        return torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
+    raise ValueError(f"optimizer must be sgd or adam, got {name!r}")
+
+
+def loss_of(model: PoseUnet, batch, device: str) -> torch.Tensor:
+    image, obj_index, target, mask = (t.to(device) for t in batch)
+    nocs, confidence = model(image, obj_index)
+    return masked_l1(nocs, target, mask) + 0.1 * confidence_loss(confidence, nocs, target, mask)
+
+
+def train_steps(model: PoseUnet, batches, steps: int, device: str = "cpu", lr: float = 5e-4, optimizer: str = "sgd") -> list[float]:
+    """Runs `steps` optimizer steps over `batches` (cycled) at a constant
+    learning rate; returns the losses."""
+    opt = make_optimizer(model, optimizer, lr)
     model.to(device).train()
     losses = []
     while len(losses) < steps:
-        for image, obj_index, target, mask in batches:
-            image, obj_index, target, mask = (t.to(device) for t in (image, obj_index, target, mask))
-            nocs, confidence = model(image, obj_index)
-            loss = masked_l1(nocs, target, mask) + 0.1 * confidence_loss(confidence, nocs, target, mask)
-            optimizer.zero_grad()
+        for batch in batches:
+            loss = loss_of(model, batch, device)
+            opt.zero_grad()
             loss.backward()
-            optimizer.step()
+            opt.step()
             losses.append(loss.item())
             if len(losses) == steps:
                 break
     return losses
+
+
+def cycle(loader):
+    """The loader's batches, epoch after epoch (reshuffled each time)."""
+    while True:
+        yield from loader
 
 
 def boxes_from_models_info(path: Path, object_ids: list[int]) -> dict[int, tuple[list[float], list[float]]]:
@@ -54,22 +83,60 @@ def main() -> None:
     parser.add_argument("--data", type=Path, required=True)
     parser.add_argument("--objects", required=True, help="comma-separated BOP object ids")
     parser.add_argument("--boxes", type=Path, required=True, help="BOP models_info.json giving each object's NOCS box")
-    parser.add_argument("--out", type=Path, required=True)
-    parser.add_argument("--size", type=int, default=256)
-    parser.add_argument("--depth", type=int, default=50, choices=[18, 34, 50])
+    parser.add_argument("--out", type=Path, required=True, help="the ONNX file; the checkpoint goes next to it as <out>.pt")
+    parser.add_argument("--size", type=int, default=64)
+    parser.add_argument("--depth", type=int, default=18, choices=[18, 34, 50])
+    parser.add_argument("--width", type=int, default=32, help="channels of the MFEM levels and the decoder")
     parser.add_argument("--crop-scale", type=float, default=1.2, help="crop side / larger side of the object box, as the crops were made")
-    parser.add_argument("--steps", type=int, default=20000)
-    parser.add_argument("--batch", type=int, default=8)
+    parser.add_argument("--steps", type=int, default=20000, help="most optimizer steps")
+    parser.add_argument("--minutes", type=float, default=None, help="wall-time budget; the run stops (and exports) when it is spent")
+    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--optimizer", default="adam", choices=["adam", "sgd"])
+    parser.add_argument("--lr", type=float, default=1e-3)
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    parser.add_argument("--checkpoint-every", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     args = parser.parse_args()
 
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
     object_ids = [int(s) for s in args.objects.split(",")]
-    data = NocsCrops(args.data, object_ids, args.size)
-    loader = DataLoader(data, batch_size=args.batch, shuffle=True, drop_last=True, num_workers=2)
-    model = PoseUnet(len(object_ids), depth=args.depth)
-    losses = train_steps(model, loader, args.steps, args.device)
-    print(f"final loss {losses[-1]:.4f}")
-    export_onnx(model.cpu(), args.out, args.size, metadata(args.size, object_ids, boxes_from_models_info(args.boxes, object_ids), args.crop_scale))
+    data = NocsCrops(args.data, object_ids, args.size, augment=True)
+    loader = DataLoader(data, batch_size=args.batch, shuffle=True, drop_last=True, num_workers=0)
+    model = PoseUnet(len(object_ids), depth=args.depth, width=args.width).to(args.device).train()
+    optimizer = make_optimizer(model, args.optimizer, args.lr)
+    config = {"object_ids": object_ids, "size": args.size, "depth": args.depth, "width": args.width, "crop_scale": args.crop_scale,
+              "boxes": boxes_from_models_info(args.boxes, object_ids)}
+    checkpoint = args.out.with_suffix(args.out.suffix + ".pt")
+
+    def save(step: int, recent: float) -> None:
+        torch.save({"config": config, "state_dict": model.state_dict(), "step": step, "loss": recent}, checkpoint)
+
+    start = time.monotonic()
+    budget_s = None if args.minutes is None else 60.0 * args.minutes
+    step, window = 0, []
+    for batch in cycle(loader):
+        elapsed = time.monotonic() - start
+        progress = step / args.steps if budget_s is None else max(step / args.steps, elapsed / budget_s)
+        if progress >= 1.0:
+            break
+        for group in optimizer.param_groups:
+            group["lr"] = args.lr * 0.5 * (1.0 + math.cos(math.pi * progress))
+        loss = loss_of(model, batch, args.device)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        step += 1
+        window.append(loss.item())
+        if step % args.checkpoint_every == 0:
+            recent = sum(window) / len(window)
+            print(f"step {step} loss {recent:.4f} lr {optimizer.param_groups[0]['lr']:.2e} {elapsed / 60:.1f} min", flush=True)
+            save(step, recent)
+            window = []
+    save(step, sum(window) / len(window) if window else float("nan"))
+    print(f"stopped after {step} steps, {(time.monotonic() - start) / 60:.1f} min; checkpoint {checkpoint}", flush=True)
+    export_checkpoint(checkpoint, args.out)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,77 @@
+//! `gs2pose demo`: the README's main command. Runs the pipeline on the real
+//! LM-O frames, 3DGS models and Pose-Unet shipped in `assets/`, prints the
+//! BOP scores and says where the overlays are.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use eval::Metric;
+
+use crate::eval_cmd::EvalArgs;
+use crate::run_cmd::RunArgs;
+
+#[derive(Args)]
+pub struct DemoArgs {
+    /// The shipped data: lmo/ (a BOP dataset), models/lmo/ (3DGS, mm), models/posenet_lmo.onnx.
+    #[arg(long, default_value = "assets")]
+    assets: PathBuf,
+    /// Results, logs and overlays go here (replaced).
+    #[arg(long, default_value = "out/demo")]
+    out: PathBuf,
+    /// Refiner iterations per target (the reference's 175 schedule, scaled).
+    #[arg(long, default_value_t = 60)]
+    iters: u32,
+    /// Longer side of the refiner's crop, pixels.
+    #[arg(long, default_value_t = 96)]
+    crop_side: u32,
+}
+
+pub fn run(args: &DemoArgs) -> Result<()> {
+    let dataset = args.assets.join("lmo");
+    let posenet = args.assets.join("models/posenet_lmo.onnx");
+    if args.out.exists() {
+        std::fs::remove_dir_all(&args.out).with_context(|| format!("clearing {}", args.out.display()))?;
+    }
+    let mut passes = vec![("refiner from GT + 10°/10 mm", "gt-noise:10,10,0", "refine_gt_noise")];
+    if posenet.is_file() {
+        passes.insert(0, ("full pipeline from the Pose-Unet", "coarse", "pipeline_coarse"));
+    } else {
+        eprintln!("demo: no {} — only the refiner study runs", posenet.display());
+    }
+    for (title, init, name) in passes {
+        eprintln!("\n== {title} (--init {init}) ==");
+        let csv = args.out.join(format!("gs2pose-{name}_lmo-test.csv"));
+        let run = RunArgs {
+            dataset: dataset.clone(),
+            split: "test".into(),
+            targets: None,
+            objects: None,
+            max_images: None,
+            models: args.assets.join("models/lmo"),
+            model_units: pipeline::ModelUnits::Millimetres,
+            coarse_model: Some(posenet.clone()),
+            init: init.into(),
+            masks: "mask_visib".into(),
+            stages: pipeline::Stages::all(),
+            iters: Some(args.iters),
+            crop_side: args.crop_side,
+            no_depth: false,
+            vis: Some(args.out.join(format!("vis_{name}"))),
+            log: Some(args.out.join(format!("{name}.jsonl"))),
+            out: csv.clone(),
+        };
+        crate::run_cmd::run(&run)?;
+        let eval = EvalArgs {
+            dataset: dataset.clone(),
+            results: csv,
+            split: "test".into(),
+            targets: None,
+            metrics: vec![Metric::Ad, Metric::Rete, Metric::Mssd, Metric::Mspd],
+            json: Some(args.out.join(format!("{name}_scores.json"))),
+        };
+        crate::eval_cmd::run(&eval)?;
+        eprintln!("overlays (start red, estimate green): {}", args.out.join(format!("vis_{name}")).display());
+    }
+    Ok(())
+}

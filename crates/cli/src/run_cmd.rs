@@ -1,0 +1,155 @@
+//! `gs2pose run`: GS2POSE over the targets of a BOP split, into a BOP
+//! results CSV (resumable), with optional overlays and a JSON-lines log.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use pipeline::{
+    CoarseInit, CsvPoses, Detections, Estimator, GtNoise, InitSource, MaskSource, ModelLibrary, ModelUnits, PipelineOptions,
+    RunConfig, RunSummary, Stages,
+};
+
+#[derive(Args)]
+pub struct RunArgs {
+    /// BOP dataset folder (the split folder, models/, test_targets_bop19.json).
+    #[arg(long)]
+    pub dataset: PathBuf,
+    #[arg(long, default_value = "test")]
+    pub split: String,
+    /// Targets file [default: DATASET/test_targets_bop19.json].
+    #[arg(long)]
+    pub targets: Option<PathBuf>,
+    /// Only these object ids (comma list) of the targets.
+    #[arg(long, value_delimiter = ',')]
+    pub objects: Option<Vec<u32>>,
+    /// At most this many images (the first, in scene/image order).
+    #[arg(long)]
+    pub max_images: Option<usize>,
+    /// Folder of the objects' 3DGS models, obj_NNNNNN.ply (what `gs2pose reconstruct` writes).
+    #[arg(long)]
+    pub models: PathBuf,
+    /// Length unit of the model files: mm (BOP, `gs2pose reconstruct`) or m.
+    #[arg(long, default_value = "mm")]
+    pub model_units: ModelUnits,
+    /// The Pose-Unet ONNX file, for `--init coarse`.
+    #[arg(long)]
+    pub coarse_model: Option<PathBuf>,
+    /// Initial poses: `coarse` (Pose-Unet + PnP), `gt-noise:ROT_DEG,TRANS_MM[,SEED]`
+    /// (ground truth turned and shifted by exactly these), or `csv:FILE` (a BOP results CSV).
+    #[arg(long, default_value = "coarse")]
+    pub init: String,
+    /// Masks: `mask_visib` (the split's), `gt-render` (rendered from the ground
+    /// truth and the meshes), or `detections:FILE` (BOP detection JSON with RLE).
+    #[arg(long, default_value = "mask_visib")]
+    pub masks: String,
+    /// Stages after the initial pose: a comma list of icp,camera,object,light, or none.
+    #[arg(long, default_value = "icp,camera,object,light")]
+    pub stages: Stages,
+    /// Refiner iterations in all (the reference schedule, 175, scaled to this).
+    #[arg(long)]
+    pub iters: Option<u32>,
+    /// Longer side of the refiner's crop in render pixels.
+    #[arg(long, default_value_t = 128)]
+    pub crop_side: u32,
+    /// Ignore depth images (RGB-only: no GS-ICP, no depth loss).
+    #[arg(long)]
+    pub no_depth: bool,
+    /// Write an overlay PNG per image here (start red, estimate green).
+    #[arg(long)]
+    pub vis: Option<PathBuf>,
+    /// Append a JSON line per target instance here (each stage's pose, loss, time).
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// The BOP results CSV, e.g. gs2pose_lmo-test.csv; an existing one is resumed.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn run(args: &RunArgs) -> Result<RunSummary> {
+    let dataset = bop::Dataset::open(&args.dataset)?;
+    let mut targets = match &args.targets {
+        Some(path) => bop::read_targets(path)?,
+        None => dataset.targets_bop19()?,
+    };
+    if let Some(objects) = &args.objects {
+        targets.retain(|t| objects.contains(&t.obj_id));
+    }
+    if let Some(max) = args.max_images {
+        let mut images: Vec<(u32, u32)> = targets.iter().map(|t| (t.scene_id, t.im_id)).collect();
+        images.sort_unstable();
+        images.dedup();
+        images.truncate(max);
+        targets.retain(|t| images.binary_search(&(t.scene_id, t.im_id)).is_ok());
+    }
+    if targets.is_empty() {
+        bail!("no target left to run (check --targets, --objects, --max-images)");
+    }
+    let init = parse_init(&args.init, args.coarse_model.as_ref())?;
+    let masks = match args.masks.as_str() {
+        "mask_visib" => MaskSource::MaskVisib,
+        "gt-render" => MaskSource::GtRender,
+        other => match other.strip_prefix("detections:") {
+            Some(path) => MaskSource::Detections(Detections::read(path.as_ref())?),
+            None => bail!("--masks must be mask_visib, gt-render or detections:FILE, got `{other}`"),
+        },
+    };
+    let mut options = PipelineOptions { stages: args.stages, ..Default::default() };
+    if let Some(iters) = args.iters {
+        options.refine = options.refine.with_total_iterations(iters);
+    }
+    options.refine.max_crop_side = args.crop_side;
+
+    let ctx = render::GpuContext::new()?;
+    eprintln!("run: {} targets on {}; stages {}, init {}", targets.len(), ctx.describe(), args.stages, args.init);
+    let mut estimator = Estimator::new(ctx);
+    let mut models = ModelLibrary::new(&args.models, args.model_units);
+    let mut config = RunConfig {
+        split: args.split.clone(),
+        targets,
+        init,
+        masks,
+        use_depth: !args.no_depth,
+        options,
+        out_csv: args.out.clone(),
+        vis_dir: args.vis.clone(),
+        log: args.log.clone(),
+    };
+    let bar = ProgressBar::new(0);
+    if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} images {msg} [{per_sec}, {eta} left]") {
+        bar.set_style(style);
+    }
+    let summary = pipeline::run_dataset(&dataset, &mut models, &mut estimator, &mut config, |p| {
+        bar.set_length(p.images_total as u64);
+        bar.set_position(p.images_done as u64);
+        bar.set_message(format!("{} ok, {} failed", p.instances_ok, p.instances_failed));
+    })
+    .with_context(|| format!("run over {} stopped; finished images are in {}", args.dataset.display(), args.out.display()))?;
+    bar.finish();
+    eprintln!(
+        "run: {} images ({} already done), {} instances estimated, {} failed{}, {:.1} s; results in {}",
+        summary.images,
+        summary.images_resumed,
+        summary.instances_ok,
+        summary.instances_failed,
+        args.log.as_ref().map_or(String::new(), |p| format!(" (reasons in {})", p.display())),
+        summary.seconds,
+        args.out.display()
+    );
+    Ok(summary)
+}
+
+fn parse_init(text: &str, coarse_model: Option<&PathBuf>) -> Result<InitSource> {
+    if text == "coarse" {
+        let path = coarse_model.context("--init coarse needs --coarse-model FILE.onnx")?;
+        return Ok(InitSource::Coarse(Box::new(CoarseInit::load(path)?)));
+    }
+    if let Some(noise) = text.strip_prefix("gt-noise:") {
+        return Ok(InitSource::GtNoise(noise.parse::<GtNoise>().map_err(anyhow::Error::msg).context("--init gt-noise")?));
+    }
+    if let Some(path) = text.strip_prefix("csv:") {
+        return Ok(InitSource::Csv(CsvPoses::read(path.as_ref())?));
+    }
+    bail!("--init must be coarse, gt-noise:ROT_DEG,TRANS_MM[,SEED] or csv:FILE, got `{text}`")
+}

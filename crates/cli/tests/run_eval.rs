@@ -1,0 +1,69 @@
+//! End to end through the binary on a CI-sized synthetic dataset: `synth`,
+//! then `run` (GS-ICP from GT + 10°/25 mm, and no stage at all), then
+//! `eval` of both CSVs: the registered poses pass ADD(-S), the starts fail.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const LMO_MODELS: &str = "../../../shared/data/lmo/models";
+
+fn fresh_dir(name: &str) -> PathBuf {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    if dir.exists() {
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+    dir
+}
+
+fn gs2pose(args: &[&str]) -> String {
+    let output = Command::new(env!("CARGO_BIN_EXE_gs2pose")).args(args).env("WGPU_BACKEND", "vulkan").output().expect("gs2pose runs");
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert!(output.status.success(), "gs2pose {args:?} failed:\n{stderr}");
+    String::from_utf8_lossy(&output.stdout).into_owned() + &stderr
+}
+
+fn overall(json: &Path) -> serde_json::Value {
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+    assert!(v["objects"]["1"].is_object(), "{v}");
+    v["overall"].clone()
+}
+
+#[test]
+fn run_then_eval_on_a_synthetic_dataset() {
+    let dir = fresh_dir("run_eval");
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join(LMO_MODELS);
+    let data = dir.join("synth");
+    let s = |p: &Path| p.to_str().unwrap().to_owned();
+    gs2pose(&["synth", "--models", &s(&models), "--out", &s(&data), "--objects", "1", "--frames", "2", "--seed", "3", "--clutter", "0",
+        "--distance-mm", "500,700"]);
+    let gs = dir.join("gs");
+    std::fs::create_dir_all(&gs).unwrap();
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/lmo/obj_000001.ply");
+    std::fs::copy(shipped, gs.join("obj_000001.ply")).unwrap();
+
+    let mut scores = Vec::new();
+    for stages in ["icp", "none"] {
+        let csv = dir.join(format!("{stages}.csv"));
+        let vis = dir.join(format!("vis_{stages}"));
+        gs2pose(&[
+            "run", "--dataset", &s(&data), "--models", &s(&gs), "--init", "gt-noise:10,25,1", "--stages", stages, "--out", &s(&csv),
+            "--vis", &s(&vis), "--log", &s(&dir.join(format!("{stages}.jsonl"))),
+        ]);
+        let pngs = std::fs::read_dir(&vis).unwrap().count();
+        assert_eq!(pngs, 2, "one overlay per image");
+        let json = dir.join(format!("{stages}.json"));
+        let table = gs2pose(&["eval", "--dataset", &s(&data), "--results", &s(&csv), "--json", &s(&json)]);
+        eprintln!("--stages {stages}:\n{table}");
+        scores.push(overall(&json));
+    }
+    let (icp, none) = (&scores[0], &scores[1]);
+    assert_eq!(icp["n"], none["n"]);
+    assert!(icp["n"].as_u64().unwrap() >= 2);
+    assert_eq!(icp["ad"], 1.0, "GS-ICP registers every instance: {icp}");
+    assert_eq!(icp["re5_te1cm"], 1.0, "{icp}");
+    assert_eq!(none["ad"], 0.0, "starts 25 mm off fail ADD at 0.1·d (10.3 mm): {none}");
+    assert_eq!(none["re5"], 0.0, "starts 10° off fail R < 5°: {none}");
+    // Synthetic frames have depth: VSD and with it the BOP19 average recall exist.
+    let ar = |v: &serde_json::Value| v["ar"].as_f64().unwrap();
+    assert!(ar(icp) > ar(none) + 0.3, "AR {} vs {}", ar(icp), ar(none));
+}

@@ -1,0 +1,195 @@
+//! Where a target's initial pose comes from: the Pose-Unet and PnP, ground
+//! truth turned and shifted by exact amounts (refiner studies), or another
+//! method's BOP results CSV.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::str::FromStr;
+
+use bop::{BBox, Mask, ResultRow};
+use coarse::{CoarseOptions, CoarsePose, PoseNet};
+use lie::{Intrinsics, Se3, So3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{PipelineError, Result};
+
+/// Identifies one instance of one target (the BOP key and the index of the
+/// instance among the frame's instances of that object).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct InstanceKey {
+    pub scene_id: u32,
+    pub im_id: u32,
+    pub obj_id: u32,
+    pub instance: u32,
+}
+
+/// Ground truth turned by exactly `rotation_deg` about a random axis through
+/// the object's origin and shifted by exactly `translation_mm` in a random
+/// direction; the same key and seed always give the same start.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GtNoise {
+    pub rotation_deg: f64,
+    pub translation_mm: f64,
+    pub seed: u64,
+}
+
+impl FromStr for GtNoise {
+    type Err = String;
+    /// `ROT_DEG,TRANS_MM[,SEED]`.
+    fn from_str(s: &str) -> Result<Self, String> {
+        let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+        let number = |i: usize, what: &str| -> Result<f64, String> {
+            let v: f64 = parts[i].parse().map_err(|_| format!("{what} `{}` is not a number (gt-noise:ROT_DEG,TRANS_MM[,SEED])", parts[i]))?;
+            if v.is_finite() && v >= 0.0 {
+                Ok(v)
+            } else {
+                Err(format!("{what} must be a finite number ≥ 0, got {v}"))
+            }
+        };
+        if !(2..=3).contains(&parts.len()) {
+            return Err(format!("gt-noise takes ROT_DEG,TRANS_MM[,SEED], got `{s}`"));
+        }
+        let seed = match parts.get(2) {
+            Some(text) => text.parse().map_err(|_| format!("seed `{text}` is not a non-negative integer"))?,
+            None => 0,
+        };
+        Ok(Self { rotation_deg: number(0, "rotation")?, translation_mm: number(1, "translation")?, seed })
+    }
+}
+
+impl GtNoise {
+    /// The start for the instance `key` whose ground truth is `truth`.
+    pub fn perturb(&self, truth: &Se3, key: InstanceKey) -> Se3 {
+        let mut rng = ChaCha8Rng::seed_from_u64(mix(self.seed, key));
+        let axis = random_unit(&mut rng);
+        let direction = random_unit(&mut rng);
+        let turn = So3::exp(&(axis * self.rotation_deg.to_radians()));
+        Se3::new(turn * truth.rotation, truth.translation + direction * (self.translation_mm * 1e-3))
+    }
+}
+
+/// A uniformly random unit vector (normalised Gaussian sample).
+fn random_unit(rng: &mut ChaCha8Rng) -> Vector3<f64> {
+    loop {
+        let v = Vector3::new(gaussian(rng), gaussian(rng), gaussian(rng));
+        let n = v.norm();
+        if n > 1e-9 {
+            return v / n;
+        }
+    }
+}
+
+/// Box-Muller; rand 0.9 keeps its normal distribution in another crate.
+fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+    let u: f64 = 1.0 - rng.random::<f64>();
+    let v: f64 = rng.random();
+    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+}
+
+/// A per-instance seed (SplitMix64 over the key), so a resumed or
+/// reordered run starts every target where the first run did.
+fn mix(seed: u64, key: InstanceKey) -> u64 {
+    let mut z = seed;
+    for v in [key.scene_id, key.im_id, key.obj_id, key.instance] {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15 ^ u64::from(v));
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+    }
+    z
+}
+
+/// The poses of a BOP results CSV by target, best score first.
+#[derive(Clone, Debug, Default)]
+pub struct CsvPoses {
+    by_target: BTreeMap<(u32, u32, u32), Vec<ResultRow>>,
+}
+
+impl CsvPoses {
+    pub fn read(path: &Path) -> Result<Self> {
+        let mut by_target: BTreeMap<(u32, u32, u32), Vec<ResultRow>> = BTreeMap::new();
+        for row in bop::read_results(path)? {
+            by_target.entry((row.scene_id, row.im_id, row.obj_id)).or_default().push(row);
+        }
+        for rows in by_target.values_mut() {
+            rows.sort_by(|a, b| b.score.total_cmp(&a.score));
+        }
+        Ok(Self { by_target })
+    }
+
+    /// The poses for object `obj_id` in image (`scene_id`, `im_id`), best first.
+    pub fn poses(&self, scene_id: u32, im_id: u32, obj_id: u32) -> &[ResultRow] {
+        self.by_target.get(&(scene_id, im_id, obj_id)).map_or(&[], Vec::as_slice)
+    }
+}
+
+/// The coarse stage: Pose-Unet on the crop around the mask, PnP + RANSAC on
+/// its NOCS image.
+pub struct CoarseInit {
+    pub net: PoseNet,
+    pub options: CoarseOptions,
+}
+
+impl CoarseInit {
+    pub fn load(path: &Path) -> Result<Self> {
+        Ok(Self { net: PoseNet::load(path)?, options: CoarseOptions::default() })
+    }
+
+    /// The coarse pose of `obj_id` inside `mask` (frame-sized) of `rgb`.
+    pub fn estimate(&mut self, rgb: &image::RgbImage, mask: &Mask, intrinsics: &Intrinsics, obj_id: u32) -> Result<CoarsePose> {
+        let bbox = mask_bbox(mask).ok_or_else(|| PipelineError::NoMask("the object mask is empty".into()))?;
+        let model_box = *self.net.nocs_box(obj_id).ok_or_else(|| {
+            PipelineError::NoInit(format!("the Pose-Unet knows objects {:?}, not {obj_id}", self.net.object_ids()))
+        })?;
+        let prediction = self.net.predict(rgb, mask, &bbox, obj_id)?;
+        Ok(coarse::estimate_coarse(&prediction.nocs, &prediction.mask, intrinsics, &model_box, &self.options)?)
+    }
+}
+
+/// The tight box of a mask's pixels (BOP's `bbox_visib` of the mask).
+pub fn mask_bbox(mask: &Mask) -> Option<BBox> {
+    let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+    for y in 0..mask.height {
+        for x in 0..mask.width {
+            if mask.get(x, y) {
+                (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+            }
+        }
+    }
+    (x0 <= x1).then(|| BBox { x: x0 as i32, y: y0 as i32, width: (x1 - x0 + 1) as i32, height: (y1 - y0 + 1) as i32 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gt_noise_turns_and_shifts_by_exactly_the_asked_amounts() {
+        let truth = Se3::new(So3::exp(&Vector3::new(0.3, -1.0, 0.5)), Vector3::new(0.05, -0.02, 0.8));
+        let noise: GtNoise = "10,10,3".parse().unwrap();
+        for instance in 0..20 {
+            let key = InstanceKey { scene_id: 2, im_id: 7, obj_id: 5, instance };
+            let start = noise.perturb(&truth, key);
+            assert!((start.rotation.angle_to(&truth.rotation).to_degrees() - 10.0).abs() < 1e-9);
+            assert!(((start.translation - truth.translation).norm() - 0.010).abs() < 1e-12);
+            assert_eq!(start, noise.perturb(&truth, key), "not deterministic");
+        }
+        let a = noise.perturb(&truth, InstanceKey { scene_id: 2, im_id: 7, obj_id: 5, instance: 0 });
+        let b = noise.perturb(&truth, InstanceKey { scene_id: 2, im_id: 8, obj_id: 5, instance: 0 });
+        assert!(a.rotation.angle_to(&b.rotation) > 1e-6, "two targets got the same axis");
+        assert!("10".parse::<GtNoise>().is_err());
+        assert!("10,-1".parse::<GtNoise>().is_err());
+        assert!("ten,1".parse::<GtNoise>().unwrap_err().contains("ten"));
+    }
+
+    #[test]
+    fn mask_bbox_is_tight() {
+        let mut mask = Mask { width: 6, height: 5, inside: vec![false; 30] };
+        assert!(mask_bbox(&mask).is_none());
+        mask.inside[6 + 2] = true;
+        mask.inside[3 * 6 + 4] = true;
+        let b = mask_bbox(&mask).unwrap();
+        assert_eq!((b.x, b.y, b.width, b.height), (2, 1, 3, 3));
+    }
+}

@@ -1,0 +1,34 @@
+//! GS2POSE end to end: for each target, an initial pose ([`init`]: the
+//! Pose-Unet and PnP, ground truth plus exact noise, or another method's
+//! CSV), a mask ([`masks`]), GS-ICP against the depth and the GS-refiner
+//! ([`Estimator`]); over a BOP split with resume ([`run_dataset`]). The CLI's
+//! `gs2pose run` and the Python module are thin shells over this crate.
+//!
+//! ```text
+//! let mut estimator = Estimator::new(GpuContext::new()?);
+//! let mut models = ModelLibrary::new("models_3dgs/", ModelUnits::Millimetres);
+//! let model = models.get(estimator.ctx(), obj_id)?;
+//! let estimate = estimator.estimate(model, &TargetImage { rgb, depth_m, mask, camera }, init, &PipelineOptions::default())?;
+//! estimate.cam_from_obj                                   // metres
+//! ```
+//!
+//! Units: metres and `cam_from_obj: Se3` inside; millimetres only in BOP
+//! files and the JSON log.
+
+pub mod error;
+pub mod estimator;
+pub mod init;
+pub mod masks;
+pub mod models;
+pub mod run;
+pub mod stages;
+pub mod vis;
+
+pub use error::{PipelineError, Result};
+pub use estimator::{Estimate, Estimator, PipelineOptions, Stage, StageRecord, TargetImage, DEPTH_WEIGHT_PER_M};
+pub use init::{mask_bbox, CoarseInit, CsvPoses, GtNoise, InstanceKey};
+pub use masks::{nearest_to_pose, CandidateMask, Detections};
+pub use models::{ModelLibrary, ModelUnits, ObjectModel, ICP_HIT_RULE};
+pub use run::{run_dataset, InitSource, MaskSource, RunConfig, RunProgress, RunSummary};
+pub use stages::Stages;
+pub use vis::Overlay;

@@ -1,0 +1,435 @@
+//! A run over a BOP split: every target of a targets file, image by image,
+//! through [`Estimator::estimate`], into a BOP results CSV.
+//!
+//! The CSV is appended image by image and synced ([`bop::ResultsWriter`]),
+//! so a run that dies keeps every finished image; a rerun with the same
+//! output skips the images already in it. A target that fails (no mask, no
+//! model, a pose behind the camera, …) is recorded in the log with its
+//! reason and the run goes on. Images whose every target failed have no row
+//! and are tried again by a rerun.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fs::{File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use bop::{BopError, Dataset, DepthMap, Frame, ResultRow, ResultsWriter, Scene, Target};
+use image::RgbImage;
+use lie::Se3;
+use serde_json::{json, Value};
+
+use crate::error::{PipelineError, Result};
+use crate::estimator::{Estimate, Estimator, PipelineOptions, StageRecord, TargetImage};
+use crate::init::{CoarseInit, CsvPoses, GtNoise, InstanceKey};
+use crate::masks::{nearest_to_pose, CandidateMask, Detections};
+use crate::models::ModelLibrary;
+use crate::vis::Overlay;
+
+/// Where initial poses come from.
+pub enum InitSource {
+    Coarse(Box<CoarseInit>),
+    GtNoise(GtNoise),
+    Csv(CsvPoses),
+}
+
+impl InitSource {
+    fn name(&self) -> &'static str {
+        match self {
+            Self::Coarse(_) => "coarse",
+            Self::GtNoise(_) => "gt-noise",
+            Self::Csv(_) => "csv",
+        }
+    }
+}
+
+/// Where object masks come from.
+pub enum MaskSource {
+    /// The split's `mask_visib/` PNGs.
+    MaskVisib,
+    /// Rendered from the ground truth and the BOP meshes (`synth::frame_gt`,
+    /// what `gs2pose masks` writes).
+    GtRender,
+    Detections(Detections),
+}
+
+/// Everything a run needs besides the dataset, the models and the GPU.
+pub struct RunConfig {
+    pub split: String,
+    pub targets: Vec<Target>,
+    pub init: InitSource,
+    pub masks: MaskSource,
+    /// Use the frames' depth (GS-ICP, the depth loss) where there is one.
+    pub use_depth: bool,
+    pub options: PipelineOptions,
+    pub out_csv: PathBuf,
+    /// Writes one overlay PNG per image here: the start in red, the estimate in green.
+    pub vis_dir: Option<PathBuf>,
+    /// Appends one JSON line per target instance here.
+    pub log: Option<PathBuf>,
+}
+
+/// Where a run is, for a progress bar.
+#[derive(Clone, Debug, Default)]
+pub struct RunProgress {
+    pub images_done: usize,
+    pub images_total: usize,
+    pub instances_ok: usize,
+    pub instances_failed: usize,
+}
+
+/// What a run did.
+#[derive(Clone, Debug, Default)]
+pub struct RunSummary {
+    pub images: usize,
+    /// Images skipped because the CSV already had them.
+    pub images_resumed: usize,
+    pub instances_ok: usize,
+    pub instances_failed: usize,
+    pub seconds: f64,
+}
+
+/// One instance to estimate: its start, its mask and the ground truth it
+/// is paired with, if any.
+struct Job {
+    key: InstanceKey,
+    init: Se3,
+    mask: CandidateMask,
+    truth: Option<Se3>,
+}
+
+/// The frame's data every target of it shares.
+struct LoadedFrame {
+    rgb8: RgbImage,
+    rgb: Vec<[f32; 3]>,
+    depth: Option<DepthMap>,
+}
+
+/// Runs every target of `config` not yet in `config.out_csv`.
+pub fn run_dataset(
+    dataset: &Dataset,
+    models: &mut ModelLibrary,
+    estimator: &mut Estimator,
+    config: &mut RunConfig,
+    mut progress: impl FnMut(&RunProgress),
+) -> Result<RunSummary> {
+    let started = Instant::now();
+    let split = dataset.split(&config.split)?;
+    let done: BTreeSet<(u32, u32)> = if config.out_csv.is_file() {
+        bop::read_results(&config.out_csv)?.iter().map(|r| (r.scene_id, r.im_id)).collect()
+    } else {
+        BTreeSet::new()
+    };
+    let mut images: BTreeMap<(u32, u32), Vec<&Target>> = BTreeMap::new();
+    for t in &config.targets {
+        images.entry((t.scene_id, t.im_id)).or_default().push(t);
+    }
+    let mut summary = RunSummary { images: images.len(), ..Default::default() };
+    let mut state = RunProgress { images_total: images.len(), ..Default::default() };
+    if let Some(parent) = config.out_csv.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| PipelineError::io(parent, e))?;
+    }
+    let mut writer = ResultsWriter::append(&config.out_csv)?;
+    let mut log = config.log.as_deref().map(open_log).transpose()?;
+    if let Some(dir) = &config.vis_dir {
+        std::fs::create_dir_all(dir).map_err(|e| PipelineError::io(dir, e))?;
+    }
+    let mut overlay = config.vis_dir.as_ref().map(|_| Overlay::new(estimator.ctx()));
+    let mut meshes: Option<BTreeMap<u32, synth::Model>> = None;
+    let mut scenes: BTreeMap<u32, Scene> = BTreeMap::new();
+    let init_name = config.init.name();
+
+    for (&(scene_id, im_id), targets) in &images {
+        if done.contains(&(scene_id, im_id)) {
+            summary.images_resumed += 1;
+            state.images_done += 1;
+            progress(&state);
+            continue;
+        }
+        let image_started = Instant::now();
+        let mut fail = |key: InstanceKey, reason: String, log: &mut Option<LogFile>| -> Result<()> {
+            state.instances_failed += 1;
+            summary.instances_failed += 1;
+            write_log(log, &failed_record(key, init_name, &reason))
+        };
+        if !scenes.contains_key(&scene_id) {
+            match split.scene(scene_id) {
+                Ok(scene) => {
+                    scenes.insert(scene_id, scene);
+                }
+                Err(e) => {
+                    for t in targets {
+                        fail(target_key(t, 0), format!("scene {scene_id}: {e}"), &mut log)?;
+                    }
+                    state.images_done += 1;
+                    progress(&state);
+                    continue;
+                }
+            }
+        }
+        let scene = &scenes[&scene_id];
+        let loaded = scene.frame(im_id).map_err(PipelineError::from).and_then(|frame| {
+            let loaded = load_frame(frame, config.use_depth)?;
+            let masks = frame_masks(dataset, frame, &config.masks, loaded.depth.as_ref(), &mut meshes)?;
+            Ok((frame, loaded, masks))
+        });
+        let (frame, loaded, gt_masks) = match loaded {
+            Ok(v) => v,
+            Err(e) => {
+                for t in targets {
+                    fail(target_key(t, 0), format!("image {im_id}: {e}"), &mut log)?;
+                }
+                state.images_done += 1;
+                progress(&state);
+                continue;
+            }
+        };
+        let camera = frame.camera()?;
+        let mut canvas = overlay.as_ref().map(|_| loaded.rgb8.clone());
+        let mut estimates: Vec<(InstanceKey, Estimate, f64)> = Vec::new();
+        for target in targets {
+            let jobs = match make_jobs(target, frame, &loaded, &gt_masks, &config.masks, &mut config.init, &camera) {
+                Ok(jobs) => jobs,
+                Err(e) => {
+                    fail(target_key(target, 0), e.to_string(), &mut log)?;
+                    continue;
+                }
+            };
+            for job in jobs {
+                let instance_started = Instant::now();
+                let outcome = models.get(estimator.ctx(), job.key.obj_id).and_then(|model| {
+                    let image = TargetImage {
+                        rgb: &loaded.rgb,
+                        depth_m: loaded.depth.as_ref().map(|d| d.depth_m.as_slice()),
+                        mask: &job.mask.mask.inside,
+                        camera,
+                    };
+                    estimator.estimate(model, &image, job.init, &config.options)
+                });
+                match outcome {
+                    Ok(estimate) => {
+                        let seconds = instance_started.elapsed().as_secs_f64();
+                        write_log(&mut log, &ok_record(&job, init_name, &estimate, seconds))?;
+                        if let (Some(overlay), Some(canvas)) = (overlay.as_mut(), canvas.as_mut()) {
+                            let model = models.get(estimator.ctx(), job.key.obj_id)?;
+                            overlay.draw(estimator.ctx(), canvas, &camera, model, &job.init, [230, 40, 40], 0.0)?;
+                            overlay.draw(estimator.ctx(), canvas, &camera, model, &estimate.cam_from_obj, [40, 230, 40], 0.5)?;
+                        }
+                        state.instances_ok += 1;
+                        summary.instances_ok += 1;
+                        estimates.push((job.key, estimate, job.mask.score));
+                    }
+                    Err(e) => fail(job.key, e.to_string(), &mut log)?,
+                }
+            }
+        }
+        let time_s = image_started.elapsed().as_secs_f64();
+        let rows: Vec<ResultRow> = estimates
+            .iter()
+            .map(|(key, estimate, mask_score)| ResultRow {
+                scene_id: key.scene_id,
+                im_id: key.im_id,
+                obj_id: key.obj_id,
+                score: estimate.score() * mask_score,
+                cam_from_obj: estimate.cam_from_obj,
+                time_s: Some(time_s),
+            })
+            .collect();
+        if !rows.is_empty() {
+            writer.write_image(&rows)?;
+        }
+        if let (Some(dir), Some(canvas)) = (&config.vis_dir, canvas) {
+            let path = dir.join(format!("{scene_id:06}_{im_id:06}.png"));
+            canvas.save(&path).map_err(|e| PipelineError::BadFile { path: path.clone(), reason: e.to_string() })?;
+        }
+        state.images_done += 1;
+        progress(&state);
+    }
+    summary.seconds = started.elapsed().as_secs_f64();
+    Ok(summary)
+}
+
+fn target_key(t: &Target, instance: u32) -> InstanceKey {
+    InstanceKey { scene_id: t.scene_id, im_id: t.im_id, obj_id: t.obj_id, instance }
+}
+
+fn load_frame(frame: &Frame, use_depth: bool) -> Result<LoadedFrame> {
+    let rgb8 = frame.rgb()?;
+    let rgb = rgb8.pixels().map(|p| p.0.map(|v| f32::from(v) / 255.0)).collect();
+    let depth = if use_depth {
+        match frame.depth_m() {
+            Ok(depth) => Some(depth),
+            Err(BopError::MissingFile { .. }) => None,
+            Err(e) => return Err(e.into()),
+        }
+    } else {
+        None
+    };
+    Ok(LoadedFrame { rgb8, rgb, depth })
+}
+
+/// Ground-truth masks of every annotated instance of the frame (index =
+/// `frame.gt` index) when the source is the ground truth; empty for
+/// detections.
+fn frame_masks(
+    dataset: &Dataset,
+    frame: &Frame,
+    source: &MaskSource,
+    depth: Option<&DepthMap>,
+    meshes: &mut Option<BTreeMap<u32, synth::Model>>,
+) -> Result<Vec<CandidateMask>> {
+    let candidate = |(gt_index, mask)| CandidateMask { mask, gt_index: Some(gt_index), score: 1.0 };
+    match source {
+        MaskSource::MaskVisib => {
+            (0..frame.gt.len()).map(|i| Ok(candidate((i, frame.mask_visib(i)?)))).collect()
+        }
+        MaskSource::GtRender => {
+            if meshes.is_none() {
+                let info = dataset.models_info()?;
+                let ids: Vec<u32> = info.keys().copied().collect();
+                *meshes = Some(synth::load_models(&dataset.root().join("models"), &info, ids)?);
+            }
+            let meshes = meshes.as_ref().expect("loaded above");
+            let gt = synth::frame_gt(&frame.camera()?, meshes, frame, depth)?;
+            Ok(gt.into_iter().enumerate().map(|(i, g)| candidate((i, g.mask_visib))).collect())
+        }
+        MaskSource::Detections(_) => Ok(Vec::new()),
+    }
+}
+
+/// The instances of `target` to estimate, each with its start and mask.
+fn make_jobs(
+    target: &Target,
+    frame: &Frame,
+    loaded: &LoadedFrame,
+    gt_masks: &[CandidateMask],
+    masks: &MaskSource,
+    init: &mut InitSource,
+    camera: &lie::Camera,
+) -> Result<Vec<Job>> {
+    let obj_id = target.obj_id;
+    let wanted = target.inst_count as usize;
+    let gt_of_obj: Vec<usize> = (0..frame.gt.len()).filter(|&i| frame.gt[i].obj_id == obj_id).collect();
+    let candidates: Vec<CandidateMask> = match masks {
+        MaskSource::Detections(detections) => {
+            detections.masks(target.scene_id, target.im_id, obj_id, camera.width, camera.height)?
+        }
+        _ => gt_of_obj.iter().map(|&i| gt_masks[i].clone()).filter(|c| c.mask.count() > 0).collect(),
+    };
+    if candidates.is_empty() {
+        return Err(PipelineError::NoMask(format!("no non-empty mask of object {obj_id} in this image")));
+    }
+    let key = |instance: usize| target_key(target, instance as u32);
+    // The ground truth nearest to a pose, for the log's error columns.
+    let truth_near = |pose: &Se3| {
+        gt_of_obj
+            .iter()
+            .map(|&i| frame.gt[i].cam_from_obj)
+            .min_by(|a, b| (a.translation - pose.translation).norm().total_cmp(&(b.translation - pose.translation).norm()))
+    };
+    let pick_mask = |pose: &Se3, gt_index: Option<usize>| -> Result<CandidateMask> {
+        gt_index
+            .and_then(|i| candidates.iter().find(|c| c.gt_index == Some(i)))
+            .or_else(|| nearest_to_pose(&candidates, pose, &camera.intrinsics))
+            .cloned()
+            .ok_or_else(|| PipelineError::NoMask(format!("no mask of object {obj_id} near the initial pose")))
+    };
+    let mut jobs = Vec::new();
+    match init {
+        InitSource::GtNoise(noise) => {
+            if gt_of_obj.is_empty() {
+                return Err(PipelineError::NoInit(format!("gt-noise: image has no ground truth of object {obj_id}")));
+            }
+            for (n, &i) in gt_of_obj.iter().take(wanted).enumerate() {
+                let truth = frame.gt[i].cam_from_obj;
+                let init = noise.perturb(&truth, key(n));
+                jobs.push(Job { key: key(n), init, mask: pick_mask(&truth, Some(i))?, truth: Some(truth) });
+            }
+        }
+        InitSource::Csv(poses) => {
+            let rows = poses.poses(target.scene_id, target.im_id, obj_id);
+            if rows.is_empty() {
+                return Err(PipelineError::NoInit(format!("the CSV has no pose of object {obj_id} in this image")));
+            }
+            for (n, row) in rows.iter().take(wanted).enumerate() {
+                let init = row.cam_from_obj;
+                jobs.push(Job { key: key(n), init, mask: pick_mask(&init, None)?, truth: truth_near(&init) });
+            }
+        }
+        InitSource::Coarse(coarse) => {
+            for (n, mask) in candidates.iter().take(wanted).enumerate() {
+                let pose = coarse.estimate(&loaded.rgb8, &mask.mask, &camera.intrinsics, obj_id)?;
+                let init = pose.best.cam_from_obj;
+                let truth = mask.gt_index.map(|i| frame.gt[i].cam_from_obj).or_else(|| truth_near(&init));
+                jobs.push(Job { key: key(n), init, mask: mask.clone(), truth });
+            }
+        }
+    }
+    Ok(jobs)
+}
+
+type LogFile = (File, PathBuf);
+
+fn open_log(path: &Path) -> Result<LogFile> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| PipelineError::io(parent, e))?;
+    }
+    let file = OpenOptions::new().create(true).append(true).open(path).map_err(|e| PipelineError::io(path, e))?;
+    Ok((file, path.into()))
+}
+
+fn write_log(log: &mut Option<LogFile>, record: &Value) -> Result<()> {
+    if let Some((file, path)) = log {
+        writeln!(file, "{record}").and_then(|_| file.flush()).map_err(|e| PipelineError::io(path.as_path(), e))?;
+    }
+    Ok(())
+}
+
+fn key_fields(key: InstanceKey) -> Value {
+    json!({"scene_id": key.scene_id, "im_id": key.im_id, "obj_id": key.obj_id, "instance": key.instance})
+}
+
+fn failed_record(key: InstanceKey, init: &str, reason: &str) -> Value {
+    let mut record = key_fields(key);
+    record["status"] = json!("failed");
+    record["init"] = json!(init);
+    record["error"] = json!(reason);
+    record
+}
+
+/// R row-major, t in millimetres (BOP's units), and, when the instance has
+/// a ground truth, the rotation (degrees) and translation (mm) errors.
+fn pose_fields(pose: &Se3, truth: Option<&Se3>) -> Value {
+    let r = pose.rotation.matrix();
+    let mut fields = json!({
+        "R": (0..9).map(|k| r[(k / 3, k % 3)]).collect::<Vec<f64>>(),
+        "t_mm": pose.translation.iter().map(|v| v * 1e3).collect::<Vec<f64>>(),
+    });
+    if let Some(truth) = truth {
+        fields["re_deg"] = json!(pose.rotation.angle_to(&truth.rotation).to_degrees());
+        fields["te_mm"] = json!((pose.translation - truth.translation).norm() * 1e3);
+    }
+    fields
+}
+
+fn stage_record(s: &StageRecord, truth: Option<&Se3>) -> Value {
+    let mut v = pose_fields(&s.cam_from_obj, truth);
+    v["stage"] = json!(s.stage);
+    v["loss"] = json!(s.loss);
+    v["iterations"] = json!(s.iterations);
+    v["seconds"] = json!(s.seconds);
+    v["note"] = json!(s.note);
+    v
+}
+
+fn ok_record(job: &Job, init: &str, estimate: &Estimate, seconds: f64) -> Value {
+    let mut record = key_fields(job.key);
+    record["status"] = json!("ok");
+    record["init"] = json!(init);
+    record["seconds"] = json!(seconds);
+    record["refine_seconds"] = json!(estimate.refine_seconds);
+    record["score"] = json!(estimate.score());
+    record["final"] = pose_fields(&estimate.cam_from_obj, job.truth.as_ref());
+    record["stages"] = Value::Array(estimate.stages.iter().map(|s| stage_record(s, job.truth.as_ref())).collect());
+    record
+}
