@@ -20,10 +20,10 @@ pub struct DemoArgs {
     #[arg(long, default_value = "out/demo")]
     out: PathBuf,
     /// Refiner iterations per target (the reference's 175 schedule, scaled).
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 30)]
     iters: u32,
     /// Longer side of the refiner's crop, pixels.
-    #[arg(long, default_value_t = 96)]
+    #[arg(long, default_value_t = 64)]
     crop_side: u32,
 }
 
@@ -56,6 +56,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             stages: pipeline::Stages::all(),
             iters: Some(args.iters),
             crop_side: args.crop_side,
+            translation_lr_scale: pipeline::TRANSLATION_LR_SCALE,
             no_depth: false,
             vis: Some(args.out.join(format!("vis_{name}"))),
             log: Some(args.out.join(format!("{name}.jsonl"))),

@@ -50,6 +50,11 @@ pub struct RunArgs {
     /// Refiner iterations in all (the reference schedule, 175, scaled to this).
     #[arg(long)]
     pub iters: Option<u32>,
+    /// Multiplies the refiner's translation learning rates (1: the reference's
+    /// 0.005/0.01/0.01/0.01 read as metres per step, which let translations
+    /// run off on real frames).
+    #[arg(long, default_value_t = pipeline::TRANSLATION_LR_SCALE)]
+    pub translation_lr_scale: f64,
     /// Longer side of the refiner's crop in render pixels.
     #[arg(long, default_value_t = 128)]
     pub crop_side: u32,
@@ -100,6 +105,9 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
         options.refine = options.refine.with_total_iterations(iters);
     }
     options.refine.max_crop_side = args.crop_side;
+    for phase in &mut options.refine.phases {
+        phase.lr_translation = phase.lr_translation / pipeline::TRANSLATION_LR_SCALE * args.translation_lr_scale;
+    }
 
     let ctx = render::GpuContext::new()?;
     eprintln!("run: {} targets on {}; stages {}, init {}", targets.len(), ctx.describe(), args.stages, args.init);

@@ -1,22 +1,15 @@
 //! `gs2pose nocs-data` on two LM-O objects: the CSV lists readable crops of
 //! the asked size, and NOCS values sit exactly on the mask, inside [0, 1].
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-const LMO_MODELS: &str = "../../../shared/data/lmo/models";
+mod common;
 
-/// A fresh folder of this test run (the cli crate has no tempfile).
-fn fresh_dir(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
-    if dir.exists() {
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
-    dir
-}
+use common::{fresh_dir, lmo_models};
 
 fn run(out: &Path, seed: u64) {
-    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join(LMO_MODELS);
+    let models = lmo_models();
     let output = Command::new(env!("CARGO_BIN_EXE_gs2pose"))
         .args(["nocs-data", "--models"])
         .arg(&models)

@@ -2,18 +2,12 @@
 //! then `run` (GS-ICP from GT + 10°/25 mm, and no stage at all), then
 //! `eval` of both CSVs: the registered poses pass ADD(-S), the starts fail.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-const LMO_MODELS: &str = "../../../shared/data/lmo/models";
+mod common;
 
-fn fresh_dir(name: &str) -> PathBuf {
-    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
-    if dir.exists() {
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
-    dir
-}
+use common::{fresh_dir, lmo_models};
 
 fn gs2pose(args: &[&str]) -> String {
     let output = Command::new(env!("CARGO_BIN_EXE_gs2pose")).args(args).env("WGPU_BACKEND", "vulkan").output().expect("gs2pose runs");
@@ -31,7 +25,7 @@ fn overall(json: &Path) -> serde_json::Value {
 #[test]
 fn run_then_eval_on_a_synthetic_dataset() {
     let dir = fresh_dir("run_eval");
-    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join(LMO_MODELS);
+    let models = lmo_models();
     let data = dir.join("synth");
     let s = |p: &Path| p.to_str().unwrap().to_owned();
     gs2pose(&["synth", "--models", &s(&models), "--out", &s(&data), "--objects", "1", "--frames", "2", "--seed", "3", "--clutter", "0",

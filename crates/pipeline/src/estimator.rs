@@ -83,10 +83,19 @@ pub struct PipelineOptions {
 /// 0.05, a sixth of a typical photometric loss) they stayed at 2–4 mm.
 pub const DEPTH_WEIGHT_PER_M: f64 = 5.0;
 
+/// The reference's translation learning rates (0.005, 0.01, 0.01, 0.01 per
+/// phase) are scaled by this. Read as metres per Adam step they moved
+/// translations by up to a centimetre per iteration, and real LM-O frames
+/// (RGB only) drifted 10 → 134 mm.
+pub const TRANSLATION_LR_SCALE: f64 = 0.1;
+
 impl Default for PipelineOptions {
     fn default() -> Self {
         let mut refine = RefineOptions::default();
         refine.loss.depth_weight = DEPTH_WEIGHT_PER_M;
+        for phase in &mut refine.phases {
+            phase.lr_translation *= TRANSLATION_LR_SCALE;
+        }
         Self { stages: Stages::default(), icp: IcpOptions::default(), min_icp_inlier_fraction: 0.3, refine }
     }
 }
