@@ -1,13 +1,14 @@
 """6D object pose estimation with 3D Gaussian Splatting models.
 
 GaussianModel: 3DGS models (INRIA PLY), Renderer: the GPU splatting renderer,
+Estimator: GS-ICP and the GS-refiner from an initial pose (millimetres),
 BopDataset: BOP frames, ground truth and targets (depth and translations in
 millimetres), evaluate: BOP scores of a results CSV.
 """
 
 import os
 import pathlib
-from typing import Iterator, Optional, Sequence, Tuple, Union
+from typing import Iterator, Optional, Sequence, Tuple, TypedDict, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -115,6 +116,79 @@ class Renderer:
         expected camera z of the visible surface in model units
         (Σ wᵢ·zᵢ / alpha where alpha > 0, 0 where alpha == 0), ``nocs``
         (H, W, 3) the alpha-weighted NOCS colour, no background.
+        """
+
+class StageRecord(TypedDict):
+    """What one stage of ``Estimator.estimate`` did."""
+
+    stage: str
+    """``init``, ``icp``, ``camera``, ``object`` or ``light``."""
+    cam_from_obj: _F64
+    """(4, 4) float64, the pose after the stage, t in mm."""
+    loss: Optional[float]
+    """ICP: RMSE in mm; refiner stages: the lowest loss of the stage."""
+    iterations: int
+    """ICP: Gauss-Newton steps; refiner stages: iterations."""
+    seconds: Optional[float]
+    """ICP's wall time; None for refiner stages (see ``refine_seconds``)."""
+    note: Optional[str]
+    """Why a stage was skipped or its result rejected."""
+
+class EstimateResult(TypedDict):
+    cam_from_obj: _F64
+    """(4, 4) float64, the estimated pose, t in mm."""
+    score: float
+    """1 / (1 + the refined loss); 1 without refinement."""
+    stages: list[StageRecord]
+    """The stages in order, the initial pose first."""
+    refine_seconds: Optional[float]
+    """The refiner's wall time; None when it did not run."""
+
+class Estimator:
+    """The GPU context and the refiner's kernels, made once; reuse one
+    Estimator for every target. The adapter is chosen as for ``Renderer``."""
+
+    def __init__(self) -> None: ...
+    @property
+    def adapter(self) -> str:
+        """The GPU in use: "name (backend, driver driver_info)"."""
+    def estimate(
+        self,
+        model: GaussianModel,
+        rgb: Union[npt.NDArray[np.uint8], _F32],
+        mask: npt.NDArray[np.bool_],
+        K: npt.ArrayLike,
+        cam_from_obj: npt.ArrayLike,
+        depth: Optional[_F32] = None,
+        *,
+        stages: str = "icp,camera,object,light",
+        iters: Optional[int] = None,
+        crop_side: int = 128,
+        obj_id: int = 0,
+    ) -> EstimateResult:
+        """Estimates the pose of ``model`` in one image, from ``cam_from_obj``.
+
+        ``model``: the object's 3DGS model in millimetres (as BOP and
+        ``gs2pose reconstruct`` write them).
+        ``rgb``: (H, W, 3) uint8, or float32 in [0, 1], in the model's colour
+        space (sRGB for models reconstructed from BOP images).
+        ``mask``: (H, W) bool, the object's pixels; must not be empty.
+        ``K``: 3×3 intrinsics in pixels (OpenCV convention).
+        ``cam_from_obj``: 4×4 initial pose, p_cam = R·p_obj + t, t in mm.
+        ``depth``: (H, W) float32 in mm, 0 where there is no measurement;
+        None for RGB only (GS-ICP is then skipped).
+        ``stages``: "none" or a comma list of ``icp``, ``camera``, ``object``,
+        ``light``.
+        ``iters``: the refiner's whole schedule (175 iterations by default)
+        scaled to this many, each phase keeping its share; phases of stages
+        that are off do not run.
+        ``crop_side``: the longer side in pixels of the crop the refiner
+        renders (larger crops are downscaled).
+        ``obj_id``: names the object in error messages.
+
+        Raises ValueError for bad input (shapes, dtypes, an empty mask, a
+        non-finite or non-rigid pose, an unknown stage). The GIL is released
+        while it runs.
         """
 
 class GtInstance:

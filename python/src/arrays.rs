@@ -1,6 +1,7 @@
 //! numpy arrays in and out: shape and dtype checks that name the argument,
 //! and images and matrices handed to Python without a copy.
 
+use lie::{Matrix4, Se3};
 use nalgebra::SMatrix;
 use numpy::ndarray::{Array, Array2, Dimension, ShapeBuilder};
 use numpy::{
@@ -75,14 +76,31 @@ pub(crate) fn f32_array(
     value: &Bound<'_, PyAny>,
     shape: &[Dim],
 ) -> PyResult<(Vec<f32>, Vec<usize>)> {
+    typed_array(name, value, shape, "float32")
+}
+
+/// Whether `value` is a numpy array of element type `T`.
+pub(crate) fn is_array_of<T: numpy::Element>(value: &Bound<'_, PyAny>) -> bool {
+    value.cast::<PyArrayDyn<T>>().is_ok()
+}
+
+/// [`f32_array`] for any element type; `dtypes` is what the message says
+/// the argument must be, e.g. "uint8 or float32" where the caller tries
+/// several.
+pub(crate) fn typed_array<T: numpy::Element + Copy>(
+    name: &str,
+    value: &Bound<'_, PyAny>,
+    shape: &[Dim],
+    dtypes: &str,
+) -> PyResult<(Vec<T>, Vec<usize>)> {
     let refuse = || {
         PyValueError::new_err(format!(
-            "{name} must be a float32 numpy array of shape {}, got {}",
+            "{name} must be a {dtypes} numpy array of shape {}, got {}",
             describe_shape(shape),
             describe_value(value)
         ))
     };
-    let array = value.cast::<PyArrayDyn<f32>>().map_err(|_| refuse())?;
+    let array = value.cast::<PyArrayDyn<T>>().map_err(|_| refuse())?;
     let readonly = array
         .try_readonly()
         .map_err(|e| PyValueError::new_err(format!("{name}: {e}")))?;
@@ -142,4 +160,33 @@ pub(crate) fn matrix_to_numpy<'py, const R: usize, const C: usize>(
     matrix: &SMatrix<f64, R, C>,
 ) -> Bound<'py, PyArray2<f64>> {
     Array2::from_shape_fn((R, C), |(i, j)| matrix[(i, j)]).into_pyarray(py)
+}
+
+/// Python's unit of length for poses and depth (BOP's), against the
+/// metres of the library.
+pub(crate) const MM_PER_M: f64 = 1000.0;
+
+/// The 4×4 matrix of a pose whose translation is in metres, with the
+/// translation in millimetres.
+pub(crate) fn matrix_mm(pose_m: &Se3) -> Matrix4<f64> {
+    let mut m = pose_m.matrix();
+    for row in 0..3 {
+        m[(row, 3)] *= MM_PER_M;
+    }
+    m
+}
+
+/// A 4×4 pose argument with its translation in millimetres, as a pose in
+/// metres. Non-finite entries and non-rotations are refused.
+pub(crate) fn pose_from_mm(name: &str, value: &Bound<'_, PyAny>) -> PyResult<Se3> {
+    let mut m: Matrix4<f64> = f64_matrix(name, value)?;
+    if !m.iter().all(|v| v.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "{name} has a non-finite entry"
+        )));
+    }
+    for row in 0..3 {
+        m[(row, 3)] /= MM_PER_M;
+    }
+    Se3::from_matrix(&m).map_err(|e| crate::errors::argument_error(name, &e))
 }

@@ -7,24 +7,12 @@
 
 use std::path::PathBuf;
 
-use lie::{Matrix4, Se3};
+use lie::Se3;
 use numpy::{PyArray2, PyArray3};
 use pyo3::prelude::*;
 
-use crate::arrays::{matrix_to_numpy, to_numpy};
+use crate::arrays::{matrix_mm, matrix_to_numpy, to_numpy, MM_PER_M};
 use crate::errors::IntoPyResult;
-
-const MM_PER_M: f64 = 1000.0;
-
-/// The 4×4 matrix of a pose whose translation is in metres, with the
-/// translation in millimetres.
-fn matrix_mm(pose_m: &Se3) -> Matrix4<f64> {
-    let mut m = pose_m.matrix();
-    for row in 0..3 {
-        m[(row, 3)] *= MM_PER_M;
-    }
-    m
-}
 
 /// One split (e.g. ``test``) of a BOP dataset folder.
 ///

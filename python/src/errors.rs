@@ -124,3 +124,46 @@ impl Classify for eval::EvalError {
         }
     }
 }
+
+impl Classify for refine::RefineError {
+    fn kind(&self) -> Kind {
+        use refine::RefineError as E;
+        match self {
+            E::NonFiniteInit
+            | E::EmptyModel
+            | E::SizeMismatch { .. }
+            | E::EmptyMask
+            | E::BehindCamera { .. }
+            | E::CropOutsideImage { .. }
+            | E::InvalidOption { .. }
+            | E::Camera(_) => Kind::Value,
+            E::Render(inner) => inner.kind(),
+            // Our own inconsistencies or failures under the refiner.
+            E::ModelMismatch { .. }
+            | E::EmptyTrace
+            | E::Loss(_)
+            | E::Backward(_)
+            | E::TraceImage { .. } => Kind::Runtime,
+        }
+    }
+}
+
+impl Classify for pipeline::PipelineError {
+    fn kind(&self) -> Kind {
+        use pipeline::PipelineError as E;
+        match self {
+            E::Model { source, .. } => source.kind(),
+            E::MissingModel { .. } => Kind::FileNotFound,
+            E::Render(inner) => inner.kind(),
+            E::Refine(inner) => inner.kind(),
+            E::Bop(inner) => inner.kind(),
+            E::Io { source, .. } => io_kind(source),
+            E::UnusableModel { .. }
+            | E::BadFile { .. }
+            | E::Invalid(_)
+            | E::NoInit(_)
+            | E::NoMask(_) => Kind::Value,
+            E::Synth(_) | E::Coarse(_) => Kind::Runtime,
+        }
+    }
+}

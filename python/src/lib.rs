@@ -8,6 +8,7 @@ use pyo3::prelude::*;
 mod arrays;
 mod dataset;
 mod errors;
+mod estimate;
 mod evaluate;
 mod model;
 mod renderer;
@@ -15,13 +16,15 @@ mod renderer;
 /// 6D object pose estimation with 3D Gaussian Splatting models.
 ///
 /// GaussianModel: 3DGS models (INRIA PLY), Renderer: the GPU splatting
-/// renderer, BopDataset: BOP frames, ground truth and targets (depth and
+/// renderer, Estimator: GS-ICP and the GS-refiner from an initial pose
+/// (millimetres), BopDataset: BOP frames, ground truth and targets (depth and
 /// translations in millimetres), evaluate: BOP scores of a results CSV.
 #[pymodule]
 fn gs2pose(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<model::PyGaussianModel>()?;
     m.add_class::<renderer::PyRenderer>()?;
+    m.add_class::<estimate::PyEstimator>()?;
     m.add_class::<dataset::PyBopDataset>()?;
     m.add_class::<dataset::PyFrame>()?;
     m.add_class::<dataset::PyGtInstance>()?;

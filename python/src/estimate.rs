@@ -1,0 +1,246 @@
+//! `gs2pose.Estimator`: one target through the GS2POSE pipeline (GS-ICP
+//! and the GS-refiner) from a given initial pose.
+//!
+//! Units: the `pipeline` crate works in metres; Python passes BOP's
+//! millimetres for the model, depth and translations, as `BopDataset` hands
+//! them out.
+
+use std::path::PathBuf;
+
+use lie::{Camera, Intrinsics, Matrix3, Se3};
+use pipeline::{Estimate, Estimator, ObjectModel, PipelineOptions, Stage, Stages, TargetImage};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use render::GpuContext;
+
+use crate::arrays::{
+    f32_array, f64_matrix, is_array_of, matrix_mm, matrix_to_numpy, pose_from_mm, typed_array, Dim,
+    MM_PER_M,
+};
+use crate::errors::{argument_error, IntoPyResult};
+use crate::model::PyGaussianModel;
+
+/// The GPU context and the refiner's kernels, made once; reuse one
+/// Estimator for every target.
+///
+/// The adapter is chosen as for ``Renderer`` (``WGPU_BACKEND``,
+/// ``WGPU_ADAPTER_NAME``).
+#[pyclass(module = "gs2pose", name = "Estimator")]
+pub struct PyEstimator {
+    estimator: Estimator,
+    /// The model of the last estimate, keyed by its `PyGaussianModel` id and
+    /// object id: converting it to metres, uploading it and building its ray
+    /// casting tree is done once for many targets of one object.
+    loaded: Option<(u64, u32, ObjectModel)>,
+}
+
+#[pymethods]
+impl PyEstimator {
+    #[new]
+    fn new(py: Python<'_>) -> PyResult<Self> {
+        let estimator = py.detach(|| GpuContext::new().map(Estimator::new)).py()?;
+        Ok(Self {
+            estimator,
+            loaded: None,
+        })
+    }
+
+    /// The GPU in use: "name (backend, driver driver_info)".
+    #[getter]
+    fn adapter(&self) -> String {
+        self.estimator.ctx().describe()
+    }
+
+    /// Estimates the pose of ``model`` in one image, from ``cam_from_obj``.
+    ///
+    /// ``model``: the object's 3DGS model in millimetres (as BOP and
+    /// ``gs2pose reconstruct`` write them).
+    /// ``rgb``: (H, W, 3) uint8, or float32 in [0, 1], in the model's colour
+    /// space (sRGB for models reconstructed from BOP images).
+    /// ``mask``: (H, W) bool, the object's pixels; must not be empty.
+    /// ``K``: 3×3 intrinsics in pixels (OpenCV convention).
+    /// ``cam_from_obj``: 4×4 initial pose, p_cam = R·p_obj + t, t in mm.
+    /// ``depth``: (H, W) float32 in mm, 0 where there is no measurement;
+    /// None for RGB only (GS-ICP is then skipped).
+    /// ``stages``: "none" or a comma list of ``icp``, ``camera``,
+    /// ``object``, ``light``.
+    /// ``iters``: the refiner's whole schedule (175 iterations by default)
+    /// scaled to this many, each phase keeping its share; phases of stages
+    /// that are off do not run.
+    /// ``crop_side``: the longer side in pixels of the crop the refiner
+    /// renders (larger crops are downscaled).
+    /// ``obj_id``: names the object in error messages.
+    ///
+    /// Returns a dict: ``cam_from_obj`` (4, 4) float64, t in mm; ``score``,
+    /// 1/(1 + the refined loss), 1 without refinement; ``stages``, one dict
+    /// per stage, the initial pose first: ``stage`` (init, icp, camera,
+    /// object, light), ``cam_from_obj`` after it, ``loss`` (ICP: RMSE in
+    /// mm; refiner: the lowest loss of the stage) or None, ``iterations``,
+    /// ``seconds`` (ICP only) or None, ``note`` (why a stage was skipped
+    /// or rejected) or None; ``refine_seconds``, the refiner's wall time,
+    /// None when it did not run. The GIL is released while it runs.
+    #[pyo3(signature = (model, rgb, mask, K, cam_from_obj, depth=None, *, stages="icp,camera,object,light", iters=None, crop_side=128, obj_id=0))]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn estimate<'py>(
+        &mut self,
+        py: Python<'py>,
+        model: &Bound<'py, PyGaussianModel>,
+        rgb: &Bound<'py, PyAny>,
+        mask: &Bound<'py, PyAny>,
+        K: &Bound<'py, PyAny>,
+        cam_from_obj: &Bound<'py, PyAny>,
+        depth: Option<&Bound<'py, PyAny>>,
+        stages: &str,
+        iters: Option<u32>,
+        crop_side: u32,
+        obj_id: u32,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (rgb, height, width) = rgb_image(rgb)?;
+        let image_shape = [Dim::Is(height), Dim::Is(width)];
+        let (mask, _) = typed_array::<bool>("mask", mask, &image_shape, "bool")?;
+        let depth_m = depth
+            .map(|depth| depth_metres(depth, &image_shape))
+            .transpose()?;
+        let k: Matrix3<f64> = f64_matrix("K", K)?;
+        let intrinsics = Intrinsics::from_matrix(&k).map_err(|e| argument_error("K", &e))?;
+        let camera = Camera::new(intrinsics, width as u32, height as u32);
+        let init = pose_from_mm("cam_from_obj", cam_from_obj)?;
+        let options = pipeline_options(stages, iters, crop_side)?;
+
+        let model = model.get();
+        let image = TargetImage {
+            rgb: &rgb,
+            depth_m: depth_m.as_deref(),
+            mask: &mask,
+            camera,
+        };
+        let estimate = py
+            .detach(|| self.run(model, obj_id, &image, init, &options))
+            .py()?;
+        estimate_dict(py, &estimate)
+    }
+
+    fn __repr__(&self) -> String {
+        format!("Estimator({})", self.estimator.ctx().describe())
+    }
+}
+
+impl PyEstimator {
+    fn run(
+        &mut self,
+        model: &PyGaussianModel,
+        obj_id: u32,
+        image: &TargetImage,
+        init: Se3,
+        options: &PipelineOptions,
+    ) -> pipeline::Result<Estimate> {
+        let object = match self.loaded.take() {
+            Some((id, loaded_obj_id, object)) if id == model.id && loaded_obj_id == obj_id => {
+                object
+            }
+            _ => ObjectModel::from_host(
+                self.estimator.ctx(),
+                obj_id,
+                PathBuf::from("<GaussianModel>"),
+                model.model.clone().rescaled((1.0 / MM_PER_M) as f32),
+            )?,
+        };
+        let estimate = self.estimator.estimate(&object, image, init, options);
+        self.loaded = Some((model.id, obj_id, object));
+        estimate
+    }
+}
+
+/// The colour image as [0, 1] floats, with its height and width.
+fn rgb_image(value: &Bound<'_, PyAny>) -> PyResult<(Vec<[f32; 3]>, usize, usize)> {
+    let shape = [Dim::Any("H"), Dim::Any("W"), Dim::Is(3)];
+    let dtypes = "uint8 or float32";
+    let (flat, found) = if is_array_of::<u8>(value) {
+        let (bytes, found) = typed_array::<u8>("rgb", value, &shape, dtypes)?;
+        let floats = bytes.into_iter().map(|b| f32::from(b) / 255.0).collect();
+        (floats, found)
+    } else {
+        let (floats, found) = typed_array::<f32>("rgb", value, &shape, dtypes)?;
+        if !floats.iter().all(|v| v.is_finite()) {
+            return Err(PyValueError::new_err("rgb has a non-finite value"));
+        }
+        (floats, found)
+    };
+    let pixels = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    Ok((pixels, found[0], found[1]))
+}
+
+/// The depth image in metres; non-finite values are refused rather than
+/// guessed to mean "no measurement".
+fn depth_metres(value: &Bound<'_, PyAny>, shape: &[Dim]) -> PyResult<Vec<f32>> {
+    let (depth_mm, _) = f32_array("depth", value, shape)?;
+    if !depth_mm.iter().all(|v| v.is_finite()) {
+        return Err(PyValueError::new_err(
+            "depth has a non-finite value (use 0 where there is no measurement)",
+        ));
+    }
+    let m_per_mm = (1.0 / MM_PER_M) as f32;
+    Ok(depth_mm.into_iter().map(|d| d * m_per_mm).collect())
+}
+
+fn pipeline_options(stages: &str, iters: Option<u32>, crop_side: u32) -> PyResult<PipelineOptions> {
+    let stages: Stages = stages
+        .parse()
+        .map_err(|e: String| PyValueError::new_err(format!("stages: {e}")))?;
+    let mut options = PipelineOptions {
+        stages,
+        ..PipelineOptions::default()
+    };
+    if let Some(iters) = iters {
+        if iters == 0 {
+            return Err(PyValueError::new_err(
+                "iters must be at least 1 (use stages=\"none\" to skip the refiner)",
+            ));
+        }
+        options.refine = options.refine.with_total_iterations(iters);
+    }
+    options.refine.max_crop_side = crop_side;
+    Ok(options)
+}
+
+fn stage_name(stage: Stage) -> &'static str {
+    match stage {
+        Stage::Init => "init",
+        Stage::Icp => "icp",
+        Stage::Camera => "camera",
+        Stage::Object => "object",
+        Stage::Light => "light",
+    }
+}
+
+fn estimate_dict<'py>(py: Python<'py>, estimate: &Estimate) -> PyResult<Bound<'py, PyDict>> {
+    let stages = PyList::empty(py);
+    for record in &estimate.stages {
+        let item = PyDict::new(py);
+        item.set_item("stage", stage_name(record.stage))?;
+        item.set_item(
+            "cam_from_obj",
+            matrix_to_numpy(py, &matrix_mm(&record.cam_from_obj)),
+        )?;
+        // ICP's loss is its RMSE in metres; the refiner's is unitless.
+        let loss = match record.stage {
+            Stage::Icp => record.loss.map(|rmse_m| rmse_m * MM_PER_M),
+            _ => record.loss,
+        };
+        item.set_item("loss", loss)?;
+        item.set_item("iterations", record.iterations)?;
+        item.set_item("seconds", record.seconds)?;
+        item.set_item("note", record.note.as_deref())?;
+        stages.append(item)?;
+    }
+    let result = PyDict::new(py);
+    result.set_item(
+        "cam_from_obj",
+        matrix_to_numpy(py, &matrix_mm(&estimate.cam_from_obj)),
+    )?;
+    result.set_item("score", estimate.score())?;
+    result.set_item("stages", stages)?;
+    result.set_item("refine_seconds", estimate.refine_seconds)?;
+    Ok(result)
+}
