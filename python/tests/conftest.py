@@ -34,8 +34,15 @@ def lmo() -> gs2pose.BopDataset:
 
 @pytest.fixture(scope="session")
 def cli() -> Path:
-    """The `gs2pose` binary, built (or found up to date) with cargo; cargo's
+    """The `gs2pose` binary: $GS2POSE_CLI when set (scripts/test.sh passes the
+    one `cargo test` built), else built (or found up to date) with cargo, whose
     JSON messages say where it is, whatever CARGO_TARGET_DIR is."""
+    given = os.environ.get("GS2POSE_CLI")
+    if given:
+        path = Path(given)
+        if not path.is_file():
+            raise RuntimeError(f"GS2POSE_CLI={given} is not a file")
+        return path
     build = subprocess.run(
         ["cargo", "build", "-p", "cli", "--message-format=json-render-diagnostics"],
         cwd=REPO,
