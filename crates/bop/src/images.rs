@@ -106,3 +106,41 @@ pub(crate) fn read_mask(path: &Path) -> Result<Mask> {
         inside: gray.pixels().map(|p| p.0[0] > 0).collect(),
     })
 }
+
+/// An 8-bit RGB image sampled bilinearly at frame point (u, v), pixel centres
+/// at integers, as sRGB values in [0, 1]; texels outside the image count as
+/// black. Crops for the Pose-Unet are cut with it, at training
+/// (synth) and at inference (coarse), so the two see the same pixels.
+pub fn sample_rgb_bilinear(rgb: &image::RgbImage, u: f64, v: f64) -> [f32; 3] {
+    let (x0, y0) = (u.floor(), v.floor());
+    let (fx, fy) = ((u - x0) as f32, (v - y0) as f32);
+    let texel = |x: f64, y: f64| -> [f32; 3] {
+        if x < 0.0 || y < 0.0 || x >= f64::from(rgb.width()) || y >= f64::from(rgb.height()) {
+            return [0.0; 3];
+        }
+        rgb.get_pixel(x as u32, y as u32).0.map(|c| f32::from(c) / 255.0)
+    };
+    let [a, b, c, d] = [texel(x0, y0), texel(x0 + 1.0, y0), texel(x0, y0 + 1.0), texel(x0 + 1.0, y0 + 1.0)];
+    std::array::from_fn(|ch| (a[ch] * (1.0 - fx) + b[ch] * fx) * (1.0 - fy) + (c[ch] * (1.0 - fx) + d[ch] * fx) * fy)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::sample_rgb_bilinear;
+
+    #[test]
+    fn bilinear_sampling_weights_the_four_texels_and_is_black_outside() {
+        let rgb = image::RgbImage::from_fn(2, 2, |x, y| image::Rgb([(100 * x + 50 * y) as u8, 255, 0]));
+        let at = |u, v| sample_rgb_bilinear(&rgb, u, v);
+        assert_eq!(at(1.0, 1.0), [150.0 / 255.0, 1.0, 0.0]);
+        // A quarter of the way from (0,0) to (1,0), halfway down to row 1.
+        let [r, g, _] = at(0.25, 0.5);
+        // Row 0 gives 25, row 1 gives 75: their mean.
+        assert!((r - 50.0 / 255.0).abs() < 1e-6, "{r}");
+        assert!((g - 1.0).abs() < 1e-6);
+        // Half outside on the right: the missing texels are black.
+        let [_, g, _] = at(1.5, 0.0);
+        assert!((g - 0.5).abs() < 1e-6, "{g}");
+        assert_eq!(at(-2.0, 0.0), [0.0; 3]);
+    }
+}

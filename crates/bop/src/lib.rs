@@ -34,7 +34,7 @@ mod scene;
 
 pub use dataset::{read_targets, Dataset, DatasetCamera, Split, Target};
 pub use error::{BopError, Result};
-pub use images::{DepthMap, Mask};
+pub use images::{sample_rgb_bilinear, DepthMap, Mask};
 pub use mesh::Mesh;
 pub use models_info::{read_models_info, ContinuousSymmetry, ModelInfo};
 pub use results::{read_results, write_results, ResultRow, ResultsWriter};

@@ -100,14 +100,11 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
             None => bail!("--masks must be mask_visib, gt-render or detections:FILE, got `{other}`"),
         },
     };
-    let mut options = PipelineOptions { stages: args.stages, ..Default::default() };
+    let mut options = PipelineOptions { stages: args.stages, ..PipelineOptions::with_translation_lr_scale(args.translation_lr_scale) };
     if let Some(iters) = args.iters {
         options.refine = options.refine.with_total_iterations(iters);
     }
     options.refine.max_crop_side = args.crop_side;
-    for phase in &mut options.refine.phases {
-        phase.lr_translation = phase.lr_translation / pipeline::TRANSLATION_LR_SCALE * args.translation_lr_scale;
-    }
 
     let ctx = render::GpuContext::new()?;
     eprintln!("run: {} targets on {}; stages {}, init {}", targets.len(), ctx.describe(), args.stages, args.init);

@@ -189,7 +189,7 @@ impl PoseNet {
         for j in 0..s {
             for i in 0..s {
                 let [u, v] = window.frame_from_crop(i as f64, j as f64);
-                let colour = bilinear(rgb, u, v);
+                let colour = bop::sample_rgb_bilinear(rgb, u, v);
                 let k = j * s + i;
                 for c in 0..3 {
                     input[c * s * s + k] = (colour[c] - self.rgb_mean[c]) / self.rgb_std[c];
@@ -202,20 +202,6 @@ impl PoseNet {
         }
         (input, crop_mask)
     }
-}
-
-/// sRGB in [0, 1] at frame point (u, v), pixel centres at integers; zero outside.
-fn bilinear(rgb: &image::RgbImage, u: f64, v: f64) -> [f32; 3] {
-    let (x0, y0) = (u.floor(), v.floor());
-    let (fx, fy) = ((u - x0) as f32, (v - y0) as f32);
-    let texel = |x: f64, y: f64| -> [f32; 3] {
-        if x < 0.0 || y < 0.0 || x >= f64::from(rgb.width()) || y >= f64::from(rgb.height()) {
-            return [0.0; 3];
-        }
-        rgb.get_pixel(x as u32, y as u32).0.map(|c| f32::from(c) / 255.0)
-    };
-    let [a, b, c, d] = [texel(x0, y0), texel(x0 + 1.0, y0), texel(x0, y0 + 1.0), texel(x0 + 1.0, y0 + 1.0)];
-    std::array::from_fn(|ch| (a[ch] * (1.0 - fx) + b[ch] * fx) * (1.0 - fy) + (c[ch] * (1.0 - fx) + d[ch] * fx) * fy)
 }
 
 fn parse<T: serde::de::DeserializeOwned>(text: &str) -> std::result::Result<T, String> {

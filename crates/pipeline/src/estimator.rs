@@ -89,14 +89,22 @@ pub const DEPTH_WEIGHT_PER_M: f64 = 5.0;
 /// (RGB only) drifted 10 → 134 mm.
 pub const TRANSLATION_LR_SCALE: f64 = 0.1;
 
-impl Default for PipelineOptions {
-    fn default() -> Self {
+impl PipelineOptions {
+    /// The defaults, but with the reference's translation learning rates
+    /// scaled by `scale` instead of [`TRANSLATION_LR_SCALE`].
+    pub fn with_translation_lr_scale(scale: f64) -> Self {
         let mut refine = RefineOptions::default();
         refine.loss.depth_weight = DEPTH_WEIGHT_PER_M;
         for phase in &mut refine.phases {
-            phase.lr_translation *= TRANSLATION_LR_SCALE;
+            phase.lr_translation *= scale;
         }
         Self { stages: Stages::default(), icp: IcpOptions::default(), min_icp_inlier_fraction: 0.3, refine }
+    }
+}
+
+impl Default for PipelineOptions {
+    fn default() -> Self {
+        Self::with_translation_lr_scale(TRANSLATION_LR_SCALE)
     }
 }
 

@@ -169,11 +169,12 @@ pub fn run_dataset(
         }
         let scene = &scenes[&scene_id];
         let loaded = scene.frame(im_id).map_err(PipelineError::from).and_then(|frame| {
+            let camera = frame.camera()?;
             let loaded = load_frame(frame, config.use_depth)?;
-            let masks = frame_masks(dataset, frame, &config.masks, loaded.depth.as_ref(), &mut meshes)?;
-            Ok((frame, loaded, masks))
+            let masks = frame_masks(dataset, frame, &camera, &config.masks, loaded.depth.as_ref(), &mut meshes)?;
+            Ok((frame, camera, loaded, masks))
         });
-        let (frame, loaded, gt_masks) = match loaded {
+        let (frame, camera, loaded, gt_masks) = match loaded {
             Ok(v) => v,
             Err(e) => {
                 for t in targets {
@@ -184,7 +185,6 @@ pub fn run_dataset(
                 continue;
             }
         };
-        let camera = frame.camera()?;
         let mut canvas = overlay.as_ref().map(|_| loaded.rgb8.clone());
         let mut estimates: Vec<(InstanceKey, Estimate, f64)> = Vec::new();
         for target in targets {
@@ -204,17 +204,17 @@ pub fn run_dataset(
                         mask: &job.mask.mask.inside,
                         camera,
                     };
-                    estimator.estimate(model, &image, job.init, &config.options)
+                    let estimate = estimator.estimate(model, &image, job.init, &config.options)?;
+                    if let (Some(overlay), Some(canvas)) = (overlay.as_mut(), canvas.as_mut()) {
+                        overlay.draw(estimator.ctx(), canvas, &camera, model, &job.init, [230, 40, 40], 0.0)?;
+                        overlay.draw(estimator.ctx(), canvas, &camera, model, &estimate.cam_from_obj, [40, 230, 40], 0.5)?;
+                    }
+                    Ok(estimate)
                 });
                 match outcome {
                     Ok(estimate) => {
                         let seconds = instance_started.elapsed().as_secs_f64();
                         write_log(&mut log, &ok_record(&job, init_name, &estimate, seconds))?;
-                        if let (Some(overlay), Some(canvas)) = (overlay.as_mut(), canvas.as_mut()) {
-                            let model = models.get(estimator.ctx(), job.key.obj_id)?;
-                            overlay.draw(estimator.ctx(), canvas, &camera, model, &job.init, [230, 40, 40], 0.0)?;
-                            overlay.draw(estimator.ctx(), canvas, &camera, model, &estimate.cam_from_obj, [40, 230, 40], 0.5)?;
-                        }
                         state.instances_ok += 1;
                         summary.instances_ok += 1;
                         estimates.push((job.key, estimate, job.mask.score));
@@ -274,6 +274,7 @@ fn load_frame(frame: &Frame, use_depth: bool) -> Result<LoadedFrame> {
 fn frame_masks(
     dataset: &Dataset,
     frame: &Frame,
+    camera: &lie::Camera,
     source: &MaskSource,
     depth: Option<&DepthMap>,
     meshes: &mut Option<BTreeMap<u32, synth::Model>>,
@@ -290,7 +291,7 @@ fn frame_masks(
                 *meshes = Some(synth::load_models(&dataset.root().join("models"), &info, ids)?);
             }
             let meshes = meshes.as_ref().expect("loaded above");
-            let gt = synth::frame_gt(&frame.camera()?, meshes, frame, depth)?;
+            let gt = synth::frame_gt(camera, meshes, frame, depth)?;
             Ok(gt.into_iter().enumerate().map(|(i, g)| candidate((i, g.mask_visib))).collect())
         }
         MaskSource::Detections(_) => Ok(Vec::new()),

@@ -253,23 +253,8 @@ pub fn cut_crop(rgb: &RgbImage, mask_visib: &Mask, nocs: &[Option<[f32; 3]>], bb
         let on_object = pixel.filter(|&p| mask_visib.inside.get(p).copied().unwrap_or(false));
         inside.push(on_object.is_some());
         crop_nocs.push(on_object.and_then(|p| nocs.get(p).copied().flatten()));
-        image::Rgb(bilinear(rgb, u, v).map(|c| (c * 255.0).round() as u8))
+        image::Rgb(bop::sample_rgb_bilinear(rgb, u, v).map(|c| (c * 255.0).round() as u8))
     });
     // `from_fn` visits pixels row by row, the order of the other vectors.
     NocsCrop { rgb: crop_rgb, mask: Mask { width: size, height: size, inside }, nocs: crop_nocs, window }
-}
-
-/// sRGB in [0, 1] at frame point (u, v), pixel centres at integers; zero
-/// outside the frame (`coarse`'s sampling of the net's input).
-fn bilinear(rgb: &RgbImage, u: f64, v: f64) -> [f32; 3] {
-    let (x0, y0) = (u.floor(), v.floor());
-    let (fx, fy) = ((u - x0) as f32, (v - y0) as f32);
-    let texel = |x: f64, y: f64| -> [f32; 3] {
-        if x < 0.0 || y < 0.0 || x >= f64::from(rgb.width()) || y >= f64::from(rgb.height()) {
-            return [0.0; 3];
-        }
-        rgb.get_pixel(x as u32, y as u32).0.map(|c| f32::from(c) / 255.0)
-    };
-    let [a, b, c, d] = [texel(x0, y0), texel(x0 + 1.0, y0), texel(x0, y0 + 1.0), texel(x0 + 1.0, y0 + 1.0)];
-    std::array::from_fn(|ch| (a[ch] * (1.0 - fx) + b[ch] * fx) * (1.0 - fy) + (c[ch] * (1.0 - fx) + d[ch] * fx) * fy)
 }
