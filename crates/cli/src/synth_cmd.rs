@@ -1,6 +1,6 @@
 //! `gs2pose synth` and `gs2pose masks`: thin shells over the `synth` crate.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::Args;
@@ -39,6 +39,9 @@ pub struct SynthArgs {
     /// Camera distance range "MIN,MAX" in millimetres [default: LM-O's 350,1500].
     #[arg(long)]
     distance_mm: Option<String>,
+    /// Also write an overlay PNG per frame into this folder (masks tinted, boxes outlined).
+    #[arg(long)]
+    vis: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -48,6 +51,9 @@ pub struct MasksArgs {
     dataset: PathBuf,
     #[arg(long, default_value = "test")]
     split: String,
+    /// Also write an overlay PNG per frame into this folder (masks tinted, boxes outlined).
+    #[arg(long)]
+    vis: Option<PathBuf>,
 }
 
 pub fn run_synth(args: &SynthArgs) -> Result<()> {
@@ -69,6 +75,9 @@ pub fn run_synth(args: &SynthArgs) -> Result<()> {
     let summary = synth::generate(&config, |done, total| advance(&bar, done, total))?;
     bar.finish_and_clear();
     eprintln!("synth: {} frames, {} annotated instances in {}", summary.frames, summary.instances, args.out.display());
+    if let Some(vis) = &args.vis {
+        write_overlays(&bop::Dataset::open(&args.out)?, &config.split, vis)?;
+    }
     Ok(())
 }
 
@@ -82,6 +91,18 @@ pub fn run_masks(args: &MasksArgs) -> Result<()> {
         "masks: {} instances in {} frames ({} with depth; the others know only the annotated occluders)",
         summary.instances, summary.frames, summary.frames_with_depth
     );
+    if let Some(vis) = &args.vis {
+        write_overlays(&dataset, &args.split, vis)?;
+    }
+    Ok(())
+}
+
+fn write_overlays(dataset: &bop::Dataset, split: &str, vis: &Path) -> Result<()> {
+    let bar = frame_bar();
+    let written = synth::write_overlays(dataset, split, vis, |done, total| advance(&bar, done, total))
+        .with_context(|| format!("drawing overlays into {}", vis.display()))?;
+    bar.finish_and_clear();
+    eprintln!("overlays: {written} images in {}", vis.display());
     Ok(())
 }
 

@@ -28,6 +28,13 @@ pub enum SynthError {
     #[error("{}: cannot encode JSON: {source}", path.display())]
     Json { path: PathBuf, source: serde_json::Error },
 
+    /// A frame's instance has masks but no statistics (its box).
+    #[error("{}: no entry for instance {gt_index} of image {im_id}", path.display())]
+    MissingGtInfo { path: PathBuf, im_id: u32, gt_index: usize },
+
+    #[error("{}: {source}", rgb.display())]
+    Overlay { rgb: PathBuf, source: crate::vis::MaskSizeMismatch },
+
     /// A setting of [`crate::SynthConfig`] (or a CLI flag) out of its range.
     #[error("invalid setting `{field}`: {reason}")]
     InvalidConfig { field: &'static str, reason: String },

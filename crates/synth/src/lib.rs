@@ -7,7 +7,9 @@
 //!   truth) with LM-O-like poses, clutter, occluders, textured backgrounds
 //!   and changing light, deterministic for a seed;
 //! - [`compute_masks`]: `mask/`, `mask_visib/` and `scene_gt_info.json` for
-//!   an existing dataset, as bop_toolkit's `calc_gt_masks`/`calc_gt_info`.
+//!   an existing dataset, as bop_toolkit's `calc_gt_masks`/`calc_gt_info`;
+//! - [`overlay`] / [`write_overlays`]: those masks and boxes drawn on the
+//!   frames, for a person to check.
 //!
 //! Units: metres everywhere (poses `cam_from_obj: Se3`, `p_cam = R·p + t`,
 //! depth), converted to BOP's millimetres only in the files written.
@@ -24,6 +26,7 @@ mod models;
 pub mod nocs_data;
 mod raster;
 mod shade;
+mod vis;
 
 pub use bop_files::{write_camera_json, write_scene_camera, write_scene_gt, write_scene_gt_info, write_targets, GtPose};
 pub use degrade::{degrade_depth, structural_holes, DepthNoise};
@@ -36,3 +39,4 @@ pub use models::{load_models, model_path, models_info};
 pub use nocs_data::{cut_crop, generate_nocs_data, object_nocs, CropSquare, NocsCrop, NocsDataConfig, NocsDataSummary};
 pub use raster::{rasterize, GBuffer, Instance, Model};
 pub use shade::{shade, Light};
+pub use vis::{overlay, write_overlays, MaskSizeMismatch, PALETTE};
