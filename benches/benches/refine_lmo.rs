@@ -1,0 +1,56 @@
+//! The refiner on the real path: the shipped LM-O reconstructions
+//! (`assets/models/lmo`) against the real frame 402 of `assets/lmo`, started
+//! 10° / 10 mm from the ground truth, with the pipeline's default options at
+//! 64² and 128² crops (the demo's and the reference's). Per object: the time
+//! of one object-refiner iteration (render, loss, backward, Adam step).
+
+use std::path::Path;
+use std::time::Duration;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use pipeline::{GtNoise, InstanceKey, ModelUnits, ObjectModel, PipelineOptions};
+use refine::{ObservedFrame, Refiner};
+
+const ITERATIONS: u32 = 5;
+const ASSETS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets");
+
+fn refine_lmo(c: &mut Criterion) {
+    let ctx = render::GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)");
+    let mut refiner = Refiner::new(&ctx);
+    let dataset = bop::Dataset::open(Path::new(ASSETS).join("lmo")).expect("assets/lmo");
+    let scene = dataset.split("test").and_then(|s| s.scene(2)).expect("scene 2");
+    let frame = scene.frame(402).expect("frame 402");
+    let camera = frame.camera().expect("camera");
+    let rgb: Vec<[f32; 3]> = frame.rgb().expect("rgb").pixels().map(|p| p.0.map(|v| f32::from(v) / 255.0)).collect();
+    let noise = GtNoise { rotation_deg: 10.0, translation_mm: 10.0, seed: 0 };
+
+    let mut group = c.benchmark_group(format!("refine LM-O frame 402 on {}", ctx.describe()));
+    group.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(5));
+    group.throughput(Throughput::Elements(u64::from(ITERATIONS)));
+    for (index, gt) in frame.gt.iter().enumerate().filter(|(_, gt)| [1, 5, 8].contains(&gt.obj_id)) {
+        let path = Path::new(ASSETS).join(format!("models/lmo/obj_{:06}.ply", gt.obj_id));
+        let model = ObjectModel::load(&ctx, gt.obj_id, &path, ModelUnits::Millimetres).expect("shipped model");
+        let mask = frame.mask_visib(index).expect("mask_visib");
+        let observed = ObservedFrame { rgb: &rgb, depth: None, mask: &mask.inside, camera };
+        let key = InstanceKey { scene_id: 2, im_id: 402, obj_id: gt.obj_id, instance: 0 };
+        let init = noise.perturb(&gt.cam_from_obj, key);
+        for crop_side in [64, 128] {
+            // One object-refiner phase, without early stop or outlier pass.
+            let mut options = PipelineOptions::default().refine;
+            options.max_crop_side = crop_side;
+            options.min_step = 0.0;
+            options.outliers = None;
+            options.phases = vec![options.phases[1].clone()];
+            options.phases[0].iterations = ITERATIONS;
+            let warm = refiner.refine(&ctx, &observed, &model.gpu, &model.host, init, &options).expect("warm-up");
+            let id = format!("obj {} ({} Gaussians), {}x{} crop", gt.obj_id, model.host.len(), warm.crop.camera.width, warm.crop.camera.height);
+            group.bench_function(BenchmarkId::new("iteration", id), |b| {
+                b.iter(|| refiner.refine(&ctx, &observed, &model.gpu, &model.host, init, &options).expect("refine"))
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, refine_lmo);
+criterion_main!(benches);
