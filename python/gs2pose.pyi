@@ -1,9 +1,11 @@
 """6D object pose estimation with 3D Gaussian Splatting models.
 
 GaussianModel: 3DGS models (INRIA PLY), Renderer: the GPU splatting renderer,
-Estimator: GS-ICP and the GS-refiner from an initial pose (millimetres),
-BopDataset: BOP frames, ground truth and targets (depth and translations in
-millimetres), evaluate: BOP scores of a results CSV.
+PoseNet: the Pose-Unet of the coarse stage (ONNX), Estimator: the pose of one
+target, from the PoseNet's coarse pose (estimate) or a given one (refine),
+through GS-ICP and the GS-refiner (millimetres), NoPoseError: the coarse stage
+found no pose, BopDataset: BOP frames, ground truth and targets (depth and
+translations in millimetres), evaluate: BOP scores of a results CSV.
 """
 
 import os
@@ -118,8 +120,46 @@ class Renderer:
         (H, W, 3) the alpha-weighted NOCS colour, no background.
         """
 
+class NoPoseError(RuntimeError):
+    """The coarse stage found no pose for a target: too few trusted NOCS
+    pixels, or no RANSAC consensus among them. The input was valid; skip the
+    target or give a start pose to ``Estimator.refine``."""
+
+class PoseNet:
+    """The Pose-Unet of the coarse stage: from a crop around the object's mask
+    it predicts a NOCS image (each pixel's point in the object's box), which
+    PnP + RANSAC turns into a pose. One net has a head per object it was
+    trained on (``object_ids``).
+
+    Load it with ``PoseNet.load(path)`` and pass it to ``Estimator.estimate``.
+    ONNX Runtime is loaded on first use from ``ORT_DYLIB_PATH``, else from the
+    ``onnxruntime`` package that ``python3`` imports
+    (``pip install onnxruntime==1.31.1``).
+    """
+
+    @staticmethod
+    def load(path: _Path) -> "PoseNet":
+        """Reads the ONNX file at ``path`` and checks its inputs, outputs and
+        metadata. FileNotFoundError when there is no such file, ValueError
+        when it is not a Pose-Unet export, RuntimeError when ONNX Runtime
+        cannot be found or started."""
+    @property
+    def path(self) -> pathlib.Path:
+        """The ONNX file it was loaded from."""
+    @property
+    def object_ids(self) -> list[int]:
+        """BOP ids of the objects the net has a head for."""
+    @property
+    def input_size(self) -> int:
+        """Side in pixels of the square crop the net reads."""
+    def nocs_box(self, obj_id: int) -> Optional[Tuple[_Vec3, _Vec3]]:
+        """The box, (min, max) corners in the object's frame in mm, that the
+        net's NOCS values of ``obj_id`` are normalised to; pass it as
+        ``Renderer.render(..., nocs_box=...)`` to render what the net should
+        predict. None for an object the net does not know."""
+
 class StageRecord(TypedDict):
-    """What one stage of ``Estimator.estimate`` did."""
+    """What one stage of ``Estimator.refine`` or ``Estimator.estimate`` did."""
 
     stage: str
     """``init``, ``icp``, ``camera``, ``object`` or ``light``."""
@@ -134,6 +174,20 @@ class StageRecord(TypedDict):
     note: Optional[str]
     """Why a stage was skipped or its result rejected."""
 
+class CoarseRecord(TypedDict):
+    """How ``Estimator.estimate`` found its coarse pose (the ``init`` stage)."""
+
+    inliers: int
+    """RANSAC inliers of the pose."""
+    inlier_ratio: float
+    """Inliers over correspondences, in (0, 1]."""
+    reprojection_rms_px: float
+    """RMS reprojection error over the inliers, pixels."""
+    correspondences: int
+    """NOCS pixels that passed the filters (the 2D-3D correspondences)."""
+    ransac_iterations: int
+    """Hypotheses RANSAC drew."""
+
 class EstimateResult(TypedDict):
     cam_from_obj: _F64
     """(4, 4) float64, the estimated pose, t in mm."""
@@ -143,6 +197,8 @@ class EstimateResult(TypedDict):
     """The stages in order, the initial pose first."""
     refine_seconds: Optional[float]
     """The refiner's wall time; None when it did not run."""
+    coarse: Optional[CoarseRecord]
+    """``estimate``: how the coarse pose was found; ``refine``: None."""
 
 class Estimator:
     """The GPU context and the refiner's kernels, made once; reuse one
@@ -152,13 +208,13 @@ class Estimator:
     @property
     def adapter(self) -> str:
         """The GPU in use: "name (backend, driver driver_info)"."""
-    def estimate(
+    def refine(
         self,
         model: GaussianModel,
         rgb: Union[npt.NDArray[np.uint8], _F32],
-        mask: npt.NDArray[np.bool_],
+        mask: Union[npt.NDArray[np.bool_], npt.NDArray[np.uint8]],
         K: npt.ArrayLike,
-        cam_from_obj: npt.ArrayLike,
+        init: npt.ArrayLike,
         depth: Optional[_F32] = None,
         *,
         stages: str = "icp,camera,object,light",
@@ -166,15 +222,16 @@ class Estimator:
         crop_side: int = 128,
         obj_id: int = 0,
     ) -> EstimateResult:
-        """Estimates the pose of ``model`` in one image, from ``cam_from_obj``.
+        """Refines the pose of ``model`` in one image, starting from ``init``.
 
         ``model``: the object's 3DGS model in millimetres (as BOP and
         ``gs2pose reconstruct`` write them).
         ``rgb``: (H, W, 3) uint8, or float32 in [0, 1], in the model's colour
         space (sRGB for models reconstructed from BOP images).
-        ``mask``: (H, W) bool, the object's pixels; must not be empty.
+        ``mask``: (H, W) bool, or uint8 with nonzero inside: the object's
+        pixels; must not be empty.
         ``K``: 3×3 intrinsics in pixels (OpenCV convention).
-        ``cam_from_obj``: 4×4 initial pose, p_cam = R·p_obj + t, t in mm.
+        ``init``: 4×4 start pose, p_cam = R·p_obj + t, t in mm.
         ``depth``: (H, W) float32 in mm, 0 where there is no measurement;
         None for RGB only (GS-ICP is then skipped).
         ``stages``: "none" or a comma list of ``icp``, ``camera``, ``object``,
@@ -189,6 +246,34 @@ class Estimator:
         Raises ValueError for bad input (shapes, dtypes, an empty mask, a
         non-finite or non-rigid pose, an unknown stage). The GIL is released
         while it runs.
+        """
+    def estimate(
+        self,
+        model: GaussianModel,
+        rgb: Union[npt.NDArray[np.uint8], _F32],
+        mask: Union[npt.NDArray[np.bool_], npt.NDArray[np.uint8]],
+        K: npt.ArrayLike,
+        coarse: PoseNet,
+        depth: Optional[_F32] = None,
+        *,
+        obj_id: int,
+        stages: str = "icp,camera,object,light",
+        iters: Optional[int] = None,
+        crop_side: int = 128,
+    ) -> EstimateResult:
+        """Estimates the pose of object ``obj_id`` (its ``model``) in one
+        image: the coarse pose from ``coarse`` (Pose-Unet on the crop around
+        ``mask``, PnP + RANSAC on its NOCS image), then the stages of
+        ``refine`` from there.
+
+        ``coarse``: a ``PoseNet`` with a head for ``obj_id``. The other
+        arguments are those of ``refine``; ``obj_id`` also picks the net's
+        head. ``stages="none"`` returns the coarse pose.
+
+        Returns the dict of ``refine``, the coarse pose being the ``init``
+        stage, with ``coarse`` filled. Raises NoPoseError when the net's NOCS
+        image yields no pose, ValueError for bad input or an object the net
+        does not know. The GIL is released while it runs.
         """
 
 class GtInstance:

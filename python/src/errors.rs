@@ -3,20 +3,32 @@
 //! The exception class follows what a Python caller would catch:
 //! `FileNotFoundError` when a file or folder is missing, `ValueError` for
 //! input that is wrong (arguments, and files whose contents are malformed,
-//! as `json.load` does), `RuntimeError` for everything else (no GPU, a
-//! failed device, other I/O errors). The message is the whole error chain,
-//! so it names the file, the field and the cause.
+//! as `json.load` does), `NoPoseError` (a `RuntimeError`) when the coarse
+//! stage finds no pose in a valid frame, so that a loop over targets can
+//! skip that one, `RuntimeError` for everything else (no GPU, a failed
+//! device, other I/O errors). The message is the whole error chain, so it
+//! names the file, the field and the cause.
 
 use std::error::Error;
 
 use pyo3::exceptions::{PyFileNotFoundError, PyRuntimeError, PyValueError};
 use pyo3::PyErr;
 
+pyo3::create_exception!(
+    gs2pose,
+    NoPoseError,
+    PyRuntimeError,
+    "The coarse stage found no pose for a target: too few trusted NOCS \
+     pixels, or no RANSAC consensus among them. The input was valid; skip \
+     the target or give a start pose to Estimator.refine."
+);
+
 /// Which Python exception class an error becomes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Kind {
     FileNotFound,
     Value,
+    NoPose,
     Runtime,
 }
 
@@ -41,6 +53,7 @@ pub(crate) fn to_py_err<E: Classify>(error: &E) -> PyErr {
     match error.kind() {
         Kind::FileNotFound => PyFileNotFoundError::new_err(message),
         Kind::Value => PyValueError::new_err(message),
+        Kind::NoPose => NoPoseError::new_err(message),
         Kind::Runtime => PyRuntimeError::new_err(message),
     }
 }
@@ -163,7 +176,26 @@ impl Classify for pipeline::PipelineError {
             | E::Invalid(_)
             | E::NoInit(_)
             | E::NoMask(_) => Kind::Value,
-            E::Synth(_) | E::Coarse(_) => Kind::Runtime,
+            E::Coarse(inner) => inner.kind(),
+            E::Synth(_) => Kind::Runtime,
+        }
+    }
+}
+
+impl Classify for coarse::CoarseError {
+    fn kind(&self) -> Kind {
+        use coarse::CoarseError as E;
+        match self {
+            E::TooFewCorrespondences { .. } | E::RansacFailed { .. } => Kind::NoPose,
+            E::ModelMissing { .. } => Kind::FileNotFound,
+            E::EmptyMask
+            | E::ShapeMismatch { .. }
+            | E::InvalidOption { .. }
+            | E::InvalidBox(_)
+            | E::ModelCorrupt { .. }
+            | E::ModelMetadata { .. }
+            | E::UnknownObject { .. } => Kind::Value,
+            E::RuntimeMissing { .. } | E::RuntimeLoad { .. } | E::Inference { .. } => Kind::Runtime,
         }
     }
 }

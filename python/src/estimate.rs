@@ -1,5 +1,7 @@
-//! `gs2pose.Estimator`: one target through the GS2POSE pipeline (GS-ICP
-//! and the GS-refiner) from a given initial pose.
+//! `gs2pose.Estimator`: one target through the GS2POSE pipeline. `refine`
+//! starts from a given pose; `estimate` starts from the Pose-Unet's coarse
+//! pose (`pipeline::CoarseInit`). Both then run GS-ICP (with depth) and
+//! the GS-refiner.
 //!
 //! Units: the `pipeline` crate works in metres; Python passes BOP's
 //! millimetres for the model, depth and translations, as `BopDataset` hands
@@ -7,9 +9,11 @@
 
 use std::path::PathBuf;
 
+use coarse::CoarsePose;
+use image::RgbImage;
 use lie::{Camera, Intrinsics, Matrix3, Se3};
 use pipeline::{Estimate, Estimator, ObjectModel, PipelineOptions, Stage, Stages, TargetImage};
-use pyo3::exceptions::PyValueError;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use render::GpuContext;
@@ -20,6 +24,7 @@ use crate::arrays::{
 };
 use crate::errors::{argument_error, IntoPyResult};
 use crate::model::PyGaussianModel;
+use crate::posenet::PyPoseNet;
 
 /// The GPU context and the refiner's kernels, made once; reuse one
 /// Estimator for every target.
@@ -29,7 +34,7 @@ use crate::model::PyGaussianModel;
 #[pyclass(module = "gs2pose", name = "Estimator")]
 pub struct PyEstimator {
     estimator: Estimator,
-    /// The model of the last estimate, keyed by its `PyGaussianModel` id and
+    /// The model of the last call, keyed by its `PyGaussianModel` id and
     /// object id: converting it to metres, uploading it and building its ray
     /// casting tree is done once for many targets of one object.
     loaded: Option<(u64, u32, ObjectModel)>,
@@ -52,15 +57,16 @@ impl PyEstimator {
         self.estimator.ctx().describe()
     }
 
-    /// Estimates the pose of ``model`` in one image, from ``cam_from_obj``.
+    /// Refines the pose of ``model`` in one image, starting from ``init``.
     ///
     /// ``model``: the object's 3DGS model in millimetres (as BOP and
     /// ``gs2pose reconstruct`` write them).
     /// ``rgb``: (H, W, 3) uint8, or float32 in [0, 1], in the model's colour
     /// space (sRGB for models reconstructed from BOP images).
-    /// ``mask``: (H, W) bool, the object's pixels; must not be empty.
+    /// ``mask``: (H, W) bool, or uint8 with nonzero inside: the object's
+    /// pixels; must not be empty.
     /// ``K``: 3×3 intrinsics in pixels (OpenCV convention).
-    /// ``cam_from_obj``: 4×4 initial pose, p_cam = R·p_obj + t, t in mm.
+    /// ``init``: 4×4 start pose, p_cam = R·p_obj + t, t in mm.
     /// ``depth``: (H, W) float32 in mm, 0 where there is no measurement;
     /// None for RGB only (GS-ICP is then skipped).
     /// ``stages``: "none" or a comma list of ``icp``, ``camera``,
@@ -79,8 +85,51 @@ impl PyEstimator {
     /// mm; refiner: the lowest loss of the stage) or None, ``iterations``,
     /// ``seconds`` (ICP only) or None, ``note`` (why a stage was skipped
     /// or rejected) or None; ``refine_seconds``, the refiner's wall time,
-    /// None when it did not run. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, cam_from_obj, depth=None, *, stages="icp,camera,object,light", iters=None, crop_side=128, obj_id=0))]
+    /// None when it did not run; ``coarse``, None (see ``estimate``).
+    /// ValueError for bad input. The GIL is released while it runs.
+    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, stages="icp,camera,object,light", iters=None, crop_side=128, obj_id=0))]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn refine<'py>(
+        &mut self,
+        py: Python<'py>,
+        model: &Bound<'py, PyGaussianModel>,
+        rgb: &Bound<'py, PyAny>,
+        mask: &Bound<'py, PyAny>,
+        K: &Bound<'py, PyAny>,
+        init: &Bound<'py, PyAny>,
+        depth: Option<&Bound<'py, PyAny>>,
+        stages: &str,
+        iters: Option<u32>,
+        crop_side: u32,
+        obj_id: u32,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let target = TargetArgs::new(rgb, mask, K, depth)?;
+        let init = pose_from_mm("init", init)?;
+        let options = pipeline_options(stages, iters, crop_side)?;
+        let model = model.get();
+        let estimate = py
+            .detach(|| self.run(model, obj_id, &target.image(), init, &options))
+            .py()?;
+        estimate_dict(py, &estimate, None)
+    }
+
+    /// Estimates the pose of object ``obj_id`` (its ``model``) in one
+    /// image: the coarse pose from ``coarse`` (Pose-Unet on the crop
+    /// around ``mask``, PnP + RANSAC on its NOCS image), then the stages
+    /// of ``refine`` from there.
+    ///
+    /// ``coarse``: a ``PoseNet`` with a head for ``obj_id``. The other
+    /// arguments are those of ``refine``; ``obj_id`` also picks the net's
+    /// head. ``stages="none"`` returns the coarse pose.
+    ///
+    /// Returns the dict of ``refine``, the coarse pose being the ``init``
+    /// stage, with ``coarse``: ``inliers`` (RANSAC inliers of the pose),
+    /// ``inlier_ratio``, ``reprojection_rms_px`` (over the inliers),
+    /// ``correspondences`` (NOCS pixels that passed the filters),
+    /// ``ransac_iterations``. NoPoseError when the net's NOCS image yields
+    /// no pose, ValueError for bad input or an object the net does not
+    /// know. The GIL is released while it runs.
+    #[pyo3(signature = (model, rgb, mask, K, coarse, depth=None, *, obj_id, stages="icp,camera,object,light", iters=None, crop_side=128))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -89,36 +138,29 @@ impl PyEstimator {
         rgb: &Bound<'py, PyAny>,
         mask: &Bound<'py, PyAny>,
         K: &Bound<'py, PyAny>,
-        cam_from_obj: &Bound<'py, PyAny>,
+        coarse: &Bound<'py, PyPoseNet>,
         depth: Option<&Bound<'py, PyAny>>,
+        obj_id: u32,
         stages: &str,
         iters: Option<u32>,
         crop_side: u32,
-        obj_id: u32,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let (rgb, height, width) = rgb_image(rgb)?;
-        let image_shape = [Dim::Is(height), Dim::Is(width)];
-        let (mask, _) = typed_array::<bool>("mask", mask, &image_shape, "bool")?;
-        let depth_m = depth
-            .map(|depth| depth_metres(depth, &image_shape))
-            .transpose()?;
-        let k: Matrix3<f64> = f64_matrix("K", K)?;
-        let intrinsics = Intrinsics::from_matrix(&k).map_err(|e| argument_error("K", &e))?;
-        let camera = Camera::new(intrinsics, width as u32, height as u32);
-        let init = pose_from_mm("cam_from_obj", cam_from_obj)?;
+        let target = TargetArgs::new(rgb, mask, K, depth)?;
         let options = pipeline_options(stages, iters, crop_side)?;
-
+        let frame = target.rgb8()?;
         let model = model.get();
-        let image = TargetImage {
-            rgb: &rgb,
-            depth_m: depth_m.as_deref(),
-            mask: &mask,
-            camera,
-        };
-        let estimate = py
-            .detach(|| self.run(model, obj_id, &image, init, &options))
+        let mut net = coarse.try_borrow_mut()?;
+        let net = &mut net.coarse;
+        let (coarse_pose, estimate) = py
+            .detach(|| {
+                let coarse_pose =
+                    net.estimate(&frame, &target.mask, &target.camera.intrinsics, obj_id)?;
+                let init = coarse_pose.best.cam_from_obj;
+                let estimate = self.run(model, obj_id, &target.image(), init, &options)?;
+                Ok::<_, pipeline::PipelineError>((coarse_pose, estimate))
+            })
             .py()?;
-        estimate_dict(py, &estimate)
+        estimate_dict(py, &estimate, Some(&coarse_pose))
     }
 
     fn __repr__(&self) -> String {
@@ -152,6 +194,74 @@ impl PyEstimator {
     }
 }
 
+/// The image arguments of one target, checked and in the library's units.
+struct TargetArgs {
+    /// [0, 1], row-major.
+    rgb: Vec<[f32; 3]>,
+    mask: bop::Mask,
+    depth_m: Option<Vec<f32>>,
+    camera: Camera,
+}
+
+impl TargetArgs {
+    #[allow(non_snake_case)]
+    fn new(
+        rgb: &Bound<'_, PyAny>,
+        mask: &Bound<'_, PyAny>,
+        K: &Bound<'_, PyAny>,
+        depth: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let (rgb, height, width) = rgb_image(rgb)?;
+        let image_shape = [Dim::Is(height), Dim::Is(width)];
+        let inside = mask_pixels(mask, &image_shape)?;
+        let depth_m = depth
+            .map(|depth| depth_metres(depth, &image_shape))
+            .transpose()?;
+        let k: Matrix3<f64> = f64_matrix("K", K)?;
+        let intrinsics = Intrinsics::from_matrix(&k).map_err(|e| argument_error("K", &e))?;
+        let side = |n: usize| {
+            u32::try_from(n).map_err(|_| {
+                PyValueError::new_err(format!(
+                    "rgb has a side of {n} pixels, too long for a camera"
+                ))
+            })
+        };
+        let (width, height) = (side(width)?, side(height)?);
+        Ok(Self {
+            rgb,
+            mask: bop::Mask {
+                width,
+                height,
+                inside,
+            },
+            depth_m,
+            camera: Camera::new(intrinsics, width, height),
+        })
+    }
+
+    fn image(&self) -> TargetImage<'_> {
+        TargetImage {
+            rgb: &self.rgb,
+            depth_m: self.depth_m.as_deref(),
+            mask: &self.mask.inside,
+            camera: self.camera,
+        }
+    }
+
+    /// The colour as 8-bit sRGB, what the Pose-Unet reads (exactly the
+    /// caller's bytes when rgb was uint8).
+    fn rgb8(&self) -> PyResult<RgbImage> {
+        let bytes = self
+            .rgb
+            .iter()
+            .flatten()
+            .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
+            .collect();
+        RgbImage::from_raw(self.camera.width, self.camera.height, bytes)
+            .ok_or_else(|| PyRuntimeError::new_err("internal: rgb buffer of the wrong size"))
+    }
+}
+
 /// The colour image as [0, 1] floats, with its height and width.
 fn rgb_image(value: &Bound<'_, PyAny>) -> PyResult<(Vec<[f32; 3]>, usize, usize)> {
     let shape = [Dim::Any("H"), Dim::Any("W"), Dim::Is(3)];
@@ -169,6 +279,18 @@ fn rgb_image(value: &Bound<'_, PyAny>) -> PyResult<(Vec<[f32; 3]>, usize, usize)
     };
     let pixels = flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     Ok((pixels, found[0], found[1]))
+}
+
+/// The mask as one bool per pixel: bool, or uint8 with nonzero inside (as
+/// BOP's mask PNGs read).
+fn mask_pixels(value: &Bound<'_, PyAny>, shape: &[Dim]) -> PyResult<Vec<bool>> {
+    let dtypes = "bool or uint8";
+    if is_array_of::<u8>(value) {
+        let (bytes, _) = typed_array::<u8>("mask", value, shape, dtypes)?;
+        Ok(bytes.into_iter().map(|b| b != 0).collect())
+    } else {
+        Ok(typed_array::<bool>("mask", value, shape, dtypes)?.0)
+    }
 }
 
 /// The depth image in metres; non-finite values are refused rather than
@@ -214,7 +336,11 @@ fn stage_name(stage: Stage) -> &'static str {
     }
 }
 
-fn estimate_dict<'py>(py: Python<'py>, estimate: &Estimate) -> PyResult<Bound<'py, PyDict>> {
+fn estimate_dict<'py>(
+    py: Python<'py>,
+    estimate: &Estimate,
+    coarse: Option<&CoarsePose>,
+) -> PyResult<Bound<'py, PyDict>> {
     let stages = PyList::empty(py);
     for record in &estimate.stages {
         let item = PyDict::new(py);
@@ -242,5 +368,17 @@ fn estimate_dict<'py>(py: Python<'py>, estimate: &Estimate) -> PyResult<Bound<'p
     result.set_item("score", estimate.score())?;
     result.set_item("stages", stages)?;
     result.set_item("refine_seconds", estimate.refine_seconds)?;
+    let coarse = coarse.map(|pose| coarse_dict(py, pose)).transpose()?;
+    result.set_item("coarse", coarse)?;
     Ok(result)
+}
+
+fn coarse_dict<'py>(py: Python<'py>, pose: &CoarsePose) -> PyResult<Bound<'py, PyDict>> {
+    let item = PyDict::new(py);
+    item.set_item("inliers", pose.best.inlier_count)?;
+    item.set_item("inlier_ratio", pose.best.inlier_ratio)?;
+    item.set_item("reprojection_rms_px", pose.best.reprojection_rms_px)?;
+    item.set_item("correspondences", pose.correspondences)?;
+    item.set_item("ransac_iterations", pose.ransac_iterations)?;
+    Ok(item)
 }

@@ -11,20 +11,26 @@ mod errors;
 mod estimate;
 mod evaluate;
 mod model;
+mod posenet;
 mod renderer;
 
 /// 6D object pose estimation with 3D Gaussian Splatting models.
 ///
 /// GaussianModel: 3DGS models (INRIA PLY), Renderer: the GPU splatting
-/// renderer, Estimator: GS-ICP and the GS-refiner from an initial pose
-/// (millimetres), BopDataset: BOP frames, ground truth and targets (depth and
-/// translations in millimetres), evaluate: BOP scores of a results CSV.
+/// renderer, PoseNet: the Pose-Unet of the coarse stage (ONNX), Estimator:
+/// the pose of one target, from the PoseNet's coarse pose (estimate) or a
+/// given one (refine), through GS-ICP and the GS-refiner (millimetres),
+/// NoPoseError: the coarse stage found no pose, BopDataset: BOP frames,
+/// ground truth and targets (depth and translations in millimetres),
+/// evaluate: BOP scores of a results CSV.
 #[pymodule]
 fn gs2pose(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<model::PyGaussianModel>()?;
     m.add_class::<renderer::PyRenderer>()?;
+    m.add_class::<posenet::PyPoseNet>()?;
     m.add_class::<estimate::PyEstimator>()?;
+    m.add("NoPoseError", m.py().get_type::<errors::NoPoseError>())?;
     m.add_class::<dataset::PyBopDataset>()?;
     m.add_class::<dataset::PyFrame>()?;
     m.add_class::<dataset::PyGtInstance>()?;

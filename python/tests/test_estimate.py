@@ -1,14 +1,17 @@
-"""Estimator: GS-ICP and the refiner on a frame rendered from the shipped
-LM-O ape model (so the truth is known exactly), the no-stage path, and bad
-input raising ValueError."""
+"""Estimator.refine: GS-ICP and the refiner on a frame rendered from the
+shipped LM-O ape model (so the truth is known exactly), the no-stage path,
+and bad input raising ValueError. Estimator.estimate: the shipped Pose-Unet
+on the two real LM-O frames of assets/lmo, then the refiner."""
 
 import math
+import re
 
 import numpy as np
 import pytest
 
 import gs2pose
 from conftest import REPO
+from png_reader import read_png
 
 APE_PLY = REPO / "assets" / "models" / "lmo" / "obj_000001.ply"  # millimetres
 
@@ -71,8 +74,8 @@ def test_start_is_five_degrees_and_ten_millimetres_off():
     assert translation_error_mm(START, TRUTH) == pytest.approx(10.0, abs=0.01)
 
 
-def test_estimate_moves_towards_the_truth(estimator, ape, frame):
-    result = estimator.estimate(
+def test_refine_moves_towards_the_truth(estimator, ape, frame):
+    result = estimator.refine(
         ape, frame["rgb"], frame["mask"], K, START, frame["depth"], stages="icp,camera,object", iters=30, crop_side=64, obj_id=1
     )  # fmt: skip
     est = result["cam_from_obj"]
@@ -92,10 +95,11 @@ def test_estimate_moves_towards_the_truth(estimator, ape, frame):
     assert stages[1]["note"] is None and stages[1]["iterations"] > 0, "ICP should register the rendered depth"
     assert sum(s["iterations"] for s in stages[2:]) <= 30
     assert 0 < result["score"] <= 1 and result["refine_seconds"] > 0
+    assert result["coarse"] is None
 
 
 def test_no_stage_returns_the_start(estimator, ape, frame):
-    result = estimator.estimate(ape, frame["rgb"], frame["mask"], K, START, frame["depth"], stages="none")
+    result = estimator.refine(ape, frame["rgb"], frame["mask"], K, START, frame["depth"], stages="none")
     np.testing.assert_allclose(result["cam_from_obj"], START, rtol=0, atol=1e-9)
     assert [s["stage"] for s in result["stages"]] == ["init"]
     assert result["score"] == 1.0 and result["refine_seconds"] is None
@@ -103,7 +107,7 @@ def test_no_stage_returns_the_start(estimator, ape, frame):
 
 def test_uint8_rgb_without_depth_skips_icp(estimator, ape, frame):
     rgb8 = np.round(np.clip(frame["rgb"], 0, 1) * 255).astype(np.uint8)
-    result = estimator.estimate(ape, rgb8, frame["mask"], K, START, stages="icp")
+    result = estimator.refine(ape, rgb8, frame["mask"], K, START, stages="icp")
     assert [s["stage"] for s in result["stages"]] == ["init", "icp"]
     assert result["stages"][1]["note"] == "skipped: no depth"
     np.testing.assert_allclose(result["cam_from_obj"], START, atol=1e-9)
@@ -112,14 +116,15 @@ def test_uint8_rgb_without_depth_skips_icp(estimator, ape, frame):
 @pytest.mark.parametrize(
     "change, message",
     [
-        (dict(mask=np.ones((100, 160), bool)), r"mask must be a bool numpy array of shape \(120, 160\), got a bool array of shape \(100, 160\)"),
+        (dict(mask=np.ones((100, 160), bool)), r"mask must be a bool or uint8 numpy array of shape \(120, 160\), got a bool array of shape \(100, 160\)"),
         (dict(mask=np.zeros((120, 160), bool)), r"the object mask is empty"),
-        (dict(mask=np.ones((120, 160), np.uint8)), r"mask must be a bool numpy array"),
+        (dict(mask=np.zeros((120, 160), np.uint8)), r"the object mask is empty"),
+        (dict(mask=np.ones((120, 160), np.int32)), r"mask must be a bool or uint8 numpy array"),
         (dict(rgb=np.zeros((120, 160, 3))), r"rgb must be a uint8 or float32 numpy array of shape \(H, W, 3\), got a float64 array"),
         (dict(depth=np.zeros((120, 161), np.float32)), r"depth must be a float32 numpy array of shape \(120, 160\)"),
         (dict(depth=np.full((120, 160), np.nan, np.float32)), r"depth has a non-finite value"),
-        (dict(cam_from_obj=START + np.array([[0, 0, 0, np.nan]] + [[0] * 4] * 3)), r"cam_from_obj has a non-finite entry"),
-        (dict(cam_from_obj=START[:3]), r"cam_from_obj must be a real \(4, 4\) array"),
+        (dict(init=START + np.array([[0, 0, 0, np.nan]] + [[0] * 4] * 3)), r"init has a non-finite entry"),
+        (dict(init=START[:3]), r"init must be a real \(4, 4\) array"),
         (dict(K=np.diag([-1.0, 1, 1])), r"K: invalid intrinsics"),
         (dict(stages="icp,gravity"), r"stages: unknown stage `gravity`"),
         (dict(iters=0), r"iters must be at least 1"),
@@ -127,6 +132,140 @@ def test_uint8_rgb_without_depth_skips_icp(estimator, ape, frame):
     ],
 )  # fmt: skip
 def test_bad_input_raises_value_error(estimator, ape, frame, change, message):
-    args = dict(rgb=frame["rgb"], mask=frame["mask"], K=K, cam_from_obj=START, depth=frame["depth"], stages="icp,camera", iters=2) | change  # fmt: skip
+    args = dict(rgb=frame["rgb"], mask=frame["mask"], K=K, init=START, depth=frame["depth"], stages="icp,camera", iters=2) | change  # fmt: skip
     with pytest.raises(ValueError, match=message):
-        estimator.estimate(ape, **args)
+        estimator.refine(ape, **args)
+
+
+# --- estimate: the shipped Pose-Unet on the real LM-O frames ---------------
+
+POSENET_ONNX = REPO / "assets" / "models" / "posenet_lmo.onnx"
+LMO_ASSETS = REPO / "assets" / "lmo"
+LMO_OBJECTS = [1, 5, 6, 8, 9, 10, 11, 12]
+
+
+@pytest.fixture(scope="module")
+def posenet():
+    return gs2pose.PoseNet.load(POSENET_ONNX)
+
+
+@pytest.fixture(scope="module")
+def lmo_targets():
+    """Every annotated instance of frames 402 and 773 of scene 2: the frame's
+    rgb (uint8) and K, the instance's mask_visib as read (uint8, 0 or 255),
+    its object id and ground truth (mm)."""
+    dataset = gs2pose.BopDataset(LMO_ASSETS)
+    targets = []
+    for im_id in (402, 773):
+        frame = dataset.frame(2, im_id)
+        rgb = frame.rgb()
+        for i, gt in enumerate(frame.gt):
+            mask = read_png(LMO_ASSETS / "test" / "000002" / "mask_visib" / f"{im_id:06d}_{i:06d}.png")
+            targets.append(dict(im_id=im_id, obj_id=gt.obj_id, rgb=rgb, K=frame.K, mask=mask, truth=gt.cam_from_obj))
+    return targets
+
+
+@pytest.fixture(scope="module")
+def lmo_models():
+    return {obj_id: gs2pose.GaussianModel.load(REPO / "assets" / "models" / "lmo" / f"obj_{obj_id:06d}.ply") for obj_id in LMO_OBJECTS}  # fmt: skip
+
+
+def assert_rigid(m):
+    assert m.shape == (4, 4) and m.dtype == np.float64
+    assert np.all(np.isfinite(m))
+    np.testing.assert_allclose(m[:3, :3] @ m[:3, :3].T, np.eye(3), atol=1e-6)
+    assert np.linalg.det(m[:3, :3]) == pytest.approx(1.0, abs=1e-6)
+    np.testing.assert_array_equal(m[3], [0, 0, 0, 1])
+
+
+def test_posenet_reads_its_metadata(posenet):
+    assert posenet.object_ids == LMO_OBJECTS
+    assert posenet.input_size == 64
+    assert posenet.path == POSENET_ONNX
+    lo, hi = posenet.nocs_box(1)
+    # The ape is about 10 cm across: its box in mm, not metres.
+    assert all(20 < h - l < 200 for l, h in zip(lo, hi))
+    assert posenet.nocs_box(2) is None
+    assert "objects [1, 5, 6, 8, 9, 10, 11, 12]" in repr(posenet)
+
+
+def test_missing_onnx_file_raises_file_not_found_naming_it(tmp_path):
+    path = tmp_path / "no_such_posenet.onnx"
+    with pytest.raises(FileNotFoundError, match=str(path)):
+        gs2pose.PoseNet.load(path)
+
+
+def test_no_pose_error_is_a_runtime_error():
+    assert issubclass(gs2pose.NoPoseError, RuntimeError)
+
+
+def coarse_outcome(estimator, models, posenet, target, mask):
+    """The coarse pose of `target` alone (stages="none"): its result dict,
+    or the NoPoseError raised."""
+    try:
+        return estimator.estimate(models[target["obj_id"]], target["rgb"], mask, target["K"], posenet, obj_id=target["obj_id"], stages="none")  # fmt: skip
+    except gs2pose.NoPoseError as error:
+        return error
+
+
+def test_estimate_on_real_frames_gives_a_rigid_pose_or_no_pose_error(estimator, lmo_models, posenet, lmo_targets):
+    # The shipped net, trained on synthetic crops only, is nearly useless on
+    # real frames (README): of the 16 targets only the ape of frame 773 gets
+    # a pose; the others have too few trusted NOCS pixels for PnP.
+    posed = set()
+    for target in lmo_targets:
+        outcome = coarse_outcome(estimator, lmo_models, posenet, target, target["mask"])
+        if isinstance(outcome, gs2pose.NoPoseError):
+            assert re.search(r"correspondences passed the filters, at least \d+ are needed", str(outcome))
+            continue
+        posed.add((target["im_id"], target["obj_id"]))
+        pose = outcome["cam_from_obj"]
+        assert_rigid(pose)
+        assert pose[2, 3] > 0, "the object should be in front of the camera"
+        assert [s["stage"] for s in outcome["stages"]] == ["init"]
+        np.testing.assert_array_equal(outcome["stages"][0]["cam_from_obj"], pose)
+        coarse = outcome["coarse"]
+        assert 6 <= coarse["inliers"] <= coarse["correspondences"]
+        assert coarse["inlier_ratio"] == pytest.approx(coarse["inliers"] / coarse["correspondences"])
+        assert 0 <= coarse["reprojection_rms_px"] < 10 and coarse["ransac_iterations"] >= 1
+        # A uint8 mask means its nonzero pixels: the same as the bool mask.
+        as_bool = coarse_outcome(estimator, lmo_models, posenet, target, target["mask"] > 0)
+        np.testing.assert_array_equal(as_bool["cam_from_obj"], pose)
+    assert posed == {(773, 1)}
+
+
+def test_estimate_refines_from_the_coarse_pose(estimator, lmo_models, posenet, lmo_targets):
+    ape = next(t for t in lmo_targets if (t["im_id"], t["obj_id"]) == (773, 1))
+    coarse_only = coarse_outcome(estimator, lmo_models, posenet, ape, ape["mask"])
+    # This coarse pose is 34 cm off; in 6 iterations only the object stage
+    # finds a lower loss than the start's (the camera stage keeps the start).
+    result = estimator.estimate(lmo_models[1], ape["rgb"], ape["mask"], ape["K"], posenet, obj_id=1, stages="camera,object", iters=6, crop_side=48)  # fmt: skip
+    stages = result["stages"]
+    assert [s["stage"] for s in stages] == ["init", "camera", "object"]
+    np.testing.assert_allclose(stages[0]["cam_from_obj"], coarse_only["cam_from_obj"], rtol=0, atol=1e-9)
+    assert all(s["iterations"] >= 1 for s in stages[1:])
+    assert stages[2]["loss"] < stages[1]["loss"]
+    assert_rigid(result["cam_from_obj"])
+    np.testing.assert_array_equal(stages[-1]["cam_from_obj"], result["cam_from_obj"])
+    assert not np.array_equal(result["cam_from_obj"], coarse_only["cam_from_obj"]), "the refiner should move the pose"
+    assert result["coarse"] == coarse_only["coarse"]
+    assert 0 < result["score"] < 1 and result["refine_seconds"] > 0
+
+
+@pytest.mark.parametrize(
+    "change, error, message",
+    [
+        (dict(obj_id=2), ValueError, r"the Pose-Unet knows objects \[1, 5, 6, 8, 9, 10, 11, 12\], not 2"),
+        (dict(mask=np.zeros((480, 640), np.uint8)), ValueError, r"the object mask is empty"),
+        (dict(mask=np.ones((480, 639), bool)), ValueError, r"mask must be a bool or uint8 numpy array of shape \(480, 640\)"),
+        (dict(rgb=np.zeros((480, 640, 3))), ValueError, r"rgb must be a uint8 or float32 numpy array"),
+        (dict(K=np.eye(2)), ValueError, r"K must be a real \(3, 3\) array"),
+        (dict(stages="icp,gravity"), ValueError, r"stages: unknown stage `gravity`"),
+        (dict(coarse=str(POSENET_ONNX)), TypeError, r"is not an instance of 'PoseNet'"),
+    ],
+)  # fmt: skip
+def test_estimate_bad_input(estimator, lmo_models, posenet, lmo_targets, change, error, message):
+    target = lmo_targets[0]
+    args = dict(rgb=target["rgb"], mask=target["mask"], K=target["K"], coarse=posenet, obj_id=target["obj_id"], stages="none") | change  # fmt: skip
+    with pytest.raises(error, match=message):
+        estimator.estimate(lmo_models[1], **args)
