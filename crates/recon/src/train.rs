@@ -54,6 +54,14 @@ impl LearningRates {
     }
 }
 
+/// A reset puts every opacity at 0.01 (logit −4.6); Adam at the opacity rate
+/// (0.05) needs on the order of a hundred updates of a Gaussian to bring it
+/// back, and a Gaussian is seen in about half the views. Scaled down to a few
+/// hundred iterations, INRIA's every-10 % resets left no time for that: the
+/// LM-O models of 400 iterations ended with a median opacity of 0.07, which
+/// made every pixel of a render walk its whole tile list.
+pub const MIN_ITERATIONS_BETWEEN_RESETS: usize = 500;
+
 /// When densification, opacity resets and SH degree steps happen (iterations).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Schedule {
@@ -68,16 +76,24 @@ pub struct Schedule {
 
 impl Schedule {
     /// INRIA's 30k-iteration schedule (densify 500..15000 every 100, opacity
-    /// reset every 3000, SH degree up every 1000) scaled to `iterations`.
+    /// reset every 3000, SH degree up every 1000) scaled to `iterations`,
+    /// except that opacity resets stay [`MIN_ITERATIONS_BETWEEN_RESETS`]
+    /// apart: short runs get fewer resets (none under 1,000 iterations).
     pub fn scaled_to(iterations: usize) -> Self {
         let at = |fraction: f64| ((iterations as f64 * fraction).round() as usize).max(1);
         Self {
             densify_from: at(500.0 / 30_000.0),
             densify_until: at(0.5),
             densify_every: at(100.0 / 30_000.0).max(10),
-            opacity_reset_every: at(0.1),
+            opacity_reset_every: at(0.1).max(MIN_ITERATIONS_BETWEEN_RESETS),
             sh_degree_every: at(1000.0 / 30_000.0).max(1),
         }
+    }
+
+    /// Whether opacities are reset after `step` (1-based) iterations: every
+    /// `opacity_reset_every` while densification runs.
+    pub fn resets_opacity_after(&self, step: usize) -> bool {
+        step <= self.densify_until && self.opacity_reset_every > 0 && step % self.opacity_reset_every == 0
     }
 }
 
@@ -308,7 +324,7 @@ pub fn reconstruct_on(
                 return Err(ReconError::EmptyModel);
             }
         }
-        if densifying && schedule.opacity_reset_every > 0 && step % schedule.opacity_reset_every == 0 {
+        if schedule.resets_opacity_after(step) {
             reset_opacity(&mut model, 0.01);
             optimizer.opacity.reset();
         }
@@ -450,5 +466,23 @@ mod tests {
         // (−2/3·0.1, −2/3·0.2, 4/3·0.6).
         let expected = [-0.2 / 3.0, -0.4 / 3.0, 0.8];
         assert!(v.iter().zip(expected).all(|(a, b)| (a - b).abs() < 1e-5), "{v:?}");
+    }
+
+    /// The steps after which the training loop resets opacities.
+    fn resets(iterations: usize) -> Vec<usize> {
+        let s = Schedule::scaled_to(iterations);
+        (1..=iterations).filter(|&step| s.resets_opacity_after(step)).collect()
+    }
+
+    #[test]
+    fn short_runs_skip_resets_and_long_runs_keep_inrias() {
+        assert_eq!(resets(400), Vec::<usize>::new());
+        assert_eq!(resets(3000), vec![500, 1000, 1500]);
+        assert_eq!(resets(30_000), (1..=5).map(|k| k * 3000).collect::<Vec<_>>());
+        for iterations in [400, 1000, 3000, 7000, 30_000] {
+            for step in resets(iterations) {
+                assert!(iterations - step >= MIN_ITERATIONS_BETWEEN_RESETS, "{iterations}: reset at {step}");
+            }
+        }
     }
 }
