@@ -1,8 +1,8 @@
 // Reverse-mode rasterization, one chunk of every tile's list: each pixel walks
 // its tile's list from its last contributor back to the front, undoing T from
-// the saved final transmittance (docs/renderer.md, "Backward pass"), and each
-// Gaussian's gradient is summed over the tile's pixels in workgroup memory
-// before one atomic add per component per batch of BATCH Gaussians.
+// the saved final transmittance (docs/renderer.md, "Backward pass"). Each
+// Gaussian's gradient is summed over a subgroup's pixels (subgroupAdd) and
+// one lane per subgroup adds the sums to v_projected.
 // Inputs:  frame, chunk (which part of the lists, which components to add),
 //          projected[], isect_ids[], tile_ranges[], pixels[] (the forward's
 //          final transmittance and last contributor), v_pixels[] (dL/d images).
@@ -47,24 +47,46 @@ struct PixelGradient {
 alias GradientAtomic = atomic<f32>;
 fn add_gradient(i: u32, v: f32) { atomicAdd(&v_projected[i], v); }
 
-const THREADS: u32 = 64u;
+// Subgroup sums. Without subgroups, src/backward.rs rewrites these two lines
+// so that every thread adds its own sums (64 atomics per value, not one per
+// subgroup).
+fn group_sum(v: vec4<f32>) -> vec4<f32> { return subgroupAdd(v); }
+fn leads_group(thread: u32) -> bool { return subgroupBroadcastFirst(thread) == thread; }
+
+// Adds component c of Gaussian g where it is wanted and not zero.
+fn add_component(g: u32, c: u32, v: f32) {
+    if ((chunk.components >> c) & 1u) != 0u && v != 0.0 {
+        add_gradient(V_STRIDE * g + c, v);
+    }
+}
+
+// Adds components first .. first + 3 (those below V_STRIDE) of Gaussian g.
+fn add_components(g: u32, first: u32, v: vec4<f32>) {
+    add_component(g, first, v.x);
+    if first + 1u < V_STRIDE {
+        add_component(g, first + 1u, v.y);
+        add_component(g, first + 2u, v.z);
+        add_component(g, first + 3u, v.w);
+    }
+}
+
 // Pixel rows per thread: thread (x, y) owns rows y, y + 4, y + 8, y + 12.
 const ROWS: u32 = 4u;
-// List entries per batch (one reduction each). Chunks stay far below
-// lavapipe's 65,535 loop iterations: ~8 per entry and thread.
-const BATCH: u32 = 8u;
+// List entries per batch: one per thread loads it. A chunk stays far below
+// lavapipe's 65,535 loop iterations (which count every loop of a thread):
+// one per entry.
+const BATCH: u32 = 64u;
 const BACKWARD_CHUNK_LEN: u32 = 4096u;
 // Per-pixel walk state saved between chunks, in vec4s.
 const CARRY_STRIDE: u32 = 4u;
 
-// Two batches: one being walked while the next is loaded.
+// Two batches: one being walked while the next is loaded, so one barrier
+// per batch suffices.
 var<workgroup> batch_ids: array<array<u32, BATCH>, 2>;
 var<workgroup> batch_mean_opacity: array<array<vec4<f32>, BATCH>, 2>;
 var<workgroup> batch_conic: array<array<vec4<f32>, BATCH>, 2>;
 var<workgroup> batch_rgb_depth: array<array<vec4<f32>, BATCH>, 2>;
 var<workgroup> batch_nocs: array<array<vec4<f32>, BATCH>, 2>;
-// partials[(j·V_STRIDE + c)·THREADS + thread]: one thread's sum over its pixels.
-var<workgroup> partials: array<f32, 6656>; // BATCH · V_STRIDE · THREADS
 var<workgroup> max_last: atomic<u32>;
 var<workgroup> max_last_snapshot: u32;
 
@@ -79,28 +101,56 @@ fn load_entry(buf: u32, slot: u32, k: u32) {
     batch_nocs[buf][slot] = vec4<f32>(p.nocs_x, p.nocs_y, p.nocs_z, 0.0);
 }
 
+// The matrices below hold one quantity of the thread's four pixels: column k
+// is channel k (r, g, b, depth, or nocs x, y, z and a zero), lane q pixel q.
+
+// Per pixel, a + w·(b − a).
+fn toward(a: mat4x4<f32>, b: mat4x4<f32>, w: vec4<f32>) -> mat4x4<f32> {
+    return mat4x4<f32>(a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1]), a[2] + w * (b[2] - a[2]), a[3] + w * (b[3] - a[3]));
+}
+
+// Per pixel, Σ_k (value_k − behind_k)·v_k.
+fn weighted_difference(value: vec4<f32>, behind: mat4x4<f32>, v: mat4x4<f32>) -> vec4<f32> {
+    return (value.x - behind[0]) * v[0] + (value.y - behind[1]) * v[1] + (value.z - behind[2]) * v[2] + (value.w - behind[3]) * v[3];
+}
+
+// Per pixel, `value` where `on`, else `old`.
+fn replaced(old: mat4x4<f32>, value: vec4<f32>, on: vec4<bool>) -> mat4x4<f32> {
+    return mat4x4<f32>(
+        select(old[0], vec4<f32>(value.x), on),
+        select(old[1], vec4<f32>(value.y), on),
+        select(old[2], vec4<f32>(value.z), on),
+        select(old[3], vec4<f32>(value.w), on),
+    );
+}
+
 @compute @workgroup_size(64)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lindex: u32) {
     let tile = wid.y * frame.tile_count.x + wid.x;
     let list_start = tile_ranges[2u * tile];
     let px = wid.x * TILE_SIZE + lindex % TILE_SIZE;
     let row0 = wid.y * TILE_SIZE + lindex / TILE_SIZE;
+    let fpy = vec4<f32>(f32(row0)) + vec4<f32>(0.0, 1.0, 2.0, 3.0) * f32(TILE_SIZE / ROWS);
 
-    // Per pixel: index, last contributor, dL/d(rgb, depth) and dL/dnocs,
-    // dL/dT_final, T_final, and the walk state: T, the blend of everything
-    // behind the current entry (INRIA's accum_rec) and the entry just behind.
-    var pix: array<u32, ROWS>;
-    var last: array<u32, ROWS>;
-    var v_rgbd: array<vec4<f32>, ROWS>;
-    var v_nocs: array<vec3<f32>, ROWS>;
-    var v_final_t: array<f32, ROWS>;
-    var final_t: array<f32, ROWS>;
-    var t: array<f32, ROWS>;
-    var behind_rgbd: array<vec4<f32>, ROWS>;
-    var behind_nocs: array<vec3<f32>, ROWS>;
-    var next_rgbd: array<vec4<f32>, ROWS>;
-    var next_nocs: array<vec3<f32>, ROWS>;
-    var next_alpha: array<f32, ROWS>;
+    // The thread's four pixels are the four lanes of every vec4 below (and of
+    // every column of the matrices: rgb + depth, or nocs), so the walk is
+    // straight-line vector code without per-pixel indexing, which CPU
+    // back-ends (lavapipe) would turn into memory gathers.
+    // Per pixel: last contributor, dL/d(rgb, depth) and dL/dnocs, dL/dT_final,
+    // T_final, and the walk state: T, the blend of everything behind the
+    // current entry (INRIA's accum_rec) and the entry just behind.
+    var pix = vec4<u32>(0u);
+    var last = vec4<u32>(0u);
+    var v_rgbd = mat4x4<f32>();
+    var v_nocs = v_rgbd;
+    var v_final_t = vec4<f32>(0.0);
+    var final_t = vec4<f32>(1.0);
+    var t = vec4<f32>(1.0);
+    var behind_rgbd = v_rgbd;
+    var behind_nocs = v_nocs;
+    var next_rgbd = v_rgbd;
+    var next_nocs = v_nocs;
+    var next_alpha = vec4<f32>(0.0);
 
     if lindex == 0u {
         atomicStore(&max_last, 0u);
@@ -108,7 +158,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) 
     workgroupBarrier();
     for (var q = 0u; q < ROWS; q++) {
         let py = row0 + q * (TILE_SIZE / ROWS);
-        last[q] = 0u;
         if px < frame.image_size.x && py < frame.image_size.y {
             let p = py * frame.image_size.x + px;
             pix[q] = p;
@@ -117,8 +166,13 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) 
             final_t[q] = s.transmittance;
             t[q] = s.transmittance;
             let v = v_pixels[p];
-            v_rgbd[q] = vec4<f32>(v.r, v.g, v.b, v.depth);
-            v_nocs[q] = vec3<f32>(v.nocs_x, v.nocs_y, v.nocs_z);
+            v_rgbd[0][q] = v.r;
+            v_rgbd[1][q] = v.g;
+            v_rgbd[2][q] = v.b;
+            v_rgbd[3][q] = v.depth;
+            v_nocs[0][q] = v.nocs_x;
+            v_nocs[1][q] = v.nocs_y;
+            v_nocs[2][q] = v.nocs_z;
             // Through rgb = C + T·background and alpha = 1 − T.
             v_final_t[q] = dot(frame.background.xyz, vec3<f32>(v.r, v.g, v.b)) - v.alpha;
             atomicMax(&max_last, s.last_contributor);
@@ -136,15 +190,25 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) 
     let hi = tile_last - skipped;
     let lo = hi - min(hi, BACKWARD_CHUNK_LEN);
 
-    for (var q = 0u; q < ROWS; q++) {
-        if chunk.index > 0u && last[q] > 0u {
-            let c = CARRY_STRIDE * pix[q];
-            behind_rgbd[q] = carry[c];
-            behind_nocs[q] = carry[c + 1u].xyz;
-            t[q] = carry[c + 1u].w;
-            next_rgbd[q] = carry[c + 2u];
-            next_nocs[q] = carry[c + 3u].xyz;
-            next_alpha[q] = carry[c + 3u].w;
+    if chunk.index > 0u {
+        for (var q = 0u; q < ROWS; q++) {
+            if last[q] > 0u {
+                let c = CARRY_STRIDE * pix[q];
+                let c0 = carry[c];
+                let c1 = carry[c + 1u];
+                let c2 = carry[c + 2u];
+                let c3 = carry[c + 3u];
+                for (var k = 0u; k < 4u; k++) {
+                    behind_rgbd[k][q] = c0[k];
+                    next_rgbd[k][q] = c2[k];
+                }
+                for (var k = 0u; k < 3u; k++) {
+                    behind_nocs[k][q] = c1[k];
+                    next_nocs[k][q] = c3[k];
+                }
+                t[q] = c1.w;
+                next_alpha[q] = c3.w;
+            }
         }
     }
 
@@ -153,97 +217,64 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) 
         load_entry(0u, lindex, list_start + hi - 1u - lindex);
     }
     for (var b = 0u; b < num_batches; b++) {
-        // Batch b is loaded and the reduction of batch b − 1 has finished.
+        // Batch b is loaded, and batch b − 1 (in the other buffer) walked.
         workgroupBarrier();
         let buf = b % 2u;
         let batch_hi = hi - b * BATCH;
         let count = min(BATCH, batch_hi - lo);
+        let next_hi = batch_hi - count;
+        if lindex < min(BATCH, next_hi - lo) {
+            load_entry(1u - buf, lindex, list_start + next_hi - 1u - lindex);
+        }
         for (var j = 0u; j < count; j++) {
             // The entry's list position, walking back to front.
             let pos = batch_hi - 1u - j;
             let mo = batch_mean_opacity[buf][j];
             let co = batch_conic[buf][j].xyz;
             let rgbd = batch_rgb_depth[buf][j];
-            let nocs = batch_nocs[buf][j].xyz;
-            var g_mean = vec2<f32>(0.0);
-            var g_conic = vec3<f32>(0.0);
-            var g_opacity = 0.0;
-            var g_rgbd = vec4<f32>(0.0);
-            var g_nocs = vec3<f32>(0.0);
-            for (var q = 0u; q < ROWS; q++) {
-                if pos >= last[q] {
-                    continue;
-                }
-                let py = row0 + q * (TILE_SIZE / ROWS);
-                let d = mo.xy - vec2<f32>(f32(px), f32(py));
-                let power = -0.5 * (co.x * d.x * d.x + co.z * d.y * d.y) - co.y * d.x * d.y;
-                if power > 0.0 {
-                    continue;
-                }
-                let gauss = exp(power);
-                let raw_alpha = mo.z * gauss;
-                let alpha = min(0.99, raw_alpha);
-                if alpha < 1.0 / 255.0 {
-                    continue;
-                }
-                t[q] = t[q] / (1.0 - alpha);
-                let na = next_alpha[q];
-                behind_rgbd[q] = na * next_rgbd[q] + (1.0 - na) * behind_rgbd[q];
-                behind_nocs[q] = na * next_nocs[q] + (1.0 - na) * behind_nocs[q];
-                let v_alpha = (dot(rgbd - behind_rgbd[q], v_rgbd[q]) + dot(nocs - behind_nocs[q], v_nocs[q])) * t[q]
-                    - final_t[q] / (1.0 - alpha) * v_final_t[q];
-                next_alpha[q] = alpha;
-                next_rgbd[q] = rgbd;
-                next_nocs[q] = nocs;
+            let nocs = batch_nocs[buf][j];
+            let dx = mo.x - f32(px);
+            let dy = vec4<f32>(mo.y) - fpy;
+            let power = -0.5 * (co.x * dx * dx + co.z * dy * dy) - co.y * dx * dy;
+            // Clamped so that masked-out lanes stay finite.
+            let gauss = exp(min(power, vec4<f32>(0.0)));
+            let raw_alpha = mo.z * gauss;
+            let alpha = min(vec4<f32>(0.99), raw_alpha);
+            let hit = (vec4<u32>(pos) < last) & (power <= vec4<f32>(0.0)) & (alpha >= vec4<f32>(1.0 / 255.0));
+            let step_alpha = select(vec4<f32>(0.0), alpha, hit);
 
-                let w = alpha * t[q];
-                g_rgbd += w * v_rgbd[q];
-                g_nocs += w * v_nocs[q];
-                // A capped alpha does not depend on opacity or shape.
-                if raw_alpha < 0.99 {
-                    g_opacity += gauss * v_alpha;
-                    let v_power = v_alpha * mo.z * gauss;
-                    g_mean += v_power * vec2<f32>(-co.x * d.x - co.y * d.y, -co.z * d.y - co.y * d.x);
-                    g_conic += v_power * vec3<f32>(-0.5 * d.x * d.x, -d.x * d.y, -0.5 * d.y * d.y);
-                }
-            }
-            let at = j * V_STRIDE * THREADS + lindex;
-            partials[at + (V_MEAN2D + 0u) * THREADS] = g_mean.x;
-            partials[at + (V_MEAN2D + 1u) * THREADS] = g_mean.y;
-            partials[at + (V_CONIC + 0u) * THREADS] = g_conic.x;
-            partials[at + (V_CONIC + 1u) * THREADS] = g_conic.y;
-            partials[at + (V_CONIC + 2u) * THREADS] = g_conic.z;
-            partials[at + V_OPACITY * THREADS] = g_opacity;
-            partials[at + (V_RGB + 0u) * THREADS] = g_rgbd.x;
-            partials[at + (V_RGB + 1u) * THREADS] = g_rgbd.y;
-            partials[at + (V_RGB + 2u) * THREADS] = g_rgbd.z;
-            partials[at + V_DEPTH * THREADS] = g_rgbd.w;
-            partials[at + (V_NOCS + 0u) * THREADS] = g_nocs.x;
-            partials[at + (V_NOCS + 1u) * THREADS] = g_nocs.y;
-            partials[at + (V_NOCS + 2u) * THREADS] = g_nocs.z;
-        }
-        workgroupBarrier();
+            t = t / (1.0 - step_alpha);
+            let na = select(vec4<f32>(0.0), next_alpha, hit);
+            behind_rgbd = toward(behind_rgbd, next_rgbd, na);
+            behind_nocs = toward(behind_nocs, next_nocs, na);
+            let v_alpha = (weighted_difference(rgbd, behind_rgbd, v_rgbd) + weighted_difference(nocs, behind_nocs, v_nocs)) * t
+                - final_t / (1.0 - alpha) * v_final_t;
+            next_rgbd = replaced(next_rgbd, rgbd, hit);
+            next_nocs = replaced(next_nocs, nocs, hit);
+            next_alpha = select(next_alpha, alpha, hit);
 
-        // Load batch b + 1 while reducing batch b.
-        let next_hi = batch_hi - count;
-        if lindex < min(BATCH, next_hi - lo) {
-            load_entry(1u - buf, lindex, list_start + next_hi - 1u - lindex);
-        }
-        // Thread s sums (entry, component) pairs s and s + THREADS over the
-        // threads, in a fixed order, and adds the result once.
-        for (var s = lindex; s < count * V_STRIDE; s += THREADS) {
-            let component = s % V_STRIDE;
-            if ((chunk.components >> component) & 1u) == 0u {
-                continue;
-            }
-            var sum = vec4<f32>(0.0);
-            let base = s * THREADS;
-            for (var i = 0u; i < THREADS; i += 4u) {
-                sum += vec4<f32>(partials[base + i], partials[base + i + 1u], partials[base + i + 2u], partials[base + i + 3u]);
-            }
-            let total = (sum.x + sum.y) + (sum.z + sum.w);
-            if total != 0.0 {
-                add_gradient(V_STRIDE * batch_ids[buf][s / V_STRIDE] + component, total);
+            // Row vector × matrix: per column, the sum over the four pixels.
+            let w = step_alpha * t;
+            let g_rgbd = w * v_rgbd;
+            let g_nocs = (w * v_nocs).xyz;
+            // A capped alpha does not depend on opacity or shape.
+            let v_shape = select(vec4<f32>(0.0), v_alpha, hit & (raw_alpha < vec4<f32>(0.99)));
+            let g_opacity = dot(gauss, v_shape);
+            let v_power = v_shape * mo.z * gauss;
+            let g_mean = vec2<f32>(dot(v_power, -co.x * dx - co.y * dy), dot(v_power, -co.z * dy - co.y * dx));
+            let g_conic = vec3<f32>(dot(v_power, vec4<f32>(-0.5 * dx * dx)), dot(v_power, -dx * dy), dot(v_power, -0.5 * dy * dy));
+
+            let g = batch_ids[buf][j];
+            let s0 = group_sum(vec4<f32>(g_mean, g_conic.xy));
+            let s1 = group_sum(vec4<f32>(g_conic.z, g_opacity, g_rgbd.xy));
+            let s2 = group_sum(vec4<f32>(g_rgbd.zw, g_nocs.xy));
+            let s3 = group_sum(vec4<f32>(g_nocs.z, 0.0, 0.0, 0.0));
+            if leads_group(lindex) {
+                // In the order of V_MEAN2D .. V_NOCS.
+                add_components(g, 0u, s0);
+                add_components(g, 4u, s1);
+                add_components(g, 8u, s2);
+                add_components(g, 12u, s3);
             }
         }
     }
@@ -252,10 +283,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) 
         for (var q = 0u; q < ROWS; q++) {
             if last[q] > 0u {
                 let c = CARRY_STRIDE * pix[q];
-                carry[c] = behind_rgbd[q];
-                carry[c + 1u] = vec4<f32>(behind_nocs[q], t[q]);
-                carry[c + 2u] = next_rgbd[q];
-                carry[c + 3u] = vec4<f32>(next_nocs[q], next_alpha[q]);
+                carry[c] = vec4<f32>(behind_rgbd[0][q], behind_rgbd[1][q], behind_rgbd[2][q], behind_rgbd[3][q]);
+                carry[c + 1u] = vec4<f32>(behind_nocs[0][q], behind_nocs[1][q], behind_nocs[2][q], t[q]);
+                carry[c + 2u] = vec4<f32>(next_rgbd[0][q], next_rgbd[1][q], next_rgbd[2][q], next_rgbd[3][q]);
+                carry[c + 3u] = vec4<f32>(next_nocs[0][q], next_nocs[1][q], next_nocs[2][q], next_alpha[q]);
             }
         }
     }

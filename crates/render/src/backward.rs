@@ -54,7 +54,8 @@ pub enum FloatAtomics {
     CompareExchange,
 }
 
-/// The two lines of backward_rasterize.wgsl that differ between the variants.
+/// The lines of backward_rasterize.wgsl that differ between the variants:
+/// the float atomics' two, and the subgroup reduction's two.
 const NATIVE_ALIAS: &str = "alias GradientAtomic = atomic<f32>;";
 const NATIVE_ADD: &str = "fn add_gradient(i: u32, v: f32) { atomicAdd(&v_projected[i], v); }";
 const FALLBACK_ALIAS: &str = "alias GradientAtomic = atomic<u32>;";
@@ -68,39 +69,52 @@ const FALLBACK_ADD: &str = "fn add_gradient(i: u32, v: f32) {
         old = swap.old_value;
     }
 }";
+const SUBGROUP_SUM: &str = "fn group_sum(v: vec4<f32>) -> vec4<f32> { return subgroupAdd(v); }";
+const SUBGROUP_LEADER: &str = "fn leads_group(thread: u32) -> bool { return subgroupBroadcastFirst(thread) == thread; }";
+const THREAD_SUM: &str = "fn group_sum(v: vec4<f32>) -> vec4<f32> { return v; }";
+const THREAD_LEADER: &str = "fn leads_group(thread: u32) -> bool { return true; }";
 
-impl FloatAtomics {
-    /// Native where the device has float atomics, the fallback otherwise.
+/// How the rasterizer's backward is compiled for a device.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BackwardVariant {
+    pub atomics: FloatAtomics,
+    /// Each Gaussian's gradient is summed over a subgroup (`subgroupAdd`,
+    /// needs `SUBGROUP`) and added once per subgroup; without, every thread
+    /// adds its own sums: correct, but with 8–64 times the atomic adds.
+    pub subgroups: bool,
+}
+
+impl BackwardVariant {
+    /// The fastest variant the device supports.
     pub fn for_features(features: GpuFeatures) -> Self {
-        if features.float32_atomics {
-            Self::Native
-        } else {
-            Self::CompareExchange
-        }
+        let atomics = if features.float32_atomics { FloatAtomics::Native } else { FloatAtomics::CompareExchange };
+        Self { atomics, subgroups: features.subgroups }
     }
 
     /// The rasterizer kernel in this variant.
     fn rasterize_kernel(self) -> Kernel {
-        let kernel = shaders::backward_rasterize();
-        match self {
-            Self::Native => kernel,
-            Self::CompareExchange => Kernel {
-                name: "backward_rasterize (compare-exchange)",
-                source: kernel.source.replace(NATIVE_ALIAS, FALLBACK_ALIAS).replace(NATIVE_ADD, FALLBACK_ADD),
-            },
+        let mut source = shaders::backward_rasterize().source;
+        if self.atomics == FloatAtomics::CompareExchange {
+            source = source.replace(NATIVE_ALIAS, FALLBACK_ALIAS).replace(NATIVE_ADD, FALLBACK_ADD);
         }
+        if !self.subgroups {
+            source = source.replace(SUBGROUP_SUM, THREAD_SUM).replace(SUBGROUP_LEADER, THREAD_LEADER);
+        }
+        let name = match (self.atomics, self.subgroups) {
+            (FloatAtomics::Native, true) => "backward_rasterize",
+            (FloatAtomics::CompareExchange, true) => "backward_rasterize (compare-exchange)",
+            (FloatAtomics::Native, false) => "backward_rasterize (per-thread sums)",
+            (FloatAtomics::CompareExchange, false) => "backward_rasterize (compare-exchange, per-thread sums)",
+        };
+        Kernel { name, source }
     }
 }
 
-/// Every backward kernel as the device compiles it in `atomics`' variant, for
-/// validation tests (the native one needs naga's `SHADER_FLOAT32_ATOMIC`).
-pub fn kernels(atomics: FloatAtomics) -> Vec<Kernel> {
-    vec![
-        atomics.rasterize_kernel(),
-        shaders::backward_project_2d(),
-        shaders::backward_project_3d(),
-        shaders::backward_reduce_pose(),
-    ]
+/// Every backward kernel as the device compiles it in `variant`, for
+/// validation tests (naga needs `SHADER_FLOAT32_ATOMIC` for native atomics,
+/// `SUBGROUP` for subgroups).
+pub fn kernels(variant: BackwardVariant) -> Vec<Kernel> {
+    vec![variant.rasterize_kernel(), shaders::backward_project_2d(), shaders::backward_project_3d(), shaders::backward_reduce_pose()]
 }
 
 /// Which gradients to compute; the others read back as zero, and the work
@@ -170,6 +184,8 @@ pub enum BackwardError {
     NonFinite { field: &'static str, pixel: usize },
     #[error("adapter `{0}` has no f32 atomics (SHADER_FLOAT32_ATOMIC): use FloatAtomics::CompareExchange")]
     NoFloatAtomics(String),
+    #[error("adapter `{0}` has no subgroup operations (SUBGROUP): use a variant without subgroups")]
+    NoSubgroups(String),
 }
 
 pub type Result<T, E = BackwardError> = std::result::Result<T, E>;
@@ -471,7 +487,7 @@ struct CountUniforms {
 
 /// The compiled backward kernels. One per device.
 pub struct Backward {
-    atomics: FloatAtomics,
+    variant: BackwardVariant,
     rasterize: wgpu::ComputePipeline,
     project_2d: wgpu::ComputePipeline,
     project_3d: wgpu::ComputePipeline,
@@ -480,26 +496,30 @@ pub struct Backward {
 }
 
 impl Backward {
-    /// Compiles the kernels, with native float atomics where the device has them.
+    /// Compiles the kernels in the fastest variant the device supports.
     pub fn new(ctx: &GpuContext) -> Self {
-        Self::build(ctx, FloatAtomics::for_features(ctx.features()))
+        Self::build(ctx, BackwardVariant::for_features(ctx.features()))
     }
 
-    /// Compiles the kernels with the given atomics (tests force the fallback
-    /// with this); native atomics need the device feature.
-    pub fn with_atomics(ctx: &GpuContext, atomics: FloatAtomics) -> Result<Self> {
-        if atomics == FloatAtomics::Native && !ctx.features().float32_atomics {
+    /// Compiles the kernels in `variant` (tests force the fallbacks with
+    /// this); native atomics and subgroups need the device features.
+    pub fn with_variant(ctx: &GpuContext, variant: BackwardVariant) -> Result<Self> {
+        let features = ctx.features();
+        if variant.atomics == FloatAtomics::Native && !features.float32_atomics {
             return Err(BackwardError::NoFloatAtomics(ctx.adapter_info().name.clone()));
         }
-        Ok(Self::build(ctx, atomics))
+        if variant.subgroups && !features.subgroups {
+            return Err(BackwardError::NoSubgroups(ctx.adapter_info().name.clone()));
+        }
+        Ok(Self::build(ctx, variant))
     }
 
-    fn build(ctx: &GpuContext, atomics: FloatAtomics) -> Self {
+    fn build(ctx: &GpuContext, variant: BackwardVariant) -> Self {
         let device = &ctx.device;
         let pipeline = |kernel: Kernel| compute_pipeline(device, kernel.name, &kernel.source);
         Self {
-            atomics,
-            rasterize: pipeline(atomics.rasterize_kernel()),
+            variant,
+            rasterize: pipeline(variant.rasterize_kernel()),
             project_2d: pipeline(shaders::backward_project_2d()),
             project_3d: pipeline(shaders::backward_project_3d()),
             reduce_pose: pipeline(shaders::backward_reduce_pose()),
@@ -507,8 +527,8 @@ impl Backward {
         }
     }
 
-    pub fn atomics(&self) -> FloatAtomics {
-        self.atomics
+    pub fn variant(&self) -> BackwardVariant {
+        self.variant
     }
 
     /// The backward pass of `frame` (rendered from `model`) for the image
@@ -573,12 +593,8 @@ impl Backward {
             buffer.ensure(ctx, bytes)?;
         }
 
-        let wanted = WantedUniforms {
-            pose: u32::from(options.pose),
-            geometry: u32::from(options.geometry),
-            sh: u32::from(options.sh),
-            _pad: 0,
-        };
+        let wanted =
+            WantedUniforms { pose: u32::from(options.pose), geometry: u32::from(options.geometry), sh: u32::from(options.sh), _pad: 0 };
         ctx.scoped("backward", || {
             let device = &ctx.device;
             let mut encoder = device.create_command_encoder(&Default::default());
@@ -644,8 +660,8 @@ impl Backward {
                             grads.twists.buffer().as_entire_binding(),
                         ],
                     );
-                    let mut pass = encoder
-                        .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("reduce pose"), timestamp_writes: None });
+                    let mut pass =
+                        encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("reduce pose"), timestamp_writes: None });
                     pass.set_pipeline(&self.reduce_pose);
                     pass.set_bind_group(0, &reduce, &[]);
                     pass.dispatch_workgroups(1, 1, 1);
@@ -726,12 +742,15 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_fallback_rewrites_both_atomic_lines() {
-        let native = shaders::backward_rasterize().source;
-        assert_eq!(native.matches(NATIVE_ALIAS).count(), 1);
-        assert_eq!(native.matches(NATIVE_ADD).count(), 1);
-        let fallback = FloatAtomics::CompareExchange.rasterize_kernel().source;
+    fn the_fallbacks_rewrite_their_lines() {
+        let fast = shaders::backward_rasterize().source;
+        for line in [NATIVE_ALIAS, NATIVE_ADD, SUBGROUP_SUM, SUBGROUP_LEADER] {
+            assert_eq!(fast.matches(line).count(), 1, "{line}");
+        }
+        let fallback = BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: false }.rasterize_kernel().source;
         assert!(!fallback.contains("atomic<f32>") && fallback.contains(FALLBACK_ADD));
+        assert!(!fallback.contains(SUBGROUP_SUM) && !fallback.contains(SUBGROUP_LEADER));
+        assert!(fallback.contains(THREAD_SUM) && fallback.contains(THREAD_LEADER));
     }
 
     #[test]

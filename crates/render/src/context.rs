@@ -15,7 +15,7 @@ const STORAGE_BUFFERS_PER_STAGE: u32 = 8;
 pub struct GpuFeatures {
     /// `atomicAdd` on f32 in storage buffers (the backward pass's fast path).
     pub float32_atomics: bool,
-    /// Subgroup operations; never required.
+    /// Subgroup operations (the backward pass's fast path); never required.
     pub subgroups: bool,
 }
 

@@ -21,7 +21,7 @@ pub mod scan;
 pub mod shaders;
 pub mod sort;
 
-pub use backward::{Backward, BackwardError, BackwardOptions, FloatAtomics, GpuGradients, GpuImageGradients};
+pub use backward::{Backward, BackwardError, BackwardOptions, BackwardVariant, FloatAtomics, GpuGradients, GpuImageGradients};
 pub use context::{GpuContext, GpuFeatures};
 pub use error::{RenderError, Result};
 pub use forward::{GpuFrame, Projected, Renderer, CHUNK_LEN, TILE_SIZE};

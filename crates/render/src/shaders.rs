@@ -52,7 +52,7 @@ fn with_backward_common(name: &'static str, body: &str) -> Kernel {
     Kernel { name, source: format!("{COMMON}\n{BACKWARD_COMMON}\n{body}") }
 }
 
-/// With native f32 atomics; `backward::FloatAtomics` rewrites it for the fallback.
+/// With native f32 atomics and subgroups; `backward::BackwardVariant` rewrites it for the fallbacks.
 pub(crate) fn backward_rasterize() -> Kernel {
     with_backward_common("backward_rasterize", shader_file!("backward_rasterize.wgsl"))
 }

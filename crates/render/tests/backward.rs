@@ -1,7 +1,7 @@
 //! The GPU backward pass against the f64 CPU reference
-//! (`splat::reference::backward`), both float-atomics paths, buffer reuse,
-//! the loop cap, invariants, refusals, and a small pose recovery by plain
-//! gradient descent. Runs on lavapipe.
+//! (`splat::reference::backward`) in every variant (float atomics,
+//! subgroups), buffer reuse, the loop cap, invariants, refusals, and a small
+//! pose recovery by plain gradient descent. Runs on lavapipe.
 
 mod common;
 
@@ -9,7 +9,9 @@ use common::{camera_for, gpu, random_model, random_pose, rng};
 use lie::{Camera, Intrinsics, Se3, Vector3, Vector6};
 use rand::Rng;
 use render::backward::{kernels, BackwardError};
-use render::{Backward, BackwardOptions, FloatAtomics, GpuContext, GpuFrame, GpuGradients, GpuImageGradients, GpuModel, Renderer};
+use render::{
+    Backward, BackwardOptions, BackwardVariant, FloatAtomics, GpuContext, GpuFrame, GpuGradients, GpuImageGradients, GpuModel, Renderer,
+};
 use splat::reference::{Gradients, ImageGradients};
 use splat::{GaussianModel, RenderSettings};
 
@@ -84,9 +86,11 @@ fn assert_gradients_close(gpu: &Gradients, cpu: &Gradients, what: &str, outlier_
     };
     check("2D mean", two_d(gpu, &|v| v.mean2d.to_vec()), two_d(cpu, &|v| v.mean2d.to_vec()));
     check("2D conic", two_d(gpu, &|v| v.conic.to_vec()), two_d(cpu, &|v| v.conic.to_vec()));
-    check("2D colour, depth, nocs", two_d(gpu, &|v| [&v.rgb[..], &[v.depth], &v.nocs[..]].concat()), two_d(cpu, &|v| {
-        [&v.rgb[..], &[v.depth], &v.nocs[..]].concat()
-    }));
+    check(
+        "2D colour, depth, nocs",
+        two_d(gpu, &|v| [&v.rgb[..], &[v.depth], &v.nocs[..]].concat()),
+        two_d(cpu, &|v| [&v.rgb[..], &[v.depth], &v.nocs[..]].concat()),
+    );
     assert_eq!(gpu.per_gaussian_2d.len(), n);
     for (name, g, c) in [("left twist", &gpu.left_twist, &cpu.left_twist), ("right twist", &gpu.right_twist, &cpu.right_twist)] {
         assert_group_close(&format!("{what}: {name} ρ"), &g.as_slice()[..3], &c.as_slice()[..3], 0);
@@ -120,12 +124,13 @@ fn cpu_gradients(model: &GaussianModel, pose: &Se3, camera: &Camera, settings: &
 }
 
 /// Random scenes: (width, height, Gaussians, SH degree, seed).
-const SCENES: [(u32, u32, usize, u32, u64); 4] = [(32, 32, 10, 0, 21), (64, 48, 300, 1, 22), (96, 80, 2_000, 3, 23), (48, 96, 1_000, 3, 24)];
+const SCENES: [(u32, u32, usize, u32, u64); 4] =
+    [(32, 32, 10, 0, 21), (64, 48, 300, 1, 22), (96, 80, 2_000, 3, 23), (48, 96, 1_000, 3, 24)];
 
-fn check_scenes(atomics: FloatAtomics, scenes: &[(u32, u32, usize, u32, u64)]) {
+fn check_scenes(variant: BackwardVariant, scenes: &[(u32, u32, usize, u32, u64)]) {
     let mut guard = gpu();
     let (ctx, renderer) = &mut *guard;
-    let backward = Backward::with_atomics(ctx, atomics).expect("backward kernels");
+    let backward = Backward::with_variant(ctx, variant).expect("backward kernels");
     for &(width, height, n, sh_degree, seed) in scenes {
         let mut r = rng(seed);
         let model = random_model(&mut r, n, sh_degree);
@@ -135,40 +140,60 @@ fn check_scenes(atomics: FloatAtomics, scenes: &[(u32, u32, usize, u32, u64)]) {
         let v = random_linear_loss(&mut r, width, height);
         let cpu = cpu_gradients(&model, &pose, &camera, &settings, &v);
         let gpu = gpu_gradients(ctx, renderer, &backward, &model, &pose, &camera, &settings, &v, &BackwardOptions::ALL);
-        let what = format!("{atomics:?}, {width}x{height}, {n} Gaussians, SH {sh_degree}");
+        let what = format!("{variant:?}, {width}x{height}, {n} Gaussians, SH {sh_degree}");
         assert_gradients_close(&gpu, &cpu, &what, 0.003);
     }
 }
 
+const ALL_VARIANTS: [BackwardVariant; 4] = [
+    BackwardVariant { atomics: FloatAtomics::Native, subgroups: true },
+    BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: true },
+    BackwardVariant { atomics: FloatAtomics::Native, subgroups: false },
+    BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: false },
+];
+
 #[test]
-fn kernels_validate_in_both_atomics_variants() {
-    use naga::valid::{Capabilities, ValidationFlags, Validator};
-    for (atomics, capabilities) in
-        [(FloatAtomics::CompareExchange, Capabilities::default()), (FloatAtomics::Native, Capabilities::SHADER_FLOAT32_ATOMIC)]
-    {
-        for kernel in kernels(atomics) {
+fn kernels_validate_in_every_variant() {
+    use naga::valid::{Capabilities, ShaderStages, SubgroupOperationSet, ValidationFlags, Validator};
+    for variant in ALL_VARIANTS {
+        let mut capabilities = Capabilities::default();
+        if variant.atomics == FloatAtomics::Native {
+            capabilities |= Capabilities::SHADER_FLOAT32_ATOMIC;
+        }
+        if variant.subgroups {
+            capabilities |= Capabilities::SUBGROUP;
+        }
+        for kernel in kernels(variant) {
             let module = naga::front::wgsl::parse_str(&kernel.source)
                 .unwrap_or_else(|e| panic!("{} does not parse:\n{}", kernel.name, e.emit_to_string(&kernel.source)));
             Validator::new(ValidationFlags::all(), capabilities)
+                .subgroup_stages(ShaderStages::COMPUTE)
+                .subgroup_operations(SubgroupOperationSet::all())
                 .validate(&module)
                 .unwrap_or_else(|e| panic!("{} does not validate:\n{}", kernel.name, e.emit_to_string(&kernel.source)));
         }
     }
 }
 
+/// Every variant this adapter can run: the fastest on all scenes, the
+/// fallbacks on two.
 #[test]
-fn random_scenes_match_the_reference_with_native_atomics() {
-    let native = gpu().0.features().float32_atomics;
-    if !native {
-        eprintln!("skipped: this adapter has no f32 atomics (the fallback test covers it)");
-        return;
+fn random_scenes_match_the_reference_in_every_supported_variant() {
+    let features = gpu().0.features();
+    let fastest = BackwardVariant::for_features(features);
+    check_scenes(fastest, &SCENES);
+    for variant in ALL_VARIANTS {
+        let supported =
+            (variant.atomics == FloatAtomics::CompareExchange || features.float32_atomics) && (!variant.subgroups || features.subgroups);
+        if variant == fastest {
+            continue;
+        }
+        if !supported {
+            eprintln!("skipped {variant:?}: this adapter lacks its features");
+            continue;
+        }
+        check_scenes(variant, &SCENES[1..3]);
     }
-    check_scenes(FloatAtomics::Native, &SCENES);
-}
-
-#[test]
-fn random_scenes_match_the_reference_with_the_compare_exchange_fallback() {
-    check_scenes(FloatAtomics::CompareExchange, &SCENES[1..3]);
 }
 
 /// lavapipe stops shader loops after 65,535 iterations: the backward walk of a

@@ -3,8 +3,7 @@
 //! must not need float atomics or subgroups to run.
 
 fn validate(name: &str, source: &str) {
-    let module = naga::front::wgsl::parse_str(source)
-        .unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string(source)));
+    let module = naga::front::wgsl::parse_str(source).unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string(source)));
     naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
         .validate(&module)
         .unwrap_or_else(|e| panic!("{name} does not validate:\n{}", e.emit_to_string(source)));
@@ -37,11 +36,12 @@ fn loss_kernels_validate() {
     }
 }
 
-/// The compare-exchange variant; the native-atomics one needs naga's
-/// SHADER_FLOAT32_ATOMIC and is validated in tests/backward.rs.
+/// The variant without optional features; the others are validated in
+/// tests/backward.rs.
 #[test]
 fn backward_kernels_validate() {
-    let kernels = render::backward::kernels(render::FloatAtomics::CompareExchange);
+    let variant = render::BackwardVariant { atomics: render::FloatAtomics::CompareExchange, subgroups: false };
+    let kernels = render::backward::kernels(variant);
     assert_eq!(kernels.len(), 4);
     for kernel in &kernels {
         validate(kernel.name, &kernel.source);
