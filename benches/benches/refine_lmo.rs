@@ -21,7 +21,7 @@ fn refine_lmo(c: &mut Criterion) {
     let scene = dataset.split("test").and_then(|s| s.scene(2)).expect("scene 2");
     let frame = scene.frame(402).expect("frame 402");
     let camera = frame.camera().expect("camera");
-    let rgb: Vec<[f32; 3]> = frame.rgb().expect("rgb").pixels().map(|p| p.0.map(|v| f32::from(v) / 255.0)).collect();
+    let rgb = bop::unit_rgb(&frame.rgb().expect("rgb"));
     let noise = GtNoise { rotation_deg: 10.0, translation_mm: 10.0, seed: 0 };
 
     let mut group = c.benchmark_group(format!("refine LM-O frame 402 on {}", ctx.describe()));

@@ -107,6 +107,11 @@ pub(crate) fn read_mask(path: &Path) -> Result<Mask> {
     })
 }
 
+/// The pixels as RGB in [0, 1], row-major: what renders are compared with.
+pub fn unit_rgb(rgb: &image::RgbImage) -> Vec<[f32; 3]> {
+    rgb.pixels().map(|p| p.0.map(|v| f32::from(v) / 255.0)).collect()
+}
+
 /// An 8-bit RGB image sampled bilinearly at frame point (u, v), pixel centres
 /// at integers, as sRGB values in [0, 1]; texels outside the image count as
 /// black. Crops for the Pose-Unet are cut with it, at training

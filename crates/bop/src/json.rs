@@ -15,7 +15,7 @@ pub(crate) const M_PER_MM: f64 = 1e-3;
 
 /// Deserializes a whole file; errors carry the JSON path of the bad field
 /// (through `serde_path_to_error`) and serde_json's line and column.
-pub(crate) fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T> {
+pub fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T> {
     let text = std::fs::read_to_string(path).map_err(|e| BopError::io(path, e))?;
     let mut de = serde_json::Deserializer::from_str(&text);
     let value = serde_path_to_error::deserialize(&mut de).map_err(|e| {

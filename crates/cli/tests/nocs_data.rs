@@ -2,24 +2,17 @@
 //! the asked size, and NOCS values sit exactly on the mask, inside [0, 1].
 
 use std::path::Path;
-use std::process::Command;
 
 mod common;
 
-use common::{fresh_dir, lmo_models};
+use common::{fresh_dir, gs2pose, lmo_models, path_arg};
 
 fn run(out: &Path, seed: u64) {
-    let models = lmo_models();
-    let output = Command::new(env!("CARGO_BIN_EXE_gs2pose"))
-        .args(["nocs-data", "--models"])
-        .arg(&models)
-        .arg("--out")
-        .arg(out)
-        .args(["--objects", "1,5", "--samples", "3", "--size", "32", "--crop-scale", "1.3", "--seed"])
-        .arg(seed.to_string())
-        .output()
-        .expect("gs2pose runs");
-    assert!(output.status.success(), "gs2pose nocs-data failed: {}", String::from_utf8_lossy(&output.stderr));
+    let seed = seed.to_string();
+    gs2pose([
+        "nocs-data", "--models", path_arg(&lmo_models()), "--out", path_arg(out), "--objects", "1,5", "--samples", "3", "--size", "32",
+        "--crop-scale", "1.3", "--seed", seed.as_str(),
+    ]);
 }
 
 #[test]

@@ -3,18 +3,10 @@
 //! `eval` of both CSVs: the registered poses pass ADD(-S), the starts fail.
 
 use std::path::Path;
-use std::process::Command;
 
 mod common;
 
-use common::{fresh_dir, lmo_models};
-
-fn gs2pose(args: &[&str]) -> String {
-    let output = Command::new(env!("CARGO_BIN_EXE_gs2pose")).args(args).env("WGPU_BACKEND", "vulkan").output().expect("gs2pose runs");
-    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
-    assert!(output.status.success(), "gs2pose {args:?} failed:\n{stderr}");
-    String::from_utf8_lossy(&output.stdout).into_owned() + &stderr
-}
+use common::{fresh_dir, gs2pose, lmo_models, path_arg as s};
 
 fn overall(json: &Path) -> serde_json::Value {
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
@@ -27,8 +19,7 @@ fn run_then_eval_on_a_synthetic_dataset() {
     let dir = fresh_dir("run_eval");
     let models = lmo_models();
     let data = dir.join("synth");
-    let s = |p: &Path| p.to_str().unwrap().to_owned();
-    gs2pose(&["synth", "--models", &s(&models), "--out", &s(&data), "--objects", "1", "--frames", "2", "--seed", "3", "--clutter", "0",
+    gs2pose(["synth", "--models", s(&models), "--out", s(&data), "--objects", "1", "--frames", "2", "--seed", "3", "--clutter", "0",
         "--distance-mm", "500,700"]);
     let gs = dir.join("gs");
     std::fs::create_dir_all(&gs).unwrap();
@@ -39,14 +30,14 @@ fn run_then_eval_on_a_synthetic_dataset() {
     for stages in ["icp", "none"] {
         let csv = dir.join(format!("{stages}.csv"));
         let vis = dir.join(format!("vis_{stages}"));
-        gs2pose(&[
-            "run", "--dataset", &s(&data), "--models", &s(&gs), "--init", "gt-noise:10,25,1", "--stages", stages, "--out", &s(&csv),
-            "--vis", &s(&vis), "--log", &s(&dir.join(format!("{stages}.jsonl"))),
+        gs2pose([
+            "run", "--dataset", s(&data), "--models", s(&gs), "--init", "gt-noise:10,25,1", "--stages", stages, "--out", s(&csv),
+            "--vis", s(&vis), "--log", s(&dir.join(format!("{stages}.jsonl"))),
         ]);
         let pngs = std::fs::read_dir(&vis).unwrap().count();
         assert_eq!(pngs, 2, "one overlay per image");
         let json = dir.join(format!("{stages}.json"));
-        let table = gs2pose(&["eval", "--dataset", &s(&data), "--results", &s(&csv), "--json", &s(&json)]);
+        let table = gs2pose(["eval", "--dataset", s(&data), "--results", s(&csv), "--json", s(&json)]);
         eprintln!("--stages {stages}:\n{table}");
         scores.push(overall(&json));
     }

@@ -2,41 +2,15 @@
 //! masks: the recomputed masks are synth's (the visible ones up to what
 //! the depth sensor hides), and there is an overlay per frame.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
 use bop::Dataset;
 
 mod common;
 
-use common::{fresh_dir, lmo_models};
+use common::{fresh_dir, gs2pose, gs2pose_output, lmo_model_subset, path_arg};
 
 const SIZE: (u32, u32) = (160, 120);
-
-fn gs2pose(args: &[&std::ffi::OsStr]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gs2pose")).args(args).output().expect("gs2pose runs")
-}
-
-fn succeed(args: &[&std::ffi::OsStr]) {
-    let output = gs2pose(args);
-    assert!(output.status.success(), "gs2pose {args:?} failed:\n{}", String::from_utf8_lossy(&output.stderr));
-}
-
-/// LM-O's ape and duck alone, so that only two small meshes are read; the
-/// clutter is then boxes.
-fn two_models(dir: &Path) -> PathBuf {
-    let models = dir.join("models_src");
-    std::fs::create_dir_all(&models).unwrap();
-    let lmo = lmo_models();
-    let info: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(lmo.join("models_info.json")).unwrap()).unwrap();
-    let kept: serde_json::Map<_, _> = info.into_iter().filter(|(k, _)| k == "1" || k == "9").collect();
-    std::fs::write(models.join("models_info.json"), serde_json::to_string(&kept).unwrap()).unwrap();
-    for id in [1, 9] {
-        let name = format!("obj_{id:06}.ply");
-        std::fs::copy(lmo.join(&name), models.join(&name)).unwrap();
-    }
-    models
-}
 
 fn copy_tree(from: &Path, to: &Path) {
     std::fs::create_dir_all(to).unwrap();
@@ -54,35 +28,37 @@ fn copy_tree(from: &Path, to: &Path) {
 #[test]
 fn masks_recomputed_from_depth_match_synths_and_come_with_overlays() {
     let dir = fresh_dir("synth_masks");
-    let (models, synthetic, stripped, vis) = (two_models(&dir), dir.join("synthetic"), dir.join("stripped"), dir.join("vis"));
+    let (models, synthetic, stripped, vis) = (lmo_model_subset(&dir, &[1, 9]), dir.join("synthetic"), dir.join("stripped"), dir.join("vis"));
     let (w, h) = (SIZE.0.to_string(), SIZE.1.to_string());
-    succeed(&[
-        "synth".as_ref(),
-        "--models".as_ref(),
-        models.as_os_str(),
-        "--out".as_ref(),
-        synthetic.as_os_str(),
-        "--objects".as_ref(),
-        "1,9".as_ref(),
-        "--scenes".as_ref(),
-        "1".as_ref(),
-        "--frames".as_ref(),
-        "2".as_ref(),
-        "--seed".as_ref(),
-        "5".as_ref(),
-        "--width".as_ref(),
-        w.as_ref(),
-        "--height".as_ref(),
-        h.as_ref(),
-        "--distance-mm".as_ref(),
-        "350,600".as_ref(),
+    // LM-O's ape and duck alone, so that only two small meshes are read; the
+    // clutter is then boxes.
+    gs2pose([
+        "synth",
+        "--models",
+        path_arg(&models),
+        "--out",
+        path_arg(&synthetic),
+        "--objects",
+        "1,9",
+        "--scenes",
+        "1",
+        "--frames",
+        "2",
+        "--seed",
+        "5",
+        "--width",
+        w.as_str(),
+        "--height",
+        h.as_str(),
+        "--distance-mm",
+        "350,600",
     ]);
     copy_tree(&synthetic, &stripped);
     let scene_dir = stripped.join("test/000000");
     std::fs::remove_dir_all(scene_dir.join("mask")).unwrap();
     std::fs::remove_dir_all(scene_dir.join("mask_visib")).unwrap();
     std::fs::remove_file(scene_dir.join("scene_gt_info.json")).unwrap();
-    succeed(&["masks".as_ref(), "--dataset".as_ref(), stripped.as_os_str(), "--vis".as_ref(), vis.as_os_str()]);
+    gs2pose(["masks", "--dataset", path_arg(&stripped), "--vis", path_arg(&vis)]);
 
     let (ours, again) = (Dataset::open(&synthetic).unwrap(), Dataset::open(&stripped).unwrap());
     let (ours, again) = (ours.split("test").unwrap().scene(0).unwrap(), again.split("test").unwrap().scene(0).unwrap());
@@ -149,7 +125,7 @@ fn masks_recomputed_from_depth_match_synths_and_come_with_overlays() {
 #[test]
 fn masks_on_a_missing_folder_fails_naming_it() {
     let missing = fresh_dir("synth_masks_missing").join("no_such_dataset");
-    let output = gs2pose(&["masks".as_ref(), "--dataset".as_ref(), missing.as_os_str()]);
+    let output = gs2pose_output(["masks", "--dataset", path_arg(&missing)]);
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains(missing.to_str().unwrap()), "{stderr}");

@@ -255,7 +255,7 @@ fn target_key(t: &Target, instance: u32) -> InstanceKey {
 
 fn load_frame(frame: &Frame, use_depth: bool) -> Result<LoadedFrame> {
     let rgb8 = frame.rgb()?;
-    let rgb = rgb8.pixels().map(|p| p.0.map(|v| f32::from(v) / 255.0)).collect();
+    let rgb = bop::unit_rgb(&rgb8);
     let depth = if use_depth {
         match frame.depth_m() {
             Ok(depth) => Some(depth),

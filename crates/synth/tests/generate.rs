@@ -12,15 +12,7 @@ use synth::{compute_masks, frame_gt, generate, lmo_camera, load_models, models_i
 /// A models folder with LM-O's ape (annotated) and cat (clutter) only.
 fn small_models(dir: &Path) -> PathBuf {
     let models = dir.join("models_src");
-    std::fs::create_dir_all(&models).unwrap();
-    let lmo = Path::new(common::LMO).join("models");
-    let info: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(lmo.join("models_info.json")).unwrap()).unwrap();
-    let kept: serde_json::Map<_, _> = info.into_iter().filter(|(k, _)| k == "1" || k == "6").collect();
-    std::fs::write(models.join("models_info.json"), serde_json::to_string(&kept).unwrap()).unwrap();
-    for id in [1, 6] {
-        let name = format!("obj_{id:06}.ply");
-        std::fs::copy(lmo.join(&name), models.join(&name)).unwrap();
-    }
+    synth::copy_models(&Path::new(common::LMO).join("models"), &[1, 6], &models).expect("copy the LM-O models");
     models
 }
 
@@ -156,4 +148,12 @@ fn bad_models_and_settings_are_named_in_the_error() {
 
     let err = synth::Model::from_mesh(&bop::Mesh::default(), Path::new("empty.ply")).unwrap_err();
     assert!(matches!(&err, SynthError::EmptyMesh { .. }) && err.to_string().contains("empty.ply"), "{err}");
+}
+
+#[test]
+fn copying_an_unlisted_model_names_the_models_info() {
+    let tmp = tempfile::tempdir().unwrap();
+    let err = synth::copy_models(&Path::new(common::LMO).join("models"), &[1, 99], &tmp.path().join("models")).unwrap_err();
+    assert!(matches!(err, SynthError::UnknownObject { obj_id: 99, .. }), "{err}");
+    assert!(err.to_string().contains("models_info.json"), "{err}");
 }

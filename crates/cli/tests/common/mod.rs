@@ -1,6 +1,9 @@
-//! What the binary's tests share.
+//! What the binary's tests share (each test binary uses a part of it).
+#![allow(dead_code)]
 
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 /// The LM-O meshes of `shared/data`.
 pub fn lmo_models() -> PathBuf {
@@ -14,4 +17,30 @@ pub fn fresh_dir(name: &str) -> PathBuf {
         std::fs::remove_dir_all(&dir).unwrap();
     }
     dir
+}
+
+/// A models folder of `dir` with only these LM-O objects (small meshes read fast).
+pub fn lmo_model_subset(dir: &Path, obj_ids: &[u32]) -> PathBuf {
+    let models = dir.join("models_src");
+    synth::copy_models(&lmo_models(), obj_ids, &models).expect("copy the LM-O models");
+    models
+}
+
+/// A path as a command-line argument (test paths are UTF-8).
+pub fn path_arg(path: &Path) -> &str {
+    path.to_str().expect("a UTF-8 test path")
+}
+
+/// Runs the binary (on lavapipe where there is no other adapter).
+pub fn gs2pose_output<S: AsRef<OsStr>>(args: impl IntoIterator<Item = S>) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gs2pose")).args(args).env("WGPU_BACKEND", "vulkan").output().expect("gs2pose runs")
+}
+
+/// Runs the binary, asserts it succeeded, and returns its stdout and stderr.
+pub fn gs2pose<S: AsRef<OsStr> + std::fmt::Debug>(args: impl IntoIterator<Item = S> + Clone) -> String {
+    let output = gs2pose_output(args.clone());
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    let shown: Vec<S> = args.into_iter().collect();
+    assert!(output.status.success(), "gs2pose {shown:?} failed:\n{stderr}");
+    String::from_utf8_lossy(&output.stdout).into_owned() + &stderr
 }
