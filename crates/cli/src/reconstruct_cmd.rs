@@ -35,6 +35,12 @@ pub struct ReconstructArgs {
     /// Real frames: the split to read.
     #[arg(long, default_value = "test")]
     split: String,
+    /// Real frames: use only the frames of this JSON file, a list
+    /// `[{"scene_id": 2, "im_id": 3}, ...]` or a BOP targets file such as
+    /// test_targets_bop19.json (its entries of --obj-id). --visib-min and
+    /// --every still apply to them.
+    #[arg(long, value_name = "FILE", conflicts_with = "from_mesh")]
+    frames: Option<PathBuf>,
     /// Mesh views: number of viewpoints on the sphere.
     #[arg(long, default_value_t = 100)]
     views: usize,
@@ -59,9 +65,18 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         let source = dataset.root().join("models");
         recon::mesh_views(&mesh, &source, &options)?
     } else {
-        let options =
-            FrameViewOptions { split: args.split.clone(), visib_min: args.visib_min, every: args.every, ..Default::default() };
-        recon::frame_views(&dataset, args.obj_id, &options)?
+        let frames = args.frames.as_deref().map(|path| recon::read_frame_list(path, args.obj_id)).transpose()?;
+        let options = FrameViewOptions {
+            split: args.split.clone(),
+            visib_min: args.visib_min,
+            every: args.every,
+            frames,
+            ..Default::default()
+        };
+        recon::frame_views(&dataset, args.obj_id, &options).with_context(|| match &args.frames {
+            Some(path) => format!("the frames listed in {}", path.display()),
+            None => format!("the frames of split {}", args.split),
+        })?
     };
     let (train, held_out) = recon::split_held_out(views, args.held_out);
     eprintln!("{} training views, {} held out", train.len(), held_out.len());

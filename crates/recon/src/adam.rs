@@ -1,6 +1,7 @@
-//! Adam (Kingma & Ba) on the host over read-back gradients, with the
-//! PyTorch bias correction 3DGS uses. One [`AdamState`] per parameter array;
-//! rows are Gaussians, so densification can gather and append rows.
+//! Adam (Kingma & Ba) with the PyTorch bias correction 3DGS uses, on the
+//! host: the plain mirror of the GPU step (`shaders/recon_adam.wgsl`, see
+//! `gpu_adam`), and the form the moments take while densification gathers
+//! rows. One [`AdamState`] per parameter array; rows are Gaussians.
 
 /// The hyper-parameters shared by every group (3DGS: β = (0.9, 0.999), ε = 1e-15).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -10,9 +11,43 @@ pub struct AdamConfig {
     pub epsilon: f32,
 }
 
+impl AdamConfig {
+    /// The bias corrections `(1 − β1^t, 1 − β2^t)` after `step` = t steps;
+    /// the GPU gets them from here, so both sides divide by the same numbers.
+    pub(crate) fn corrections(&self, step: i32) -> (f32, f32) {
+        (1.0 - self.beta1.powi(step), 1.0 - self.beta2.powi(step))
+    }
+}
+
 impl Default for AdamConfig {
     fn default() -> Self {
         Self { beta1: 0.9, beta2: 0.999, epsilon: 1e-15 }
+    }
+}
+
+/// The learning rates of one parameter group: the first `lead_len` floats
+/// of every row take `lead`, the others `rest` (the SH group: the DC
+/// coefficient's three colours vs the higher degrees).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RowRates {
+    pub lead: f32,
+    pub rest: f32,
+    pub lead_len: usize,
+}
+
+impl RowRates {
+    /// One rate for every float of the group.
+    pub fn uniform(lr: f32) -> Self {
+        Self { lead: lr, rest: lr, lead_len: 0 }
+    }
+
+    /// The rate of float `column` of a row.
+    pub fn at(&self, column: usize) -> f32 {
+        if column < self.lead_len {
+            self.lead
+        } else {
+            self.rest
+        }
     }
 }
 
@@ -30,26 +65,50 @@ impl AdamState {
         Self { width, m: vec![0.0; width * gaussians], v: vec![0.0; width * gaussians], step: 0 }
     }
 
-    /// One step `p ← p − lr(j)·m̂/(√v̂ + ε)` for every element j of `params`
-    /// (flat, `width` per Gaussian); `lr` may differ per element (SH DC vs rest).
-    pub fn step(&mut self, config: &AdamConfig, params: &mut [f32], grads: &[f32], lr: impl Fn(usize) -> f32) {
+    /// A state from its parts (moments read back from the GPU); `m` and `v`
+    /// hold `width` f32 per Gaussian.
+    pub(crate) fn from_parts(width: usize, m: Vec<f32>, v: Vec<f32>, step: i32) -> Self {
+        debug_assert_eq!(m.len(), v.len());
+        Self { width, m, v, step }
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn gaussians(&self) -> usize {
+        self.m.len() / self.width
+    }
+
+    /// Steps taken so far (t of the bias correction).
+    pub fn steps(&self) -> i32 {
+        self.step
+    }
+
+    /// The first and second moments, flat, `width` per Gaussian.
+    pub fn moments(&self) -> (&[f32], &[f32]) {
+        (&self.m, &self.v)
+    }
+
+    /// One step `p ← p − lr·m̂/(√v̂ + ε)` for every element of `params`
+    /// (flat, `width` per Gaussian), the rate of each by its column.
+    pub fn step(&mut self, config: &AdamConfig, params: &mut [f32], grads: &[f32], rates: RowRates) {
         debug_assert_eq!(params.len(), self.m.len());
         debug_assert_eq!(grads.len(), self.m.len());
         self.step += 1;
-        let correction1 = 1.0 - config.beta1.powi(self.step);
-        let correction2 = 1.0 - config.beta2.powi(self.step);
+        let (correction1, correction2) = config.corrections(self.step);
         for (j, ((p, &g), (m, v))) in params.iter_mut().zip(grads).zip(self.m.iter_mut().zip(self.v.iter_mut())).enumerate() {
             *m = config.beta1 * *m + (1.0 - config.beta1) * g;
             *v = config.beta2 * *v + (1.0 - config.beta2) * g * g;
             let m_hat = *m / correction1;
             let v_hat = *v / correction2;
-            *p -= lr(j) * m_hat / (v_hat.sqrt() + config.epsilon);
+            *p -= rates.at(j % self.width) * m_hat / (v_hat.sqrt() + config.epsilon);
         }
     }
 
-    /// Keeps the rows `rows` (in that order, repeats allowed); rows listed in
-    /// `fresh` positions of the result start from zero moments, as new
-    /// Gaussians do in 3DGS.
+    /// Keeps the rows `rows` (in that order, repeats allowed); the rows of
+    /// the result from `fresh_from` on start from zero moments, as new
+    /// Gaussians do in 3DGS. The step count goes on.
     pub fn gather(&mut self, rows: &[usize], fresh_from: usize) {
         let w = self.width;
         let pick = |values: &[f32]| -> Vec<f32> {
@@ -81,7 +140,7 @@ mod tests {
         let config = AdamConfig::default();
         let mut state = AdamState::new(2, 1);
         let mut params = [1.0, -2.0];
-        state.step(&config, &mut params, &[0.5, -3.0], |_| 0.1);
+        state.step(&config, &mut params, &[0.5, -3.0], RowRates::uniform(0.1));
         assert!((params[0] - 0.9).abs() < 1e-6, "{params:?}");
         assert!((params[1] + 1.9).abs() < 1e-6, "{params:?}");
     }
@@ -91,8 +150,8 @@ mod tests {
         let config = AdamConfig { beta1: 0.9, beta2: 0.999, epsilon: 1e-8 };
         let mut state = AdamState::new(1, 1);
         let mut p = [0.0f32];
-        state.step(&config, &mut p, &[1.0], |_| 0.01);
-        state.step(&config, &mut p, &[-2.0], |_| 0.01);
+        state.step(&config, &mut p, &[1.0], RowRates::uniform(0.01));
+        state.step(&config, &mut p, &[-2.0], RowRates::uniform(0.01));
         // m = 0.9·0.1 + 0.1·(−2) = −0.11, v = 0.999·0.001 + 0.001·4 = 0.004999;
         // m̂ = −0.11/0.19, v̂ = 0.004999/0.001999.
         let m_hat = -0.11f64 / 0.19;
@@ -106,7 +165,7 @@ mod tests {
         let config = AdamConfig::default();
         let mut state = AdamState::new(1, 3);
         let mut p = [0.0; 3];
-        state.step(&config, &mut p, &[1.0, 2.0, 3.0], |_| 0.1);
+        state.step(&config, &mut p, &[1.0, 2.0, 3.0], RowRates::uniform(0.1));
         state.gather(&[2, 0, 2], 2);
         assert_eq!(state.m.len(), 3);
         assert!((state.m[0] - 0.3).abs() < 1e-6 && (state.m[1] - 0.1).abs() < 1e-6);

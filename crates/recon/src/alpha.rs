@@ -8,12 +8,6 @@ use wgpu::util::DeviceExt;
 
 const WORKGROUP: u32 = 256;
 
-/// The WGSL source of every kernel of this crate, for validation tests:
-/// (name, source).
-pub fn kernels() -> Vec<(&'static str, &'static str)> {
-    vec![("recon_alpha_mask", include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shaders/recon_alpha_mask.wgsl")))]
-}
-
 /// `Params` in recon_alpha_mask.wgsl.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -48,19 +42,7 @@ pub(crate) struct AlphaMask {
 
 impl AlphaMask {
     pub(crate) fn new(ctx: &GpuContext) -> Self {
-        let (name, source) = kernels()[0];
-        let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some(name),
-            source: wgpu::ShaderSource::Wgsl(source.into()),
-        });
-        let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some(name),
-            layout: None,
-            module: &module,
-            entry_point: Some("main"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
+        let pipeline = crate::shaders::pipeline(ctx, crate::shaders::ALPHA_MASK);
         Self { pipeline }
     }
 

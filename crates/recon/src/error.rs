@@ -18,6 +18,16 @@ pub enum ReconError {
     EmptyModel,
     #[error("option `{field}`: {problem}")]
     InvalidOption { field: &'static str, problem: String },
+    #[error("frame list {}: {source}", path.display())]
+    FrameListRead { path: PathBuf, source: std::io::Error },
+    #[error("frame list {}: not a JSON list of {{\"scene_id\", \"im_id\"}} entries: {source}", path.display())]
+    FrameListJson { path: PathBuf, source: serde_json::Error },
+    #[error("frame list {}: lists no frame of object {obj_id}", path.display())]
+    FrameListEmpty { path: PathBuf, obj_id: u32 },
+    #[error("listed frame (scene {scene_id}, image {im_id}) is not in the dataset: {source}")]
+    ListedFrameMissing { scene_id: u32, im_id: u32, source: bop::BopError },
+    #[error("listed frame (scene {scene_id}, image {im_id}) has no ground truth of object {obj_id} in {}", path.display())]
+    ListedFrameWithoutObject { scene_id: u32, im_id: u32, obj_id: u32, path: PathBuf },
     #[error(transparent)]
     Render(#[from] render::RenderError),
     #[error(transparent)]

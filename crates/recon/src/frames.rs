@@ -1,8 +1,10 @@
 //! Training views from real posed BOP frames: object-centred crops of the
 //! frames where the object is visible enough, with `mask_visib` masks
-//! (computed with synth from the GT poses where the dataset has none).
+//! (computed with synth from the GT poses where the dataset has none),
+//! optionally from an explicit list of frames.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
 
 use bop::{Dataset, Frame};
 
@@ -23,12 +25,50 @@ pub struct FrameViewOptions {
     pub crop_scale: f64,
     /// Use the measured depth when the frame has one.
     pub with_depth: bool,
+    /// Only these frames of the split (`None`: all). `visib_min` and
+    /// `every` still apply to them; every listed frame must exist and
+    /// show the object.
+    pub frames: Option<Vec<FrameId>>,
 }
 
 impl Default for FrameViewOptions {
     fn default() -> Self {
-        Self { split: "test".into(), visib_min: 0.9, every: 1, crop_scale: 1.2, with_depth: true }
+        Self { split: "test".into(), visib_min: 0.9, every: 1, crop_scale: 1.2, with_depth: true, frames: None }
     }
+}
+
+/// One image of a BOP split.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Deserialize)]
+pub struct FrameId {
+    pub scene_id: u32,
+    pub im_id: u32,
+}
+
+/// An entry of a frame list file: a [`FrameId`], or a line of a BOP targets
+/// file (`test_targets_bop19.json`), whose other fields say which object.
+#[derive(serde::Deserialize)]
+struct ListedFrame {
+    scene_id: u32,
+    im_id: u32,
+    obj_id: Option<u32>,
+}
+
+/// Reads a JSON list of frames, `[{"scene_id": 2, "im_id": 3}, ...]`, or a
+/// BOP targets file, of which only the entries of `obj_id` count. Repeats
+/// are dropped; the result is in scene and image order.
+pub fn read_frame_list(path: &Path, obj_id: u32) -> Result<Vec<FrameId>> {
+    let text = std::fs::read_to_string(path).map_err(|source| ReconError::FrameListRead { path: path.to_path_buf(), source })?;
+    let entries: Vec<ListedFrame> =
+        serde_json::from_str(&text).map_err(|source| ReconError::FrameListJson { path: path.to_path_buf(), source })?;
+    let frames: BTreeSet<FrameId> = entries
+        .iter()
+        .filter(|e| e.obj_id.is_none_or(|id| id == obj_id))
+        .map(|e| FrameId { scene_id: e.scene_id, im_id: e.im_id })
+        .collect();
+    if frames.is_empty() {
+        return Err(ReconError::FrameListEmpty { path: path.to_path_buf(), obj_id });
+    }
+    Ok(frames.into_iter().collect())
 }
 
 /// The views of object `obj_id` in `dataset`, in scene and image order.
@@ -43,11 +83,23 @@ pub fn frame_views(dataset: &Dataset, obj_id: u32, options: &FrameViewOptions) -
     // Loaded on the first frame without mask files (all objects of the dataset occlude).
     let mut all_models: Option<BTreeMap<u32, synth::Model>> = None;
     let split = dataset.split(&options.split)?;
+    let listed: Option<BTreeSet<FrameId>> = options.frames.as_ref().map(|frames| frames.iter().copied().collect());
+    if let Some(listed) = &listed {
+        check_listed(&split, obj_id, listed)?;
+    }
     let mut views = Vec::new();
     let mut qualifying = 0usize;
-    for scene in split.scenes() {
-        let scene = scene?;
+    let scene_ids: BTreeSet<u32> = match &listed {
+        Some(listed) => listed.iter().map(|id| id.scene_id).collect(),
+        None => split.scene_ids().iter().copied().collect(),
+    };
+    for scene_id in scene_ids {
+        let scene = split.scene(scene_id)?;
         for frame in scene.frames() {
+            let id = FrameId { scene_id: frame.scene_id, im_id: frame.im_id };
+            if listed.as_ref().is_some_and(|listed| !listed.contains(&id)) {
+                continue;
+            }
             let Some((gt_index, gt)) = frame.gt.iter().enumerate().find(|(_, g)| g.obj_id == obj_id) else { continue };
             let visib = gt.info.map(|i| i.visib_fract);
             if visib.is_some_and(|v| v < options.visib_min) {
@@ -79,6 +131,30 @@ pub fn frame_views(dataset: &Dataset, obj_id: u32, options: &FrameViewOptions) -
         }
     }
     Ok(views)
+}
+
+/// Refuses a listed frame that the split lacks or that does not show `obj_id`.
+fn check_listed(split: &bop::Split, obj_id: u32, listed: &BTreeSet<FrameId>) -> Result<()> {
+    let mut current: Option<bop::Scene> = None;
+    for &id in listed {
+        let missing = |source| ReconError::ListedFrameMissing { scene_id: id.scene_id, im_id: id.im_id, source };
+        // The set is in scene order: each scene is read once.
+        let scene = match current.take() {
+            Some(scene) if scene.scene_id == id.scene_id => scene,
+            _ => split.scene(id.scene_id).map_err(missing)?,
+        };
+        let frame = scene.frame(id.im_id).map_err(missing)?;
+        if !frame.gt.iter().any(|g| g.obj_id == obj_id) {
+            return Err(ReconError::ListedFrameWithoutObject {
+                scene_id: id.scene_id,
+                im_id: id.im_id,
+                obj_id,
+                path: scene.dir().join("scene_gt.json"),
+            });
+        }
+        current = Some(scene);
+    }
+    Ok(())
 }
 
 /// The square crop around the object's projected centre; `None` when the

@@ -15,26 +15,28 @@
 //! Units: metres everywhere inside (poses, depth, the model); the saved PLY
 //! is rescaled to the BOP model's millimetres by the caller.
 //!
-//! The optimiser runs on the host over read-back gradients (sizes up to a
-//! few tens of thousands of Gaussians); float atomics in the backward make
-//! runs reproducible for a seed only up to summation order on the GPU.
+//! The Adam step runs on the GPU beside the backward; the host takes over
+//! only for densification and opacity resets. Float atomics in the backward
+//! make runs reproducible for a seed only up to summation order on the GPU.
 
 mod adam;
 mod alpha;
 mod densify;
 mod error;
 mod frames;
+mod gpu_adam;
 mod mesh_views;
 mod metrics;
+mod shaders;
 mod train;
 mod view;
 
-pub use adam::{AdamConfig, AdamState};
-pub use alpha::kernels;
+pub use adam::{AdamConfig, AdamState, RowRates};
 pub use densify::{densify_and_prune, reset_opacity, DensifyCounts, DensifyOptions, DensifyStats, Densified};
 pub use error::{ReconError, Result};
-pub use frames::{frame_views, FrameViewOptions};
+pub use frames::{frame_views, read_frame_list, FrameId, FrameViewOptions};
 pub use mesh_views::{fibonacci_sphere, init_from_mesh, init_in_box, look_at, mesh_views, MeshViewOptions};
 pub use metrics::{evaluate, masked_psnr, silhouette_iou, write_grid, write_json, Evaluation, ViewScores};
+pub use shaders::kernels;
 pub use train::{reconstruct, reconstruct_on, scene_extent, LearningRates, Progress, ReconOptions, ReconReport, Schedule};
 pub use view::{split_held_out, View};

@@ -1,5 +1,6 @@
-//! The optimisation loop: render a training view, the loss (GPU), its
-//! backward (GPU), Adam on the host, and adaptive density control.
+//! The optimisation loop: render a training view, the loss, its backward
+//! and the Adam step, all on the GPU; adaptive density control and opacity
+//! resets on the host, with a round trip of the model and the moments.
 
 use std::time::Instant;
 
@@ -9,13 +10,13 @@ use rand_chacha::ChaCha8Rng;
 use render::loss::{Exposure, GpuLoss, GpuObservation, RenderedPixels};
 use render::{Backward, BackwardOptions, GpuContext, GpuFrame, GpuGradients, GpuModel, Renderer};
 use splat::reference::loss::{LossConfig, Observation};
-use splat::reference::Gradients;
 use splat::{GaussianModel, RenderSettings};
 
-use crate::adam::{AdamConfig, AdamState};
+use crate::adam::{AdamConfig, AdamState, RowRates};
 use crate::alpha::{AlphaMask, AlphaTarget};
 use crate::densify::{densify_and_prune, reset_opacity, DensifyCounts, DensifyOptions, DensifyStats};
 use crate::error::{ReconError, Result};
+use crate::gpu_adam::{AdamKernel, GpuMoments, GroupStep};
 use crate::view::View;
 
 /// Per-group learning rates (3DGS defaults). The position rate is multiplied
@@ -93,7 +94,7 @@ impl Schedule {
     /// Whether opacities are reset after `step` (1-based) iterations: every
     /// `opacity_reset_every` while densification runs.
     pub fn resets_opacity_after(&self, step: usize) -> bool {
-        step <= self.densify_until && self.opacity_reset_every > 0 && step % self.opacity_reset_every == 0
+        step <= self.densify_until && self.opacity_reset_every > 0 && step.is_multiple_of(self.opacity_reset_every)
     }
 }
 
@@ -192,7 +193,10 @@ pub struct ReconReport {
     pub densified: DensifyCounts,
     pub final_loss: f64,
     pub wall_seconds: f64,
-    /// Of the wall time: reading gradients back and the host-side Adam.
+    /// Of the wall time: reading back the view-space gradients for
+    /// densification, and the model and moment round trips of densification
+    /// and opacity resets. A read-back blocks until the GPU has finished the
+    /// backward submitted before it, so this includes that wait.
     pub host_step_seconds: f64,
     pub iterations_per_second: f64,
     pub adapter: String,
@@ -250,30 +254,31 @@ pub fn reconstruct_on(
     let gpu_views = upload_views(ctx, &mut loss, views)?;
     let config = LossConfig { l1_weight: 1.0 - options.dssim_weight, depth_weight: options.depth_weight, min_rendered_alpha: None };
 
-    let mut model = init;
-    let mut optimizer = Optimizer::new(&model);
-    let mut stats = DensifyStats::new(model.len());
+    let sh_degree = init.sh_degree;
+    let mut gaussians = init.len();
+    let mut optimizer = Optimizer::new(ctx, &init);
+    let mut stats = DensifyStats::new(gaussians);
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
     let mut order: Vec<usize> = Vec::new();
-    let mut gpu_model = GpuModel::upload(ctx, &model)?;
+    let mut gpu_model = GpuModel::upload(ctx, &init)?;
     let mut frame = GpuFrame::new(ctx);
     let mut grads = GpuGradients::new(ctx);
     let mut report = ReconReport {
         iterations: options.iterations,
         training_views: views.len(),
-        initial_gaussians: model.len(),
+        initial_gaussians: gaussians,
         scene_extent_m: extent,
         adapter: ctx.describe(),
         ..Default::default()
     };
     let schedule = &options.schedule;
-    let mut active_degree = if schedule.sh_degree_every == 0 { model.sh_degree } else { 0 };
+    let mut active_degree = if schedule.sh_degree_every == 0 { sh_degree } else { 0 };
     let mut psnr = None;
     let mut host_seconds = 0.0;
 
     for iteration in 0..options.iterations {
         if schedule.sh_degree_every > 0 && iteration > 0 && iteration % schedule.sh_degree_every == 0 {
-            active_degree = (active_degree + 1).min(model.sh_degree);
+            active_degree = (active_degree + 1).min(sh_degree);
         }
         if order.is_empty() {
             order = (0..gpu_views.len()).collect();
@@ -283,7 +288,6 @@ pub fn reconstruct_on(
         let view = &gpu_views[v];
         let settings = RenderSettings { sh_degree: Some(active_degree), ..Default::default() };
 
-        gpu_model.update(ctx, &model)?;
         renderer.render_into(ctx, &mut frame, &gpu_model, &view.view.cam_from_obj, &view.view.camera, &settings)?;
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         loss.record(ctx, &mut encoder, RenderedPixels::of_frame(&frame)?, &view.observation, &config, &Exposure::default())?;
@@ -293,10 +297,12 @@ pub fn reconstruct_on(
         let geometry = BackwardOptions { pose: false, geometry: true, sh: true };
         backward.run_into(ctx, &mut grads, &gpu_model, &frame, loss.image_gradients()?, &geometry)?;
 
-        let host_started = Instant::now();
-        let gradients = grads.read(ctx)?;
         let densifying = iteration < schedule.densify_until;
         if densifying {
+            let host_started = Instant::now();
+            // Only the 2D-mean gradients are needed, but render keeps them
+            // private to `GpuGradients::read`, which copies every gradient.
+            let gradients = grads.read(ctx)?;
             let projected = frame.read_projected(ctx)?;
             let visible: Vec<bool> = projected.iter().map(|p| p.radius > 0).collect();
             let half = 0.5 * view.view.camera.width.max(view.view.camera.height) as f32;
@@ -306,35 +312,45 @@ pub fn reconstruct_on(
                 .map(|g| half * g.mean2d[0].hypot(g.mean2d[1]) as f32)
                 .collect();
             stats.add(&ndc, &visible);
+            host_seconds += host_started.elapsed().as_secs_f64();
         }
         let position_lr = options.lr.position_at(iteration, options.iterations) * extent;
-        optimizer.step(&mut model, &gradients, options, position_lr);
-        host_seconds += host_started.elapsed().as_secs_f64();
+        optimizer.step(ctx, &gpu_model, &grads, options, position_lr);
 
         let step = iteration + 1;
-        if densifying && step >= schedule.densify_from && step % schedule.densify_every == 0 {
-            let d = densify_and_prune(&model, &stats, &options.densify, extent, &mut rng);
-            optimizer.gather(&d.rows, d.fresh_from);
-            model = d.model;
-            stats = DensifyStats::new(model.len());
-            report.densified.cloned += d.counts.cloned;
-            report.densified.split += d.counts.split;
-            report.densified.pruned += d.counts.pruned;
-            if model.is_empty() {
-                return Err(ReconError::EmptyModel);
+        let densify_now = densifying && step >= schedule.densify_from && step.is_multiple_of(schedule.densify_every);
+        let reset_now = schedule.resets_opacity_after(step);
+        if densify_now || reset_now {
+            let host_started = Instant::now();
+            let mut model = gpu_model.read(ctx)?;
+            if densify_now {
+                let d = densify_and_prune(&model, &stats, &options.densify, extent, &mut rng);
+                if d.model.is_empty() {
+                    return Err(ReconError::EmptyModel);
+                }
+                optimizer.gather(ctx, &d.rows, d.fresh_from)?;
+                model = d.model;
+                stats = DensifyStats::new(model.len());
+                report.densified.cloned += d.counts.cloned;
+                report.densified.split += d.counts.split;
+                report.densified.pruned += d.counts.pruned;
             }
-        }
-        if schedule.resets_opacity_after(step) {
-            reset_opacity(&mut model, 0.01);
-            optimizer.opacity.reset();
+            if reset_now {
+                reset_opacity(&mut model, 0.01);
+                optimizer.opacity.reset(ctx);
+            }
+            gpu_model.update(ctx, &model)?;
+            gaussians = model.len();
+            host_seconds += host_started.elapsed().as_secs_f64();
         }
         if iteration % 10 == 0 {
             let images = frame.read(ctx)?;
             psnr = Some(crate::metrics::masked_psnr(&images.rgb, &view.view.rgb, &view.view.mask));
         }
         report.final_loss = values.terms.total;
-        progress(&Progress { iteration: step, iterations: options.iterations, loss: values.terms.total, psnr, gaussians: model.len() });
+        progress(&Progress { iteration: step, iterations: options.iterations, loss: values.terms.total, psnr, gaussians });
     }
+    let model = gpu_model.read(ctx)?;
     report.gaussians = model.len();
     report.wall_seconds = started.elapsed().as_secs_f64();
     report.host_step_seconds = host_seconds;
@@ -365,74 +381,61 @@ pub fn scene_extent(views: &[View]) -> f32 {
     (1.1 * radius) as f32
 }
 
-/// The Adam state of every parameter array.
+/// The Adam moments of every parameter group, on the GPU beside the
+/// model's parameter buffers.
 struct Optimizer {
-    means: AdamState,
-    log_scales: AdamState,
-    rotations: AdamState,
-    opacity: AdamState,
-    sh: AdamState,
-    sh_coeffs: usize,
+    kernel: AdamKernel,
+    means: GpuMoments,
+    log_scales: GpuMoments,
+    rotations: GpuMoments,
+    opacity: GpuMoments,
+    sh: GpuMoments,
 }
 
 impl Optimizer {
-    fn new(model: &GaussianModel) -> Self {
+    fn new(ctx: &GpuContext, model: &GaussianModel) -> Self {
         let n = model.len();
-        let k = model.sh_coeffs_per_gaussian();
+        let zeros = |width| GpuMoments::upload(ctx, &AdamState::new(width, n));
         Self {
-            means: AdamState::new(3, n),
-            log_scales: AdamState::new(3, n),
-            rotations: AdamState::new(4, n),
-            opacity: AdamState::new(1, n),
-            sh: AdamState::new(3 * k, n),
-            sh_coeffs: k,
+            kernel: AdamKernel::new(ctx),
+            means: zeros(3),
+            log_scales: zeros(3),
+            rotations: zeros(4),
+            opacity: zeros(1),
+            sh: zeros(3 * model.sh_coeffs_per_gaussian()),
         }
     }
 
-    fn gather(&mut self, rows: &[usize], fresh_from: usize) {
-        for state in [&mut self.means, &mut self.log_scales, &mut self.rotations, &mut self.opacity, &mut self.sh] {
+    /// [`AdamState::gather`] of every group, through the host.
+    fn gather(&mut self, ctx: &GpuContext, rows: &[usize], fresh_from: usize) -> Result<()> {
+        for moments in [&mut self.means, &mut self.log_scales, &mut self.rotations, &mut self.opacity, &mut self.sh] {
+            let mut state = moments.read(ctx)?;
             state.gather(rows, fresh_from);
+            *moments = GpuMoments::upload(ctx, &state);
         }
+        Ok(())
     }
 
-    fn step(&mut self, model: &mut GaussianModel, gradients: &Gradients, options: &ReconOptions, position_lr: f32) {
-        let g = &gradients.model;
-        let flat = |rows: &[[f64; 3]]| -> Vec<f32> { rows.iter().flatten().map(|&v| v as f32).collect() };
+    /// Records and submits one step of every group on `model`'s parameters
+    /// from the gradients the backward left in `grads`.
+    fn step(&mut self, ctx: &GpuContext, model: &GpuModel, grads: &GpuGradients, options: &ReconOptions, position_lr: f32) {
+        let Self { kernel, means, log_scales, rotations, opacity, sh } = self;
+        let [p_means, p_log_scales, p_rotations, p_opacity, p_sh] = model.buffers();
         let lr = &options.lr;
-        let adam = &options.adam;
-        self.means.step(adam, bytemuck::cast_slice_mut(&mut model.means), &flat(&g.means), |_| position_lr);
-        let mut v_scales = flat(&g.log_scales);
-        if options.isotropic_weight > 0.0 {
-            add_isotropic_gradient(model, options.isotropic_weight, &mut v_scales);
+        let group = |params, grads, rates, isotropic_weight| GroupStep { params, grads, rates, isotropic_weight };
+        let steps = [
+            (means, group(p_means, grads.means(), RowRates::uniform(position_lr), 0.0)),
+            (log_scales, group(p_log_scales, grads.log_scales(), RowRates::uniform(lr.scaling), options.isotropic_weight)),
+            (rotations, group(p_rotations, grads.rotations(), RowRates::uniform(lr.rotation), 0.0)),
+            (opacity, group(p_opacity, grads.opacity_logits(), RowRates::uniform(lr.opacity), 0.0)),
+            // A row is the Gaussian's coefficients, coefficient-major RGB: DC first.
+            (sh, group(p_sh, grads.sh(), RowRates { lead: lr.sh_dc, rest: lr.sh_rest, lead_len: 3 }, 0.0)),
+        ];
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        for (moments, step) in steps {
+            kernel.record(ctx, &mut encoder, &options.adam, moments, &step);
         }
-        self.log_scales.step(adam, bytemuck::cast_slice_mut(&mut model.log_scales), &v_scales, |_| lr.scaling);
-        let v_rotations: Vec<f32> = g.rotations.iter().flatten().map(|&v| v as f32).collect();
-        self.rotations.step(adam, bytemuck::cast_slice_mut(&mut model.rotations), &v_rotations, |_| lr.rotation);
-        let v_opacity: Vec<f32> = g.opacity_logits.iter().map(|&v| v as f32).collect();
-        self.opacity.step(adam, &mut model.opacity_logits, &v_opacity, |_| lr.opacity);
-        // Row j of the flat SH array is coefficient (j / 3) mod K of its Gaussian.
-        let k = self.sh_coeffs;
-        self.sh.step(adam, bytemuck::cast_slice_mut(&mut model.sh), &flat(&g.sh), |j| {
-            if (j / 3) % k == 0 {
-                lr.sh_dc
-            } else {
-                lr.sh_rest
-            }
-        });
-    }
-}
-
-/// Adds ∂/∂log_scales of `weight · mean_i mean_a |s_ia − s̄_i|` (s = exp(log_scales)).
-fn add_isotropic_gradient(model: &GaussianModel, weight: f32, v_log_scales: &mut [f32]) {
-    let norm = weight / (3 * model.len()) as f32;
-    for (i, log_s) in model.log_scales.iter().enumerate() {
-        let s = log_s.map(f32::exp);
-        let mean = (s[0] + s[1] + s[2]) / 3.0;
-        let signs = s.map(|v| (v - mean).signum() * f32::from(u8::from(v != mean)));
-        let mean_sign = (signs[0] + signs[1] + signs[2]) / 3.0;
-        for a in 0..3 {
-            v_log_scales[3 * i + a] += norm * (signs[a] - mean_sign) * s[a];
-        }
+        ctx.queue.submit([encoder.finish()]);
     }
 }
 
@@ -447,25 +450,6 @@ mod tests {
         assert!((lr.position_at(99, 100) - 1.6e-6).abs() < 1e-11);
         // Exponential: the midpoint is the geometric mean.
         assert!((lr.position_at(50, 101) - 1.6e-5).abs() < 1e-9);
-    }
-
-    #[test]
-    fn isotropic_gradient_pulls_scales_together() {
-        let model = GaussianModel::new(
-            vec![[0.0; 3]],
-            vec![[0.1f32.ln(), 0.2f32.ln(), 0.6f32.ln()]],
-            vec![[1.0, 0.0, 0.0, 0.0]],
-            vec![0.0],
-            0,
-            vec![[0.0; 3]],
-        )
-        .expect("valid");
-        let mut v = vec![0.0; 3];
-        add_isotropic_gradient(&model, 3.0, &mut v);
-        // mean 0.3: signs (−1, −1, +1), mean sign −1/3, weight/3 = 1:
-        // (−2/3·0.1, −2/3·0.2, 4/3·0.6).
-        let expected = [-0.2 / 3.0, -0.4 / 3.0, 0.8];
-        assert!(v.iter().zip(expected).all(|(a, b)| (a - b).abs() < 1e-5), "{v:?}");
     }
 
     /// The steps after which the training loop resets opacities.

@@ -57,7 +57,7 @@ pub(crate) fn storage_from<T: bytemuck::Pod>(ctx: &GpuContext, label: &'static s
 }
 
 /// One piece of a buffer to read back: `count` elements of `T` from element `first`.
-pub(crate) struct Span<'a> {
+pub struct Span<'a> {
     pub buffer: &'a wgpu::Buffer,
     pub first: u64,
     pub count: u64,
@@ -65,7 +65,7 @@ pub(crate) struct Span<'a> {
 
 /// Copies `spans` to the host in one submission and returns them concatenated
 /// (blocking until the GPU has finished all work submitted before).
-pub(crate) fn read_back<T: bytemuck::Pod>(ctx: &GpuContext, spans: &[Span<'_>]) -> Result<Vec<T>> {
+pub fn read_back<T: bytemuck::Pod>(ctx: &GpuContext, spans: &[Span<'_>]) -> Result<Vec<T>> {
     let elem = std::mem::size_of::<T>() as u64;
     let bytes: u64 = spans.iter().map(|s| s.count * elem).sum();
     if bytes == 0 {

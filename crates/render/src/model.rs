@@ -3,7 +3,7 @@
 use splat::model::sh_coeffs_for_degree;
 use splat::GaussianModel;
 
-use crate::buffers::storage_from;
+use crate::buffers::{read_back, storage_from, Span};
 use crate::context::GpuContext;
 use crate::error::{RenderError, Result};
 
@@ -37,6 +37,28 @@ impl GpuModel {
             sh_degree: model.sh_degree,
             bounds: model.bounding_box(),
         })
+    }
+
+    /// The parameters the buffers hold now (after optimiser steps on the GPU).
+    pub fn read(&self, ctx: &GpuContext) -> Result<GaussianModel> {
+        let n = u64::from(self.len);
+        let k = sh_coeffs_for_degree(self.sh_degree) as u64;
+        let counts = [3 * n, 3 * n, 4 * n, n, 3 * k * n];
+        let spans: Vec<Span> =
+            self.buffers().iter().zip(counts).map(|(&buffer, count)| Span { buffer, first: 0, count }).collect();
+        let values: Vec<f32> = read_back(ctx, &spans)?;
+        let mut rest = values.as_slice();
+        let mut take = |count: u64| {
+            let (head, tail) = rest.split_at(count as usize);
+            rest = tail;
+            head
+        };
+        let rows3 = |values: &[f32]| -> Vec<[f32; 3]> { bytemuck::cast_slice(values).to_vec() };
+        let (means, log_scales) = (rows3(take(counts[0])), rows3(take(counts[1])));
+        let rotations = bytemuck::cast_slice(take(counts[2])).to_vec();
+        let opacity_logits = take(counts[3]).to_vec();
+        let sh = rows3(take(counts[4]));
+        Ok(GaussianModel::new(means, log_scales, rotations, opacity_logits, self.sh_degree, sh)?)
     }
 
     /// Replaces the parameters, writing into the existing buffers when the
