@@ -61,6 +61,10 @@ pub struct RunArgs {
     /// Ignore depth images (RGB-only: no GS-ICP, no depth loss).
     #[arg(long)]
     pub no_depth: bool,
+    /// GS-ICP: this many of its coarse-to-fine stages (from the first) move
+    /// only the translation; the later ones the whole pose.
+    #[arg(long, default_value_t = 0)]
+    pub icp_translation_stages: usize,
     /// Write an overlay PNG per image here (start red, estimate green).
     #[arg(long)]
     pub vis: Option<PathBuf>,
@@ -105,6 +109,7 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
         options.refine = options.refine.with_total_iterations(iters);
     }
     options.refine.max_crop_side = args.crop_side;
+    options.icp.translation_only_stages = args.icp_translation_stages;
 
     let ctx = render::GpuContext::new()?;
     eprintln!("run: {} targets on {}; stages {}, init {}", targets.len(), ctx.describe(), args.stages, args.init);

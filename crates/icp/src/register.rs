@@ -39,6 +39,10 @@ pub enum Dof {
 #[derive(Clone, Debug, PartialEq)]
 pub struct IcpOptions {
     pub dof: Dof,
+    /// The first this many stages move only the translation, whatever
+    /// `dof` says: far from the depth, a rotation fitted to wrong
+    /// correspondences can swing the pose tens of degrees away.
+    pub translation_only_stages: usize,
     /// Largest correspondence distance of each stage, coarse to fine,
     /// metres. The first must exceed the expected error of the initial pose.
     pub stage_distances_m: Vec<f64>,
@@ -65,6 +69,7 @@ impl Default for IcpOptions {
     fn default() -> Self {
         Self {
             dof: Dof::Full,
+            translation_only_stages: 0,
             stage_distances_m: vec![0.05, 0.025, 0.012, 0.006],
             max_iterations: 30,
             trim_fraction: 0.9,
@@ -158,7 +163,8 @@ pub fn register(
                 let (found, needed) = (pairs.len(), options.min_points);
                 return Err(IcpError::TooFewCorrespondences { stage, max_distance_m, found, needed });
             }
-            let step = gauss_newton_step(&pairs, options.dof, options.min_kernel_width_m).ok_or(IcpError::DegenerateSystem { stage })?;
+            let dof = if stage < options.translation_only_stages { Dof::Translation } else { options.dof };
+            let step = gauss_newton_step(&pairs, dof, options.min_kernel_width_m).ok_or(IcpError::DegenerateSystem { stage })?;
             pose = pose.left_perturb(&step);
             iterations += 1;
             let (rho, phi) = (step.fixed_rows::<3>(0).norm(), step.fixed_rows::<3>(3).norm());

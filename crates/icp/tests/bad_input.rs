@@ -1,4 +1,5 @@
-//! Frames that cannot be registered give a typed error, never a panic.
+//! On a plate of Gaussians: frames that cannot be registered give a typed
+//! error, never a panic; and translation-only stages keep the rotation.
 
 use icp::{register, GaussianRaycaster, HitRule, IcpError, IcpOptions, Observation};
 use lie::{Camera, Intrinsics, Se3, So3, Vector3};
@@ -29,6 +30,26 @@ fn run(depth: &[f32], mask: &[bool], pose: &Se3) -> Result<icp::Registration, Ic
     let (raycaster, _) = plate();
     let observation = Observation::new(camera(), depth, mask)?;
     register(&raycaster, &observation, pose, &IcpOptions::default())
+}
+
+/// 5° of tilt about x and 2 cm too far: the plane's normal fixes the tilt,
+/// unless every stage may move only the translation.
+#[test]
+fn translation_only_stages_keep_the_rotation_and_later_stages_free_it() {
+    let (raycaster, pose) = plate();
+    let depth = vec![0.5; (W * H) as usize];
+    let tilt = So3::exp(&Vector3::new(5f64.to_radians(), 0.0, 0.0));
+    let start = Se3::new(tilt * pose.rotation, pose.translation + Vector3::new(0.0, 0.0, 0.02));
+    let mask = full_mask();
+    let observation = Observation::new(camera(), &depth, &mask).unwrap();
+    let stages = IcpOptions::default().stage_distances_m.len();
+    let locked = IcpOptions { translation_only_stages: stages, ..IcpOptions::default() };
+    let result = register(&raycaster, &observation, &start, &locked).unwrap();
+    assert_eq!(result.cam_from_obj.rotation, start.rotation);
+    let freed = IcpOptions { translation_only_stages: 1, ..IcpOptions::default() };
+    let result = register(&raycaster, &observation, &start, &freed).unwrap();
+    let left = result.cam_from_obj.rotation.angle_to(&pose.rotation).to_degrees();
+    assert!(left < 0.5, "{left}° of the 5° tilt left");
 }
 
 #[test]

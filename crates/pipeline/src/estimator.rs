@@ -7,7 +7,8 @@ use std::time::Instant;
 use icp::{IcpOptions, Observation};
 use lie::{Camera, Se3};
 use refine::{ObservedFrame, RefineOptions, RefineResult, Refiner, StageKind};
-use render::GpuContext;
+use render::{GpuContext, Renderer};
+use splat::RenderSettings;
 use serde::Serialize;
 
 use crate::error::{PipelineError, Result};
@@ -74,6 +75,11 @@ pub struct PipelineOptions {
     pub min_icp_inlier_fraction: f64,
     /// Its `stages` field is replaced by [`Self::stages`]`.refine`.
     pub refine: RefineOptions,
+    /// A registration whose silhouette (the model's alpha ≥ 0.5) overlaps
+    /// the mask less than the pose before ICP did, by more than this IoU, is
+    /// rejected: ICP can fit a pose tens of degrees off to the depth inside
+    /// the mask. `None`: no check.
+    pub max_icp_iou_loss: Option<f64>,
 }
 
 /// Weight of the depth L1 per metre of depth error. The reference's β =
@@ -98,7 +104,13 @@ impl PipelineOptions {
         for phase in &mut refine.phases {
             phase.lr_translation *= scale;
         }
-        Self { stages: Stages::default(), icp: IcpOptions::default(), min_icp_inlier_fraction: 0.3, refine }
+        Self {
+            stages: Stages::default(),
+            icp: IcpOptions::default(),
+            min_icp_inlier_fraction: 0.3,
+            refine,
+            max_icp_iou_loss: Some(0.02),
+        }
     }
 }
 
@@ -133,12 +145,14 @@ impl Estimate {
 pub struct Estimator {
     ctx: GpuContext,
     refiner: Refiner,
+    renderer: Renderer,
 }
 
 impl Estimator {
     pub fn new(ctx: GpuContext) -> Self {
         let refiner = Refiner::new(&ctx);
-        Self { ctx, refiner }
+        let renderer = Renderer::new(&ctx);
+        Self { ctx, refiner, renderer }
     }
 
     pub fn ctx(&self) -> &GpuContext {
@@ -154,7 +168,16 @@ impl Estimator {
         let mut stages = vec![StageRecord { stage: Stage::Init, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None }];
         let mut pose = init;
         if options.stages.icp {
-            let record = run_icp(model, image, pose, options);
+            let mut record = run_icp(model, image, pose, options);
+            let registered = record.loss.is_some();
+            if let (true, Some(max_loss)) = (registered, options.max_icp_iou_loss) {
+                let before = self.silhouette_iou(model, image, &pose)?;
+                let after = self.silhouette_iou(model, image, &record.cam_from_obj)?;
+                if after < before - max_loss {
+                    record.cam_from_obj = pose;
+                    record.note = Some(format!("rejected: silhouette IoU {after:.3} < {before:.3} before ICP"));
+                }
+            }
             pose = record.cam_from_obj;
             stages.push(record);
         }
@@ -169,6 +192,36 @@ impl Estimator {
             refine = Some(result);
         }
         Ok(Estimate { cam_from_obj: pose, stages, refine, refine_seconds })
+    }
+}
+
+impl Estimator {
+    /// IoU of the model's silhouette at `cam_from_obj` (alpha ≥ 0.5) with
+    /// the mask, over the mask's bounding box grown by half its size on each
+    /// side (rendered there only, at frame resolution).
+    fn silhouette_iou(&mut self, model: &ObjectModel, image: &TargetImage, cam_from_obj: &Se3) -> Result<f64> {
+        let (width, height) = (image.camera.width as usize, image.camera.height as usize);
+        let (mut x0, mut y0, mut x1, mut y1) = (width, height, 0, 0);
+        for (i, _) in image.mask.iter().enumerate().filter(|(_, &m)| m) {
+            let (x, y) = (i % width, i / width);
+            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1));
+        }
+        let (grow_x, grow_y) = ((x1 - x0) / 2, (y1 - y0) / 2);
+        let (x0, y0) = (x0.saturating_sub(grow_x), y0.saturating_sub(grow_y));
+        let (x1, y1) = ((x1 + grow_x).min(width), (y1 + grow_y).min(height));
+        let crop = image
+            .camera
+            .crop(x0 as i64, y0 as i64, (x1 - x0) as u32, (y1 - y0) as u32)
+            .map_err(|e| PipelineError::Invalid(format!("silhouette crop: {e}")))?;
+        let rendered = self.renderer.render(&self.ctx, &model.gpu, cam_from_obj, &crop, &RenderSettings::default())?.read(&self.ctx)?;
+        let (mut both, mut either) = (0usize, 0usize);
+        for (k, alpha) in rendered.alpha.iter().enumerate() {
+            let (x, y) = (x0 + k % crop.width as usize, y0 + k / crop.width as usize);
+            let (ours, theirs) = (*alpha >= 0.5, image.mask[y * width + x]);
+            both += usize::from(ours && theirs);
+            either += usize::from(ours || theirs);
+        }
+        Ok(both as f64 / either.max(1) as f64)
     }
 }
 
@@ -253,4 +306,43 @@ fn check_image(image: &TargetImage) -> Result<()> {
         return Err(PipelineError::NoMask("the object mask is empty".into()));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lie::{Intrinsics, So3, Vector3};
+    use splat::{GaussianModel, InitOptions};
+
+    /// A 10 cm square plate of opaque discs facing the camera, 0.5 m away,
+    /// and the mask of its own silhouette there.
+    #[test]
+    fn the_silhouette_iou_is_one_in_place_and_drops_when_the_model_moves() {
+        let ctx = GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)");
+        let positions: Vec<[f32; 3]> =
+            (0..40).flat_map(|i| (0..40).map(move |j| [i as f32 * 0.0025 - 0.05, j as f32 * 0.0025 - 0.05, 0.0])).collect();
+        let normals = vec![[0.0, 0.0, 1.0]; positions.len()];
+        let init = InitOptions { opacity_logit: 3.0, sh_degree: 0, ..InitOptions::default() };
+        let host = GaussianModel::from_points(&positions, None, Some(&normals), &init).unwrap();
+        let model = ObjectModel {
+            obj_id: 1,
+            path: "plate".into(),
+            gpu: render::GpuModel::upload(&ctx, &host).unwrap(),
+            raycaster: icp::GaussianRaycaster::new(&host, icp::HitRule::default()).unwrap(),
+            host,
+        };
+        let camera = Camera::new(Intrinsics::new(240.0, 240.0, 63.5, 47.5).unwrap(), 128, 96);
+        let pose = Se3::new(So3::identity(), Vector3::new(0.0, 0.0, 0.5));
+        let mut estimator = Estimator::new(ctx);
+        let alpha = estimator.renderer.render(&estimator.ctx, &model.gpu, &pose, &camera, &RenderSettings::default()).unwrap();
+        let mask: Vec<bool> = alpha.read(&estimator.ctx).unwrap().alpha.iter().map(|&a| a >= 0.5).collect();
+        let rgb = vec![[0.0; 3]; mask.len()];
+        let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, camera };
+        let in_place = estimator.silhouette_iou(&model, &image, &pose).unwrap();
+        assert!(in_place > 0.999, "{in_place}");
+        // A quarter of the plate's width to the side: IoU (3/4)/(5/4) = 0.6.
+        let moved = Se3::new(pose.rotation, pose.translation + Vector3::new(0.025, 0.0, 0.0));
+        let off = estimator.silhouette_iou(&model, &image, &moved).unwrap();
+        assert!((off - 0.6).abs() < 0.05, "{off}");
+    }
 }
