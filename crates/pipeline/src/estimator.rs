@@ -7,7 +7,7 @@ use std::time::Instant;
 use icp::{IcpOptions, Observation};
 use lie::{Camera, Se3};
 use refine::{ObservedFrame, RefineOptions, RefineResult, Refiner, StageKind};
-use render::{GpuContext, Renderer};
+use render::GpuContext;
 use splat::RenderSettings;
 use serde::Serialize;
 
@@ -145,14 +145,12 @@ impl Estimate {
 pub struct Estimator {
     ctx: GpuContext,
     refiner: Refiner,
-    renderer: Renderer,
 }
 
 impl Estimator {
     pub fn new(ctx: GpuContext) -> Self {
         let refiner = Refiner::new(&ctx);
-        let renderer = Renderer::new(&ctx);
-        Self { ctx, refiner, renderer }
+        Self { ctx, refiner }
     }
 
     pub fn ctx(&self) -> &GpuContext {
@@ -168,11 +166,11 @@ impl Estimator {
         let mut stages = vec![StageRecord { stage: Stage::Init, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None }];
         let mut pose = init;
         if options.stages.icp {
-            let mut record = run_icp(model, image, pose, options);
-            let registered = record.loss.is_some();
-            if let (true, Some(max_loss)) = (registered, options.max_icp_iou_loss) {
-                let before = self.silhouette_iou(model, image, &pose)?;
-                let after = self.silhouette_iou(model, image, &record.cam_from_obj)?;
+            let (mut record, accepted) = run_icp(model, image, pose, options);
+            if let (true, Some(max_loss)) = (accepted, options.max_icp_iou_loss) {
+                let window = SilhouetteWindow::around_mask(image)?;
+                let before = self.silhouette_iou(model, image, &window, &pose)?;
+                let after = self.silhouette_iou(model, image, &window, &record.cam_from_obj)?;
                 if after < before - max_loss {
                     record.cam_from_obj = pose;
                     record.note = Some(format!("rejected: silhouette IoU {after:.3} < {before:.3} before ICP"));
@@ -193,13 +191,35 @@ impl Estimator {
         }
         Ok(Estimate { cam_from_obj: pose, stages, refine, refine_seconds })
     }
+
+    /// IoU of the model's silhouette at `cam_from_obj` (alpha ≥ 0.5) with
+    /// the mask, over `window` (rendered there only, at frame resolution).
+    fn silhouette_iou(&mut self, model: &ObjectModel, image: &TargetImage, window: &SilhouetteWindow, cam_from_obj: &Se3) -> Result<f64> {
+        let crop = &window.camera;
+        let rendered =
+            self.refiner.renderer().render(&self.ctx, &model.gpu, cam_from_obj, crop, &RenderSettings::default())?.read(&self.ctx)?;
+        let width = image.camera.width as usize;
+        let (mut both, mut either) = (0usize, 0usize);
+        for (k, alpha) in rendered.alpha.iter().enumerate() {
+            let (x, y) = (window.x0 + k % crop.width as usize, window.y0 + k / crop.width as usize);
+            let (ours, theirs) = (*alpha >= 0.5, image.mask[y * width + x]);
+            both += usize::from(ours && theirs);
+            either += usize::from(ours || theirs);
+        }
+        Ok(both as f64 / either.max(1) as f64)
+    }
 }
 
-impl Estimator {
-    /// IoU of the model's silhouette at `cam_from_obj` (alpha ≥ 0.5) with
-    /// the mask, over the mask's bounding box grown by half its size on each
-    /// side (rendered there only, at frame resolution).
-    fn silhouette_iou(&mut self, model: &ObjectModel, image: &TargetImage, cam_from_obj: &Se3) -> Result<f64> {
+/// Where the silhouette check renders: the mask's bounding box grown by half
+/// its size on each side, clipped to the frame.
+struct SilhouetteWindow {
+    x0: usize,
+    y0: usize,
+    camera: Camera,
+}
+
+impl SilhouetteWindow {
+    fn around_mask(image: &TargetImage) -> Result<Self> {
         let (width, height) = (image.camera.width as usize, image.camera.height as usize);
         let (mut x0, mut y0, mut x1, mut y1) = (width, height, 0, 0);
         for (i, _) in image.mask.iter().enumerate().filter(|(_, &m)| m) {
@@ -209,38 +229,33 @@ impl Estimator {
         let (grow_x, grow_y) = ((x1 - x0) / 2, (y1 - y0) / 2);
         let (x0, y0) = (x0.saturating_sub(grow_x), y0.saturating_sub(grow_y));
         let (x1, y1) = ((x1 + grow_x).min(width), (y1 + grow_y).min(height));
-        let crop = image
+        let camera = image
             .camera
             .crop(x0 as i64, y0 as i64, (x1 - x0) as u32, (y1 - y0) as u32)
             .map_err(|e| PipelineError::Invalid(format!("silhouette crop: {e}")))?;
-        let rendered = self.renderer.render(&self.ctx, &model.gpu, cam_from_obj, &crop, &RenderSettings::default())?.read(&self.ctx)?;
-        let (mut both, mut either) = (0usize, 0usize);
-        for (k, alpha) in rendered.alpha.iter().enumerate() {
-            let (x, y) = (x0 + k % crop.width as usize, y0 + k / crop.width as usize);
-            let (ours, theirs) = (*alpha >= 0.5, image.mask[y * width + x]);
-            both += usize::from(ours && theirs);
-            either += usize::from(ours || theirs);
-        }
-        Ok(both as f64 / either.max(1) as f64)
+        Ok(Self { x0, y0, camera })
     }
 }
 
-/// GS-ICP from `pose`; a frame that cannot be registered, or a registration
-/// that explains too little of the depth, keeps `pose` and says why.
-fn run_icp(model: &ObjectModel, image: &TargetImage, pose: Se3, options: &PipelineOptions) -> StageRecord {
+/// GS-ICP from `pose`, and whether its pose was accepted; a frame that
+/// cannot be registered, or a registration that explains too little of the
+/// depth, keeps `pose` and says why.
+fn run_icp(model: &ObjectModel, image: &TargetImage, pose: Se3, options: &PipelineOptions) -> (StageRecord, bool) {
     let started = Instant::now();
     let mut record = StageRecord { stage: Stage::Icp, cam_from_obj: pose, loss: None, iterations: 0, seconds: None, note: None };
     let Some(depth) = image.depth_m else {
         record.note = Some("skipped: no depth".into());
-        return record;
+        return (record, false);
     };
     let registered = Observation::new(image.camera, depth, image.mask)
         .and_then(|observation| icp::register(&model.raycaster, &observation, &pose, &options.icp));
+    let mut accepted = false;
     match registered {
         Ok(registration) if registration.inlier_fraction >= options.min_icp_inlier_fraction => {
             record.cam_from_obj = registration.cam_from_obj;
             record.iterations = registration.iterations as u32;
             record.loss = Some(registration.rmse_m);
+            accepted = true;
         }
         Ok(registration) => {
             record.iterations = registration.iterations as u32;
@@ -252,7 +267,7 @@ fn run_icp(model: &ObjectModel, image: &TargetImage, pose: Se3, options: &Pipeli
         Err(e) => record.note = Some(format!("not registrable: {e}")),
     }
     record.seconds = Some(started.elapsed().as_secs_f64());
-    record
+    (record, accepted)
 }
 
 /// One record per run of consecutive iterations of one refiner stage; the
@@ -334,15 +349,16 @@ mod tests {
         let camera = Camera::new(Intrinsics::new(240.0, 240.0, 63.5, 47.5).unwrap(), 128, 96);
         let pose = Se3::new(So3::identity(), Vector3::new(0.0, 0.0, 0.5));
         let mut estimator = Estimator::new(ctx);
-        let alpha = estimator.renderer.render(&estimator.ctx, &model.gpu, &pose, &camera, &RenderSettings::default()).unwrap();
+        let alpha = estimator.refiner.renderer().render(&estimator.ctx, &model.gpu, &pose, &camera, &RenderSettings::default()).unwrap();
         let mask: Vec<bool> = alpha.read(&estimator.ctx).unwrap().alpha.iter().map(|&a| a >= 0.5).collect();
         let rgb = vec![[0.0; 3]; mask.len()];
         let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, camera };
-        let in_place = estimator.silhouette_iou(&model, &image, &pose).unwrap();
+        let window = SilhouetteWindow::around_mask(&image).unwrap();
+        let in_place = estimator.silhouette_iou(&model, &image, &window, &pose).unwrap();
         assert!(in_place > 0.999, "{in_place}");
         // A quarter of the plate's width to the side: IoU (3/4)/(5/4) = 0.6.
         let moved = Se3::new(pose.rotation, pose.translation + Vector3::new(0.025, 0.0, 0.0));
-        let off = estimator.silhouette_iou(&model, &image, &moved).unwrap();
+        let off = estimator.silhouette_iou(&model, &image, &window, &moved).unwrap();
         assert!((off - 0.6).abs() < 0.05, "{off}");
     }
 }

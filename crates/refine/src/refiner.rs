@@ -121,6 +121,12 @@ impl Refiner {
         }
     }
 
+    /// The forward renderer the loop uses, for callers that render the same
+    /// models between refinements (compiling a second one costs start-up time).
+    pub fn renderer(&mut self) -> &mut Renderer {
+        &mut self.gpu.renderer
+    }
+
     /// Refines `init` (cam_from_obj, metres) against `observed`. `model` is
     /// `host` on the GPU (GS-light starts from `host`'s SH and the crop
     /// comes from its bounding box); neither is changed.
