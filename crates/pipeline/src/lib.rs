@@ -31,4 +31,4 @@ pub use masks::{nearest_to_pose, CandidateMask, Detections};
 pub use models::{ModelLibrary, ModelUnits, ObjectModel, ICP_HIT_RULE};
 pub use run::{run_dataset, InitSource, MaskSource, RunConfig, RunProgress, RunSummary};
 pub use stages::Stages;
-pub use vis::Overlay;
+pub use vis::{Overlay, Stroke};

@@ -8,6 +8,7 @@
 //! reason and the run goes on. Images whose every target failed have no row
 //! and are tried again by a rerun.
 
+use std::collections::btree_map::Entry;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs::{File, OpenOptions};
 use std::io::Write;
@@ -24,7 +25,7 @@ use crate::estimator::{Estimate, Estimator, PipelineOptions, StageRecord, Target
 use crate::init::{CoarseInit, CsvPoses, GtNoise, InstanceKey};
 use crate::masks::{nearest_to_pose, CandidateMask, Detections};
 use crate::models::ModelLibrary;
-use crate::vis::Overlay;
+use crate::vis::{Overlay, Stroke};
 
 /// Where initial poses come from.
 pub enum InitSource {
@@ -152,11 +153,10 @@ pub fn run_dataset(
             summary.instances_failed += 1;
             write_log(log, &failed_record(key, init_name, &reason))
         };
-        if !scenes.contains_key(&scene_id) {
-            match split.scene(scene_id) {
-                Ok(scene) => {
-                    scenes.insert(scene_id, scene);
-                }
+        let scene = match scenes.entry(scene_id) {
+            Entry::Occupied(known) => &*known.into_mut(),
+            Entry::Vacant(slot) => match split.scene(scene_id) {
+                Ok(scene) => &*slot.insert(scene),
                 Err(e) => {
                     for t in targets {
                         fail(target_key(t, 0), format!("scene {scene_id}: {e}"), &mut log)?;
@@ -165,9 +165,8 @@ pub fn run_dataset(
                     progress(&state);
                     continue;
                 }
-            }
-        }
-        let scene = &scenes[&scene_id];
+            },
+        };
         let loaded = scene.frame(im_id).map_err(PipelineError::from).and_then(|frame| {
             let camera = frame.camera()?;
             let loaded = load_frame(frame, config.use_depth)?;
@@ -206,8 +205,8 @@ pub fn run_dataset(
                     };
                     let estimate = estimator.estimate(model, &image, job.init, &config.options)?;
                     if let (Some(overlay), Some(canvas)) = (overlay.as_mut(), canvas.as_mut()) {
-                        overlay.draw(estimator.ctx(), canvas, &camera, model, &job.init, [230, 40, 40], 0.0)?;
-                        overlay.draw(estimator.ctx(), canvas, &camera, model, &estimate.cam_from_obj, [40, 230, 40], 0.5)?;
+                        overlay.draw(estimator.ctx(), canvas, &camera, model, &job.init, Stroke::INIT)?;
+                        overlay.draw(estimator.ctx(), canvas, &camera, model, &estimate.cam_from_obj, Stroke::ESTIMATE)?;
                     }
                     Ok(estimate)
                 });

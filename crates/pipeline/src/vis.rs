@@ -10,6 +10,21 @@ use splat::RenderSettings;
 use crate::error::Result;
 use crate::models::ObjectModel;
 
+/// How a pose is drawn: its contour's colour and the weight of the render
+/// blended onto the frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stroke {
+    pub contour: [u8; 3],
+    pub blend: f32,
+}
+
+impl Stroke {
+    /// The pose a run started from: a red contour only.
+    pub const INIT: Self = Self { contour: [230, 40, 40], blend: 0.0 };
+    /// The estimated pose: a green contour over the half-blended render.
+    pub const ESTIMATE: Self = Self { contour: [40, 230, 40], blend: 0.5 };
+}
+
 /// Draws models onto frames; holds the renderer it uses.
 pub struct Overlay {
     renderer: Renderer,
@@ -21,8 +36,7 @@ impl Overlay {
     }
 
     /// Renders `model` at `cam_from_obj` (metres) seen by `camera` (the
-    /// frame's) and draws it onto `canvas`: the render blended with weight
-    /// `blend` where it covers the frame, and its contour in `colour`.
+    /// frame's) and draws it onto `canvas` in `stroke`.
     /// A pose that puts the model outside the frame draws nothing.
     pub fn draw(
         &mut self,
@@ -31,8 +45,7 @@ impl Overlay {
         camera: &Camera,
         model: &ObjectModel,
         cam_from_obj: &Se3,
-        colour: [u8; 3],
-        blend: f32,
+        stroke: Stroke,
     ) -> Result<()> {
         let settings = RenderSettings::default();
         let Some(bounds) = model.host.bounding_box() else { return Ok(()) };
@@ -49,7 +62,7 @@ impl Overlay {
                     continue;
                 }
                 let i = (y * w + x) as usize;
-                let a = out.alpha[i].clamp(0.0, 1.0) * blend;
+                let a = out.alpha[i].clamp(0.0, 1.0) * stroke.blend;
                 let pixel = canvas.get_pixel_mut(fx, fy);
                 for k in 0..3 {
                     let rendered = out.rgb[i][k].clamp(0.0, 1.0) * 255.0;
@@ -57,7 +70,7 @@ impl Overlay {
                 }
                 let edge = covered(x, y) && [(1, 0), (-1, 0), (0, 1), (0, -1)].iter().any(|(dx, dy)| !covered(x + dx, y + dy));
                 if edge {
-                    *pixel = Rgb(colour);
+                    *pixel = Rgb(stroke.contour);
                 }
             }
         }
