@@ -170,7 +170,9 @@ class StageRecord(TypedDict):
     iterations: int
     """ICP: Gauss-Newton steps; refiner stages: iterations."""
     seconds: Optional[float]
-    """ICP's wall time; None for refiner stages (see ``refine_seconds``)."""
+    """Wall time: ICP's, or the sum of a refiner stage's iterations (the
+    refiner's set-up and outlier passes are only in ``refine_seconds``);
+    None for the initial pose."""
     note: Optional[str]
     """Why a stage was skipped or its result rejected."""
 

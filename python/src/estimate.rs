@@ -83,8 +83,9 @@ impl PyEstimator {
     /// per stage, the initial pose first: ``stage`` (init, icp, camera,
     /// object, light), ``cam_from_obj`` after it, ``loss`` (ICP: RMSE in
     /// mm; refiner: the lowest loss of the stage) or None, ``iterations``,
-    /// ``seconds`` (ICP only) or None, ``note`` (why a stage was skipped
-    /// or rejected) or None; ``refine_seconds``, the refiner's wall time,
+    /// ``seconds`` (wall time; a refiner stage's is the sum of its
+    /// iterations) or None, ``note`` (why a stage was skipped or rejected)
+    /// or None; ``refine_seconds``, the refiner's wall time,
     /// None when it did not run; ``coarse``, None (see ``estimate``).
     /// ValueError for bad input. The GIL is released while it runs.
     #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, stages="icp,camera,object,light", iters=None, crop_side=128, obj_id=0))]

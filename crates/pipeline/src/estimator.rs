@@ -58,8 +58,9 @@ pub struct StageRecord {
     pub loss: Option<f64>,
     /// ICP: Gauss-Newton steps; refiner stages: iterations.
     pub iterations: u32,
-    /// Wall time, where the stage was timed on its own (the refiner's
-    /// stages share one time, [`Estimate::refine_seconds`]).
+    /// Wall time (refiner stages: the sum of their iterations; the
+    /// refiner's set-up and outlier passes are only in
+    /// [`Estimate::refine_seconds`]).
     pub seconds: Option<f64>,
     /// Why a stage was skipped or its result rejected.
     pub note: Option<String>,
@@ -280,6 +281,7 @@ fn refine_stage_records(result: &RefineResult) -> Vec<StageRecord> {
             Some(last) if last.stage == Stage::from(it.stage) => {
                 last.iterations += 1;
                 last.loss = Some(last.loss.map_or(it.loss, |l| l.min(it.loss)));
+                last.seconds = Some(last.seconds.unwrap_or(0.0) + it.seconds);
             }
             _ => {
                 if let Some(last) = records.last_mut() {
@@ -290,7 +292,7 @@ fn refine_stage_records(result: &RefineResult) -> Vec<StageRecord> {
                     cam_from_obj: it.cam_from_obj,
                     loss: Some(it.loss),
                     iterations: 1,
-                    seconds: None,
+                    seconds: Some(it.seconds),
                     note: None,
                 });
             }

@@ -114,6 +114,12 @@ fn run_improves_starts_writes_each_target_once_and_resumes() {
             r["stages"].as_array().unwrap().iter().map(|s| format!("{} {:.2}° {:.2} mm", s["stage"], error(s).0, error(s).1)).collect();
         eprintln!("obj {}: {}", r["obj_id"], trail.join(" → "));
         assert_eq!(stages, ["init", "icp", "camera", "object"], "{r}");
+        // Every stage after the start is timed, and the refiner's stages
+        // together take no longer than the refinement.
+        let seconds: Vec<f64> = r["stages"].as_array().unwrap()[1..].iter().map(|s| s["seconds"].as_f64().unwrap()).collect();
+        assert!(seconds.iter().all(|&s| s > 0.0), "{seconds:?}");
+        let refine_seconds = r["refine_seconds"].as_f64().unwrap();
+        assert!(seconds[1] + seconds[2] <= refine_seconds, "{seconds:?} vs {refine_seconds}");
         let (re0, te0) = error(&r["stages"][0]);
         assert!((re0 - 8.0).abs() < 1e-6 && (te0 - 20.0).abs() < 1e-6, "the start is exactly 8° / 20 mm off");
         let (re, te) = error(&r["final"]);

@@ -29,6 +29,9 @@ pub struct IterationRecord {
     pub step_norm: f64,
     /// Metres.
     pub cam_from_obj: Se3,
+    /// Wall time of the iteration: render, loss, backward, step (and the
+    /// read-backs between them).
+    pub seconds: f64,
 }
 
 /// What [`Refiner::refine`] found.
@@ -198,6 +201,7 @@ impl Refiner {
             let mut light = if planned.learns_light { Some(start_light(ctx, &mut self.light_model, host)?) } else { None };
             let mut pose_adam = Adam::new(6);
             for _ in 0..planned.phase.iterations {
+                let iteration_started = Instant::now();
                 let render_model = match (&light, &self.light_model) {
                     (Some(_), Some(copy)) => copy,
                     _ => model,
@@ -258,6 +262,7 @@ impl Refiner {
                     loss: current.loss,
                     step_norm,
                     cam_from_obj: evaluated_at,
+                    seconds: iteration_started.elapsed().as_secs_f64(),
                 });
                 iteration += 1;
                 if planned.moves_pose && step_norm < options.min_step {
