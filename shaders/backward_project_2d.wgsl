@@ -9,8 +9,8 @@
 //          zeroes v_sh and v_opacity_logits first.
 // Dispatch: linear over Gaussians, 256 threads per workgroup (see linear_index).
 
-@group(0) @binding(0) var<uniform> frame: Frame;
-@group(0) @binding(1) var<uniform> wanted: Wanted;
+@group(0) @binding(0) var<storage, read> frame: Frame;
+@group(0) @binding(1) var<storage, read> wanted: Wanted;
 @group(0) @binding(2) var<storage, read> projected: array<Projected>;
 @group(0) @binding(3) var<storage, read> means: array<f32>;
 @group(0) @binding(4) var<storage, read> sh: array<f32>;

@@ -32,7 +32,7 @@ struct PixelGradient {
     nocs_z: f32,
 }
 
-@group(0) @binding(0) var<uniform> frame: Frame;
+@group(0) @binding(0) var<storage, read> frame: Frame;
 @group(0) @binding(1) var<storage, read> projected: array<Projected>;
 @group(0) @binding(2) var<storage, read> isect_ids: array<u32>;
 @group(0) @binding(3) var<storage, read> tile_ranges: array<u32>;
@@ -40,7 +40,7 @@ struct PixelGradient {
 @group(0) @binding(5) var<storage, read> v_pixels: array<PixelGradient>;
 @group(0) @binding(6) var<storage, read_write> carry: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read_write> v_projected: array<GradientAtomic>;
-@group(1) @binding(0) var<uniform> chunk: BackwardChunk;
+@group(1) @binding(0) var<storage, read> chunk: BackwardChunk;
 
 // Native float atomics. Without them, src/backward.rs rewrites these two
 // lines into atomic<u32> and a compare-exchange loop on the f32 bits.

@@ -9,8 +9,8 @@ struct Count {
     num_partials: u32,
 }
 
-@group(0) @binding(0) var<uniform> frame: Frame;
-@group(0) @binding(1) var<uniform> count: Count;
+@group(0) @binding(0) var<storage, read> frame: Frame;
+@group(0) @binding(1) var<storage, read> count: Count;
 @group(0) @binding(2) var<storage, read> pose_partials: array<f32>;
 @group(0) @binding(3) var<storage, read_write> twists: array<f32>;
 

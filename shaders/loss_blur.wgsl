@@ -20,7 +20,7 @@ struct Blur {
 
 const BLUR_RADIUS: i32 = 5;
 
-@group(0) @binding(0) var<uniform> blur: Blur;
+@group(0) @binding(0) var<storage, read> blur: Blur;
 @group(0) @binding(1) var<storage, read> src: array<f32>;
 @group(0) @binding(2) var<storage, read_write> dst: array<f32>;
 

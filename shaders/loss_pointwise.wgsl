@@ -8,7 +8,7 @@
 // Dispatch: ceil(n / 256) workgroups of 256 threads (one per pixel), folded
 //           into the 2D grid that `linear_index` unfolds.
 
-@group(0) @binding(0) var<uniform> params: LossParams;
+@group(0) @binding(0) var<storage, read> params: LossParams;
 @group(0) @binding(1) var<storage, read> pixels: array<Pixel>;
 @group(0) @binding(2) var<storage, read> observed: array<Observed>;
 @group(0) @binding(3) var<storage, read_write> moments: array<f32>;

@@ -19,7 +19,7 @@ const REDUCE_THREADS: u32 = 256u;
 const REDUCE_ITEMS_PER_THREAD: u32 = 8u;
 const REDUCE_BLOCK: u32 = 2048u;
 
-@group(0) @binding(0) var<uniform> reduce: Reduce;
+@group(0) @binding(0) var<storage, read> reduce: Reduce;
 @group(0) @binding(1) var<storage, read> input: array<f32>;
 @group(0) @binding(2) var<storage, read_write> output: array<f32>;
 

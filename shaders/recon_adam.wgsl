@@ -4,7 +4,7 @@
 //     p ← p − lr · (m / c1) / (√(v / c2) + ε),   c1 = 1 − β1^t, c2 = 1 − β2^t.
 // The host mirror is `AdamState::step` in crates/recon/src/adam.rs.
 //
-// Inputs:  step (uniform: rows, floats per row, the learning rates, β1, β2,
+// Inputs:  step (parameters: rows, floats per row, the learning rates, β1, β2,
 //          ε, the bias corrections c1 and c2 computed on the host, the
 //          isotropic-penalty factor),
 //          grads: ∂L/∂p as the backward wrote it, rows × width f32 (GpuModel's layout).
@@ -37,7 +37,7 @@ struct Step {
 
 const WORKGROUP: u32 = 256u;
 
-@group(0) @binding(0) var<uniform> step: Step;
+@group(0) @binding(0) var<storage, read> step: Step;
 @group(0) @binding(1) var<storage, read> grads: array<f32>;
 @group(0) @binding(2) var<storage, read_write> params: array<f32>;
 @group(0) @binding(3) var<storage, read_write> m: array<f32>;

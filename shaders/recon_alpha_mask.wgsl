@@ -3,7 +3,7 @@
 // to the alpha channel of the image gradients the GPU loss wrote, so that
 // reconstruction keeps the background empty (the loss itself leaves ∂L/∂alpha 0).
 //
-// Inputs:  params (uniform: pixel count, weight / supervised pixel count),
+// Inputs:  params (parameters: pixel count, weight / supervised pixel count),
 //          rendered: the frame's `Pixel` records (render_common.wgsl, 11 × 4 bytes, alpha at 4),
 //          target_alpha: one f32 per pixel, 1 on the object, 0 off it, < 0 where unsupervised.
 // Outputs: v_images: `PixelGradient` records (8 f32, alpha at 4), alpha read-modify-written.
@@ -21,7 +21,7 @@ const PIXEL_ALPHA: u32 = 4u;
 const GRADIENT_STRIDE: u32 = 8u;
 const GRADIENT_ALPHA: u32 = 4u;
 
-@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(0) var<storage, read> params: Params;
 @group(0) @binding(1) var<storage, read> rendered: array<f32>;
 @group(0) @binding(2) var<storage, read> target_alpha: array<f32>;
 @group(0) @binding(3) var<storage, read_write> v_images: array<f32>;

@@ -6,7 +6,7 @@
 // Outputs: isect_tiles[k] = tile id (row-major), isect_ids[k] = Gaussian index.
 // Dispatch: linear over Gaussians, 256 threads per workgroup (see linear_index).
 
-@group(0) @binding(0) var<uniform> frame: Frame;
+@group(0) @binding(0) var<storage, read> frame: Frame;
 @group(0) @binding(1) var<storage, read> projected: array<Projected>;
 @group(0) @binding(2) var<storage, read> depth_ids: array<u32>;
 @group(0) @binding(3) var<storage, read> tile_offsets: array<u32>;

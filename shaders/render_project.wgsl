@@ -1,11 +1,11 @@
 // Projection: docs/renderer.md steps 1–12 for every Gaussian.
-// Inputs:  frame (uniform), the model's parameter arrays (flat f32).
+// Inputs:  frame (parameters), the model's parameter arrays (flat f32).
 // Outputs: projected[i]; depth_keys[i] = bits of the camera depth (positive
 //          f32 bits sort like the floats) or CULLED_KEY; depth_ids[i] = i, the
 //          values that the stable depth sort carries.
 // Dispatch: linear over Gaussians, 256 threads per workgroup (see linear_index).
 
-@group(0) @binding(0) var<uniform> frame: Frame;
+@group(0) @binding(0) var<storage, read> frame: Frame;
 @group(0) @binding(1) var<storage, read> means: array<f32>;
 @group(0) @binding(2) var<storage, read> log_scales: array<f32>;
 @group(0) @binding(3) var<storage, read> rotations: array<f32>;

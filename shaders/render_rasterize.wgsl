@@ -16,12 +16,12 @@ struct Chunk {
     is_last: u32,
 }
 
-@group(0) @binding(0) var<uniform> frame: Frame;
+@group(0) @binding(0) var<storage, read> frame: Frame;
 @group(0) @binding(1) var<storage, read> projected: array<Projected>;
 @group(0) @binding(2) var<storage, read> isect_ids: array<u32>;
 @group(0) @binding(3) var<storage, read> tile_ranges: array<u32>;
 @group(0) @binding(4) var<storage, read_write> pixels: array<Pixel>;
-@group(1) @binding(0) var<uniform> chunk: Chunk;
+@group(1) @binding(0) var<storage, read> chunk: Chunk;
 
 const BATCH: u32 = 256u;
 

@@ -4,7 +4,7 @@
 // Outputs: tile_counts[s] = number of tiles in that Gaussian's rectangle.
 // Dispatch: linear over Gaussians, 256 threads per workgroup (see linear_index).
 
-@group(0) @binding(0) var<uniform> frame: Frame;
+@group(0) @binding(0) var<storage, read> frame: Frame;
 @group(0) @binding(1) var<storage, read> projected: array<Projected>;
 @group(0) @binding(2) var<storage, read> depth_ids: array<u32>;
 @group(0) @binding(3) var<storage, read_write> tile_counts: array<u32>;

@@ -8,7 +8,7 @@ struct Count {
     num_intersections: u32,
 }
 
-@group(0) @binding(0) var<uniform> count: Count;
+@group(0) @binding(0) var<storage, read> count: Count;
 @group(0) @binding(1) var<storage, read> isect_tiles: array<u32>;
 @group(0) @binding(2) var<storage, read_write> tile_ranges: array<u32>;
 

@@ -6,7 +6,7 @@
 //           the whole level.
 // Dispatch: one workgroup of WORKGROUP_SIZE per block, 2D grid (workgroup_index).
 
-@group(0) @binding(0) var<uniform> scan_level: ScanLevel;
+@group(0) @binding(0) var<storage, read> scan_level: ScanLevel;
 @group(0) @binding(1) var<storage, read_write> data: array<u32>;
 @group(0) @binding(2) var<storage, read> block_sums: array<u32>;
 

@@ -5,7 +5,7 @@
 //           ceil(n / SORT_BLOCK_SIZE); every entry is written, none is read.
 // Dispatch: one workgroup of WORKGROUP_SIZE per block, 2D grid (workgroup_index).
 
-@group(0) @binding(0) var<uniform> sort_pass: SortPass;
+@group(0) @binding(0) var<storage, read> sort_pass: SortPass;
 @group(0) @binding(1) var<storage, read> keys: array<u32>;
 @group(0) @binding(2) var<storage, read_write> counts: array<u32>;
 

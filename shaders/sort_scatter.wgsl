@@ -14,7 +14,7 @@
 // over threads gives each thread where its keys of each digit start. Keys are
 // then placed in thread order and, within a thread, in input order: stable.
 
-@group(0) @binding(0) var<uniform> sort_pass: SortPass;
+@group(0) @binding(0) var<storage, read> sort_pass: SortPass;
 @group(0) @binding(1) var<storage, read> keys_in: array<u32>;
 @group(0) @binding(2) var<storage, read> values_in: array<u32>;
 @group(0) @binding(3) var<storage, read> offsets: array<u32>;

@@ -58,11 +58,7 @@ impl AlphaMask {
         weight: f32,
     ) {
         let params = Params { pixels: target.pixels, scale: weight / target.pixels as f32, _pad: [0; 2] };
-        let params = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("recon alpha params"),
-            contents: bytemuck::bytes_of(&params),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
+        let params = render::params_buffer(&ctx.device, "recon alpha params", &params);
         let group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("recon alpha mask"),
             layout: &self.pipeline.get_bind_group_layout(0),

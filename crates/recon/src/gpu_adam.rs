@@ -84,11 +84,7 @@ impl AdamKernel {
             correction2,
             isotropic_norm: step.isotropic_weight / (3 * moments.rows) as f32,
         };
-        let uniforms = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("recon adam step"),
-            contents: bytemuck::bytes_of(&uniforms),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
+        let uniforms = render::params_buffer(&ctx.device, "recon adam step", &uniforms);
         let group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("recon adam"),
             layout: &self.pipeline.get_bind_group_layout(0),

@@ -84,6 +84,10 @@ fn kernels_pass_naga_validation() {
         naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
             .validate(&module)
             .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+        // Parameters are read-only storage (see `render::params_buffer`).
+        for (_, global) in module.global_variables.iter() {
+            assert!(global.space != naga::AddressSpace::Uniform, "{name}: `{:?}` is a uniform", global.name);
+        }
     }
 }
 

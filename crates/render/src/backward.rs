@@ -24,7 +24,7 @@ use crate::context::{GpuContext, GpuFeatures};
 use crate::error::RenderError;
 use crate::forward::GpuFrame;
 use crate::model::GpuModel;
-use crate::scan::{bind_group, compute_pipeline, uniform_buffer, DispatchGrid};
+use crate::scan::{bind_group, compute_pipeline, params_buffer, DispatchGrid};
 use crate::shaders::{self, Kernel};
 
 /// List entries of each tile one backward rasterizer dispatch walks;
@@ -612,7 +612,7 @@ impl Backward {
             // Without intersections every gradient is zero.
             if n > 0 && frame.num_intersections() > 0 {
                 self.record_rasterize(device, &mut encoder, grads, frame, v_images, options.components());
-                let wanted = uniform_buffer(device, "backward wanted", &wanted);
+                let wanted = params_buffer(device, "backward wanted", &wanted);
                 let project_2d = bind_group(
                     device,
                     &self.project_2d,
@@ -649,7 +649,7 @@ impl Backward {
                     self.dispatch_per_gaussian(&mut encoder, "project backward 3D", &self.project_3d, &project_3d, n);
                 }
                 if options.pose {
-                    let count = uniform_buffer(device, "pose partial count", &CountUniforms { num_partials, _pad: [0; 3] });
+                    let count = params_buffer(device, "pose partial count", &CountUniforms { num_partials, _pad: [0; 3] });
                     let reduce = bind_group(
                         device,
                         &self.reduce_pose,
@@ -704,7 +704,7 @@ impl Backward {
         let chunk_groups: Vec<wgpu::BindGroup> = (0..chunks)
             .map(|index| {
                 let params = ChunkUniforms { index, components, _pad: [0; 2] };
-                let buffer = uniform_buffer(device, "backward chunk", &params);
+                let buffer = params_buffer(device, "backward chunk", &params);
                 device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("backward chunk"),
                     layout: &self.rasterize.get_bind_group_layout(1),

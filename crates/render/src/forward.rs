@@ -13,7 +13,7 @@ use crate::buffers::{read_back, GrowBuffer, Span};
 use crate::context::GpuContext;
 use crate::error::{RenderError, Result};
 use crate::model::GpuModel;
-use crate::scan::{bind_group, compute_pipeline, uniform_buffer, DispatchGrid, ExclusiveScan};
+use crate::scan::{bind_group, compute_pipeline, params_buffer, DispatchGrid, ExclusiveScan};
 use crate::shaders::{self, Kernel};
 use crate::sort::RadixSorter;
 
@@ -251,7 +251,7 @@ impl Renderer {
                 self.dispatch_linear(&mut encoder, "emit intersections", &self.emit_intersections, &emit, n);
                 let tile_bits = u32::BITS - (num_tiles - 1).leading_zeros();
                 self.sort.record(device, &mut encoder, frame.isect_tiles.buffer(), frame.isect_ids.buffer(), m, tile_bits)?;
-                let count = uniform_buffer(device, "intersection count", &CountUniforms { num_intersections: m, _pad: [0; 3] });
+                let count = params_buffer(device, "intersection count", &CountUniforms { num_intersections: m, _pad: [0; 3] });
                 let ranges = bind_group(
                     device,
                     &self.tile_ranges,
@@ -284,7 +284,7 @@ impl Renderer {
                         is_last: u32::from(c + 1 == chunks),
                         _pad: 0,
                     };
-                    let buffer = uniform_buffer(device, "raster chunk", &params);
+                    let buffer = params_buffer(device, "raster chunk", &params);
                     device.create_bind_group(&wgpu::BindGroupDescriptor {
                         label: Some("raster chunk"),
                         layout: &self.rasterize.get_bind_group_layout(1),
@@ -342,9 +342,10 @@ impl GpuFrame {
             num_intersections: 0,
             background: [0.0; 3],
             frame_uniforms: ctx.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("frame uniforms"),
+                label: Some("frame parameters"),
                 size: std::mem::size_of::<FrameUniforms>() as u64,
-                usage: U::UNIFORM | U::COPY_DST,
+                // Storage, not uniform: see `params_buffer`.
+                usage: U::STORAGE | U::COPY_DST,
                 mapped_at_creation: false,
             }),
             projected: buffer("projected"),

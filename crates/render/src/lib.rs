@@ -23,6 +23,7 @@ pub mod sort;
 
 pub use backward::{Backward, BackwardError, BackwardOptions, BackwardVariant, FloatAtomics, GpuGradients, GpuImageGradients};
 pub use buffers::{read_back, Span};
+pub use scan::params_buffer;
 pub use context::{GpuContext, GpuFeatures};
 pub use error::{RenderError, Result};
 pub use forward::{GpuFrame, Projected, Renderer, CHUNK_LEN, TILE_SIZE};

@@ -47,7 +47,7 @@ use crate::buffers::{read_back, storage_from, GrowBuffer, Span};
 use crate::context::GpuContext;
 use crate::error::RenderError;
 use crate::forward::GpuFrame;
-use crate::scan::{bind_group, compute_pipeline, uniform_buffer, DispatchGrid};
+use crate::scan::{bind_group, compute_pipeline, params_buffer, DispatchGrid};
 use crate::shaders::{self, Kernel};
 
 /// Bytes of one `Pixel` of `shaders/render_common.wgsl` (11 four-byte fields).
@@ -426,7 +426,7 @@ impl GpuLoss {
         };
 
         let device = &ctx.device;
-        let params = uniform_buffer(device, "loss params", &params);
+        let params = params_buffer(device, "loss params", &params);
         let pointwise = bind_group(
             device,
             &self.pointwise,
@@ -593,7 +593,7 @@ impl GpuLoss {
                 axis,
                 _pad: 0,
             };
-            let params = uniform_buffer(&ctx.device, "loss blur", &params);
+            let params = params_buffer(&ctx.device, "loss blur", &params);
             let group = bind_group(
                 &ctx.device,
                 &self.blur,
@@ -614,7 +614,7 @@ impl GpuLoss {
             let (dst, out_stride, out_offset) =
                 if blocks == 1 { (&self.sums, 1, first_slot) } else { (self.levels[level % 2].buffer(), blocks, 0) };
             let params = ReduceUniforms { len, in_stride: stride, out_stride, out_offset };
-            let params = uniform_buffer(&ctx.device, "loss reduce", &params);
+            let params = params_buffer(&ctx.device, "loss reduce", &params);
             let group = bind_group(
                 &ctx.device,
                 &self.reduce,

@@ -236,7 +236,7 @@ impl ScanLevelBindings {
         n: u32,
     ) -> Self {
         let blocks = n.div_ceil(SCAN_BLOCK_SIZE);
-        let params = uniform_buffer(device, "scan level", &ScanLevelParams { n });
+        let params = params_buffer(device, "scan level", &ScanLevelParams { n });
         let bind = |pipeline: &wgpu::ComputePipeline| {
             bind_group(
                 device,
@@ -330,17 +330,20 @@ pub(crate) fn elements(buffer: &wgpu::Buffer, len: u32) -> wgpu::BindingResource
     })
 }
 
-/// A fresh uniform buffer per dispatch: `queue.write_buffer` would land before
-/// the whole submission, so two recordings in one encoder would share it.
-pub(crate) fn uniform_buffer<T: bytemuck::Pod>(
-    device: &wgpu::Device,
-    label: &str,
-    params: &T,
-) -> wgpu::Buffer {
+/// A fresh parameter buffer per dispatch: `queue.write_buffer` would land
+/// before the whole submission, so two recordings in one encoder would share
+/// it.
+///
+/// Kernel parameters are read-only storage, not uniform buffers: Mesa's
+/// lavapipe (22.x) inlines uniform values that reach an `if` or a loop bound
+/// into the shader and recompiles it with LLVM at every dispatch, which took
+/// more than half of a refiner iteration's time there. Storage loads are
+/// never inlined; on hardware GPUs the difference is a few cached loads.
+pub fn params_buffer<T: bytemuck::Pod>(device: &wgpu::Device, label: &str, params: &T) -> wgpu::Buffer {
     device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
         label: Some(label),
         contents: bytemuck::bytes_of(params),
-        usage: wgpu::BufferUsages::UNIFORM,
+        usage: wgpu::BufferUsages::STORAGE,
     })
 }
 

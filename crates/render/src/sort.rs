@@ -11,7 +11,7 @@
 //! there target older wgpu releases and sorted wrongly on lavapipe.
 
 use crate::scan::{
-    bind_group, check_buffer, compute_pipeline, elements, max_bound_elements, uniform_buffer,
+    bind_group, check_buffer, compute_pipeline, elements, max_bound_elements, params_buffer,
     BufferError, DispatchGrid, ExclusiveScan,
 };
 
@@ -148,7 +148,7 @@ impl RadixSorter {
         for index in 0..passes {
             let shift = index * RADIX_BITS;
             let digit_bits = (key_bits - shift).min(RADIX_BITS);
-            let params = uniform_buffer(
+            let params = params_buffer(
                 device,
                 "radix sort pass",
                 &SortPassParams {

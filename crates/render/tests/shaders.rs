@@ -1,12 +1,18 @@
 //! naga validation of every WGSL kernel of the crate, as the device compiles
 //! it (shared declarations prepended), with no optional capability: kernels
-//! must not need float atomics or subgroups to run.
+//! must not need float atomics or subgroups to run, nor read uniforms.
 
 fn validate(name: &str, source: &str) {
     let module = naga::front::wgsl::parse_str(source).unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string(source)));
     naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
         .validate(&module)
         .unwrap_or_else(|e| panic!("{name} does not validate:\n{}", e.emit_to_string(source)));
+    // Parameters are read-only storage: lavapipe recompiles a kernel whose
+    // uniform values reach a branch, with every new value (see
+    // `render::params_buffer`).
+    for (_, global) in module.global_variables.iter() {
+        assert!(global.space != naga::AddressSpace::Uniform, "{name}: `{:?}` is a uniform", global.name);
+    }
 }
 
 #[test]
