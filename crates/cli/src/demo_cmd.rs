@@ -58,7 +58,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             crop_side: args.crop_side,
             translation_lr_scale: pipeline::TRANSLATION_LR_SCALE,
             no_depth: false,
-            icp_translation_stages: 0,
+            icp_starts: pipeline::PipelineOptions::default().icp_starts,
             vis: Some(args.out.join(format!("vis_{name}"))),
             log: Some(args.out.join(format!("{name}.jsonl"))),
             out: csv.clone(),

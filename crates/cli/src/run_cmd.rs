@@ -7,7 +7,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use pipeline::{
-    CoarseInit, CsvPoses, Detections, Estimator, GtNoise, InitSource, MaskSource, ModelLibrary, ModelUnits, PipelineOptions,
+    CoarseInit, CsvPoses, Detections, Estimator, GtNoise, IcpStarts, InitSource, MaskSource, ModelLibrary, ModelUnits, PipelineOptions,
     RunConfig, RunSummary, Stages,
 };
 
@@ -61,10 +61,12 @@ pub struct RunArgs {
     /// Ignore depth images (RGB-only: no GS-ICP, no depth loss).
     #[arg(long)]
     pub no_depth: bool,
-    /// GS-ICP: this many of its coarse-to-fine stages (from the first) move
-    /// only the translation; the later ones the whole pose.
-    #[arg(long, default_value_t = 0)]
-    pub icp_translation_stages: usize,
+    /// GS-ICP's starts besides the initial pose: `init` (none), or a comma
+    /// list of `translation` (the first stage moves only the translation)
+    /// and `turn:DEG` (the start turned by DEG about each object axis, both
+    /// ways). The registration that best fits mask and depth is kept.
+    #[arg(long, default_value = "translation,turn:20")]
+    pub icp_starts: IcpStarts,
     /// Write an overlay PNG per image here (start red, estimate green).
     #[arg(long)]
     pub vis: Option<PathBuf>,
@@ -109,7 +111,7 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
         options.refine = options.refine.with_total_iterations(iters);
     }
     options.refine.max_crop_side = args.crop_side;
-    options.icp.translation_only_stages = args.icp_translation_stages;
+    options.icp_starts = args.icp_starts.clone();
 
     let ctx = render::GpuContext::new()?;
     eprintln!("run: {} targets on {}; stages {}, init {}", targets.len(), ctx.describe(), args.stages, args.init);

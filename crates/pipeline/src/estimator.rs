@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use icp::{IcpOptions, Observation};
-use lie::{Camera, Se3};
+use lie::{Camera, Se3, Vector6};
 use refine::{ObservedFrame, RefineOptions, RefineResult, Refiner, StageKind};
 use render::GpuContext;
 use splat::RenderSettings;
@@ -76,12 +76,85 @@ pub struct PipelineOptions {
     pub min_icp_inlier_fraction: f64,
     /// Its `stages` field is replaced by [`Self::stages`]`.refine`.
     pub refine: RefineOptions,
-    /// A registration whose silhouette (the model's alpha ≥ 0.5) overlaps
-    /// the mask less than the pose before ICP did, by more than this IoU, is
-    /// rejected: ICP can fit a pose tens of degrees off to the depth inside
-    /// the mask. `None`: no check.
-    pub max_icp_iou_loss: Option<f64>,
+    /// Further GS-ICP starts besides the initial pose; the registrations are
+    /// compared by [`Estimator`]'s fit score (see `max_icp_fit_loss`).
+    pub icp_starts: IcpStarts,
+    /// The registration of best fit (the model's silhouette, alpha ≥ 0.5,
+    /// against the mask, counting only pixels whose rendered depth agrees
+    /// with the observed one) is rejected if it fits worse than the pose
+    /// before ICP by more than this: ICP can fit a pose tens of degrees off
+    /// to the depth inside the mask. `None`: no check, and with a single
+    /// start the registration is taken as it is.
+    pub max_icp_fit_loss: Option<f64>,
 }
+
+/// The extra starts of GS-ICP (each a full registration, ≈ 70 ms at
+/// 640×480 on lavapipe).
+#[derive(Clone, Debug, PartialEq)]
+pub struct IcpStarts {
+    /// From the initial pose turned by this angle (degrees) about each
+    /// object axis, both ways (6 starts); `None`: none.
+    pub turn_deg: Option<f64>,
+    /// From the initial pose with the first stage moving only the
+    /// translation (the first stage's pull toward the depth, before a
+    /// rotation is fitted to the wrong correspondences of a far start).
+    pub translation_first: bool,
+}
+
+impl IcpStarts {
+    /// The initial pose alone.
+    pub fn none() -> Self {
+        Self { turn_deg: None, translation_first: false }
+    }
+}
+
+impl std::str::FromStr for IcpStarts {
+    type Err = String;
+
+    /// `init` (the initial pose alone), or a comma list of `translation`
+    /// and `turn:DEG` (the initial pose is always a start).
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let mut starts = Self::none();
+        if s.trim() == "init" {
+            return Ok(starts);
+        }
+        for item in s.split(',').map(str::trim) {
+            match item.split_once(':') {
+                None if item == "translation" && !starts.translation_first => starts.translation_first = true,
+                Some(("turn", deg)) if starts.turn_deg.is_none() => {
+                    let deg: f64 = deg.trim().parse().map_err(|_| format!("`{item}`: the turn must be a number of degrees"))?;
+                    if !(deg > 0.0 && deg < 180.0) {
+                        return Err(format!("`{item}`: the turn must be in (0, 180) degrees"));
+                    }
+                    starts.turn_deg = Some(deg);
+                }
+                _ => return Err(format!("`{item}` in `{s}`: use init, or a comma list of translation and turn:DEG, each once")),
+            }
+        }
+        Ok(starts)
+    }
+}
+
+impl std::fmt::Display for IcpStarts {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        let mut items = Vec::new();
+        if self.translation_first {
+            items.push("translation".to_string());
+        }
+        if let Some(deg) = self.turn_deg {
+            items.push(format!("turn:{deg}"));
+        }
+        if items.is_empty() {
+            f.write_str("init")
+        } else {
+            f.write_str(&items.join(","))
+        }
+    }
+}
+
+/// Rendered depth within this of the observed one counts as agreeing in the
+/// fit score, metres.
+const FIT_DEPTH_TOLERANCE_M: f32 = 0.01;
 
 /// Weight of the depth L1 per metre of depth error. The reference's β =
 /// 2e-5 is the weight of a depth in its own units and, with depth in metres,
@@ -110,7 +183,8 @@ impl PipelineOptions {
             icp: IcpOptions::default(),
             min_icp_inlier_fraction: 0.3,
             refine,
-            max_icp_iou_loss: Some(0.02),
+            icp_starts: IcpStarts { turn_deg: Some(20.0), translation_first: true },
+            max_icp_fit_loss: Some(0.02),
         }
     }
 }
@@ -167,16 +241,7 @@ impl Estimator {
         let mut stages = vec![StageRecord { stage: Stage::Init, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None }];
         let mut pose = init;
         if options.stages.icp {
-            let (mut record, accepted) = run_icp(model, image, pose, options);
-            if let (true, Some(max_loss)) = (accepted, options.max_icp_iou_loss) {
-                let window = SilhouetteWindow::around_mask(image)?;
-                let before = self.silhouette_iou(model, image, &window, &pose)?;
-                let after = self.silhouette_iou(model, image, &window, &record.cam_from_obj)?;
-                if after < before - max_loss {
-                    record.cam_from_obj = pose;
-                    record.note = Some(format!("rejected: silhouette IoU {after:.3} < {before:.3} before ICP"));
-                }
-            }
+            let record = self.icp_stage(model, image, pose, options)?;
             pose = record.cam_from_obj;
             stages.push(record);
         }
@@ -193,33 +258,128 @@ impl Estimator {
         Ok(Estimate { cam_from_obj: pose, stages, refine, refine_seconds })
     }
 
-    /// IoU of the model's silhouette at `cam_from_obj` (alpha ≥ 0.5) with
-    /// the mask, over `window` (rendered there only, at frame resolution).
-    fn silhouette_iou(&mut self, model: &ObjectModel, image: &TargetImage, window: &SilhouetteWindow, cam_from_obj: &Se3) -> Result<f64> {
+    /// GS-ICP from `init` and from [`PipelineOptions::icp_starts`]; the
+    /// accepted registration of best fit, or `init` with the reason it was
+    /// kept.
+    fn icp_stage(&mut self, model: &ObjectModel, image: &TargetImage, init: Se3, options: &PipelineOptions) -> Result<StageRecord> {
+        let started = Instant::now();
+        let mut record = StageRecord { stage: Stage::Icp, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None };
+        let Some(depth) = image.depth_m else {
+            record.note = Some("skipped: no depth".into());
+            return Ok(record);
+        };
+        let mut accepted = Vec::new();
+        let mut first_failure = None;
+        match Observation::new(image.camera, depth, image.mask) {
+            Ok(observation) => {
+                for (start, icp_options) in icp_starts(&init, options) {
+                    record.iterations += match icp::register(&model.raycaster, &observation, &start, &icp_options) {
+                        Ok(registration) if registration.inlier_fraction >= options.min_icp_inlier_fraction => {
+                            let iterations = registration.iterations as u32;
+                            accepted.push(registration);
+                            iterations
+                        }
+                        Ok(registration) => {
+                            first_failure.get_or_insert(format!(
+                                "rejected: inlier fraction {:.2} < {:.2}",
+                                registration.inlier_fraction, options.min_icp_inlier_fraction
+                            ));
+                            registration.iterations as u32
+                        }
+                        Err(e) => {
+                            first_failure.get_or_insert(format!("not registrable: {e}"));
+                            0
+                        }
+                    };
+                }
+            }
+            Err(e) => first_failure = Some(format!("not registrable: {e}")),
+        }
+        let chosen = match (options.max_icp_fit_loss, accepted.len()) {
+            (_, 0) => {
+                record.note = first_failure;
+                None
+            }
+            (None, 1) => accepted.pop(),
+            (max_loss, _) => {
+                let window = FitWindow::around_mask(image)?;
+                let mut scored = Vec::with_capacity(accepted.len());
+                for registration in accepted {
+                    scored.push((self.fit_score(model, image, &window, &registration.cam_from_obj)?, registration));
+                }
+                let (fit, best) = scored.into_iter().max_by(|a, b| a.0.total_cmp(&b.0)).expect("one at least");
+                match max_loss {
+                    Some(max_loss) => {
+                        let before = self.fit_score(model, image, &window, &init)?;
+                        if fit < before - max_loss {
+                            record.note = Some(format!("rejected: fit {fit:.3} < {before:.3} before ICP"));
+                            None
+                        } else {
+                            Some(best)
+                        }
+                    }
+                    None => Some(best),
+                }
+            }
+        };
+        if let Some(registration) = chosen {
+            record.cam_from_obj = registration.cam_from_obj;
+            record.loss = Some(registration.rmse_m);
+        }
+        record.seconds = Some(started.elapsed().as_secs_f64());
+        Ok(record)
+    }
+
+    /// How well the model at `cam_from_obj` explains the mask and the depth
+    /// over `window`: the IoU of its silhouette (alpha ≥ 0.5) with the mask,
+    /// where a pixel of both counts only if its rendered depth is within
+    /// [`FIT_DEPTH_TOLERANCE_M`] of the observed one (or nothing was
+    /// observed there). Rendered at frame resolution inside the window only.
+    fn fit_score(&mut self, model: &ObjectModel, image: &TargetImage, window: &FitWindow, cam_from_obj: &Se3) -> Result<f64> {
         let crop = &window.camera;
         let rendered =
             self.refiner.renderer().render(&self.ctx, &model.gpu, cam_from_obj, crop, &RenderSettings::default())?.read(&self.ctx)?;
         let width = image.camera.width as usize;
         let (mut both, mut either) = (0usize, 0usize);
-        for (k, alpha) in rendered.alpha.iter().enumerate() {
-            let (x, y) = (window.x0 + k % crop.width as usize, window.y0 + k / crop.width as usize);
-            let (ours, theirs) = (*alpha >= 0.5, image.mask[y * width + x]);
-            both += usize::from(ours && theirs);
+        for (k, &alpha) in rendered.alpha.iter().enumerate() {
+            let p = (window.y0 + k / crop.width as usize) * width + window.x0 + k % crop.width as usize;
+            let (ours, theirs) = (alpha >= 0.5, image.mask[p]);
+            let observed = image.depth_m.map_or(0.0, |depth| depth[p]);
+            let agrees = observed <= 0.0 || (rendered.depth[k] / alpha - observed).abs() < FIT_DEPTH_TOLERANCE_M;
+            both += usize::from(ours && theirs && agrees);
             either += usize::from(ours || theirs);
         }
         Ok(both as f64 / either.max(1) as f64)
     }
 }
 
-/// Where the silhouette check renders: the mask's bounding box grown by half
+/// Where GS-ICP starts, with the options of each start.
+fn icp_starts(init: &Se3, options: &PipelineOptions) -> Vec<(Se3, IcpOptions)> {
+    let mut starts = vec![(*init, options.icp.clone())];
+    if options.icp_starts.translation_first && options.icp.translation_only_stages == 0 {
+        starts.push((*init, IcpOptions { translation_only_stages: 1, ..options.icp.clone() }));
+    }
+    if let Some(turn_deg) = options.icp_starts.turn_deg {
+        for axis in 0..3 {
+            for sign in [-1.0, 1.0] {
+                let mut tau = Vector6::zeros();
+                tau[3 + axis] = sign * turn_deg.to_radians();
+                starts.push((init.right_perturb(&tau), options.icp.clone()));
+            }
+        }
+    }
+    starts
+}
+
+/// Where the fit score renders: the mask's bounding box grown by half
 /// its size on each side, clipped to the frame.
-struct SilhouetteWindow {
+struct FitWindow {
     x0: usize,
     y0: usize,
     camera: Camera,
 }
 
-impl SilhouetteWindow {
+impl FitWindow {
     fn around_mask(image: &TargetImage) -> Result<Self> {
         let (width, height) = (image.camera.width as usize, image.camera.height as usize);
         let (mut x0, mut y0, mut x1, mut y1) = (width, height, 0, 0);
@@ -236,39 +396,6 @@ impl SilhouetteWindow {
             .map_err(|e| PipelineError::Invalid(format!("silhouette crop: {e}")))?;
         Ok(Self { x0, y0, camera })
     }
-}
-
-/// GS-ICP from `pose`, and whether its pose was accepted; a frame that
-/// cannot be registered, or a registration that explains too little of the
-/// depth, keeps `pose` and says why.
-fn run_icp(model: &ObjectModel, image: &TargetImage, pose: Se3, options: &PipelineOptions) -> (StageRecord, bool) {
-    let started = Instant::now();
-    let mut record = StageRecord { stage: Stage::Icp, cam_from_obj: pose, loss: None, iterations: 0, seconds: None, note: None };
-    let Some(depth) = image.depth_m else {
-        record.note = Some("skipped: no depth".into());
-        return (record, false);
-    };
-    let registered = Observation::new(image.camera, depth, image.mask)
-        .and_then(|observation| icp::register(&model.raycaster, &observation, &pose, &options.icp));
-    let mut accepted = false;
-    match registered {
-        Ok(registration) if registration.inlier_fraction >= options.min_icp_inlier_fraction => {
-            record.cam_from_obj = registration.cam_from_obj;
-            record.iterations = registration.iterations as u32;
-            record.loss = Some(registration.rmse_m);
-            accepted = true;
-        }
-        Ok(registration) => {
-            record.iterations = registration.iterations as u32;
-            record.note = Some(format!(
-                "rejected: inlier fraction {:.2} < {:.2}",
-                registration.inlier_fraction, options.min_icp_inlier_fraction
-            ));
-        }
-        Err(e) => record.note = Some(format!("not registrable: {e}")),
-    }
-    record.seconds = Some(started.elapsed().as_secs_f64());
-    (record, accepted)
 }
 
 /// One record per run of consecutive iterations of one refiner stage; the
@@ -334,7 +461,28 @@ mod tests {
     /// A 10 cm square plate of opaque discs facing the camera, 0.5 m away,
     /// and the mask of its own silhouette there.
     #[test]
-    fn the_silhouette_iou_is_one_in_place_and_drops_when_the_model_moves() {
+    fn icp_starts_parse_and_round_trip() {
+        for text in ["init", "translation", "turn:20", "translation,turn:12.5"] {
+            let starts: IcpStarts = text.parse().unwrap();
+            assert_eq!(starts.to_string(), text);
+        }
+        assert_eq!("turn:20,translation".parse::<IcpStarts>().unwrap().to_string(), "translation,turn:20");
+        for bad in ["", "turn", "turn:x", "turn:0", "turn:200", "translation,translation", "spin:3"] {
+            assert!(bad.parse::<IcpStarts>().is_err(), "{bad}");
+        }
+        let (init, options) = (Se3::identity(), PipelineOptions::default());
+        let all = IcpStarts { turn_deg: Some(20.0), translation_first: true };
+        let starts = icp_starts(&init, &PipelineOptions { icp_starts: all, ..options.clone() });
+        assert_eq!(starts.len(), 8);
+        assert_eq!(starts[1].1.translation_only_stages, 1);
+        for (pose, _) in &starts[2..] {
+            assert!((pose.rotation.angle_to(&So3::identity()).to_degrees() - 20.0).abs() < 1e-9 && pose.translation.norm() < 1e-12);
+        }
+        assert_eq!(icp_starts(&init, &PipelineOptions { icp_starts: IcpStarts::none(), ..options }).len(), 1);
+    }
+
+    #[test]
+    fn the_fit_score_is_one_in_place_and_drops_when_the_model_moves() {
         let ctx = GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)");
         let positions: Vec<[f32; 3]> =
             (0..40).flat_map(|i| (0..40).map(move |j| [i as f32 * 0.0025 - 0.05, j as f32 * 0.0025 - 0.05, 0.0])).collect();
@@ -351,16 +499,27 @@ mod tests {
         let camera = Camera::new(Intrinsics::new(240.0, 240.0, 63.5, 47.5).unwrap(), 128, 96);
         let pose = Se3::new(So3::identity(), Vector3::new(0.0, 0.0, 0.5));
         let mut estimator = Estimator::new(ctx);
-        let alpha = estimator.refiner.renderer().render(&estimator.ctx, &model.gpu, &pose, &camera, &RenderSettings::default()).unwrap();
-        let mask: Vec<bool> = alpha.read(&estimator.ctx).unwrap().alpha.iter().map(|&a| a >= 0.5).collect();
+        let frame = estimator.refiner.renderer().render(&estimator.ctx, &model.gpu, &pose, &camera, &RenderSettings::default()).unwrap();
+        let images = frame.read(&estimator.ctx).unwrap();
+        let mask: Vec<bool> = images.alpha.iter().map(|&a| a >= 0.5).collect();
+        let depth: Vec<f32> = images.alpha.iter().zip(&images.depth).map(|(&a, &d)| if a >= 0.5 { d / a } else { 0.0 }).collect();
         let rgb = vec![[0.0; 3]; mask.len()];
-        let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, camera };
-        let window = SilhouetteWindow::around_mask(&image).unwrap();
-        let in_place = estimator.silhouette_iou(&model, &image, &window, &pose).unwrap();
-        assert!(in_place > 0.999, "{in_place}");
-        // A quarter of the plate's width to the side: IoU (3/4)/(5/4) = 0.6.
-        let moved = Se3::new(pose.rotation, pose.translation + Vector3::new(0.025, 0.0, 0.0));
-        let off = estimator.silhouette_iou(&model, &image, &window, &moved).unwrap();
-        assert!((off - 0.6).abs() < 0.05, "{off}");
+        for depth_m in [None, Some(depth.as_slice())] {
+            let image = TargetImage { rgb: &rgb, depth_m, mask: &mask, camera };
+            let window = FitWindow::around_mask(&image).unwrap();
+            let in_place = estimator.fit_score(&model, &image, &window, &pose).unwrap();
+            assert!(in_place > 0.999, "{in_place}");
+            // A quarter of the plate's width to the side: IoU (3/4)/(5/4) = 0.6.
+            let moved = Se3::new(pose.rotation, pose.translation + Vector3::new(0.025, 0.0, 0.0));
+            let off = estimator.fit_score(&model, &image, &window, &moved).unwrap();
+            assert!((off - 0.6).abs() < 0.05, "{off}");
+            // 2 cm farther: the silhouette shrinks by 4 %, but no depth agrees.
+            let back = Se3::new(pose.rotation, pose.translation + Vector3::new(0.0, 0.0, 0.02));
+            let behind = estimator.fit_score(&model, &image, &window, &back).unwrap();
+            match depth_m {
+                None => assert!(behind > 0.85, "{behind}"),
+                Some(_) => assert!(behind < 0.05, "{behind}"),
+            }
+        }
     }
 }
