@@ -133,8 +133,8 @@ class PoseNet:
 
     Load it with ``PoseNet.load(path)`` and pass it to ``Estimator.estimate``.
     ONNX Runtime is loaded on first use from ``ORT_DYLIB_PATH``, else from the
-    ``onnxruntime`` package that ``python3`` imports
-    (``pip install onnxruntime==1.31.1``).
+    ``onnxruntime`` package of the running interpreter, else from the one
+    that ``python3`` imports (``pip install onnxruntime==1.31.1``).
     """
 
     @staticmethod

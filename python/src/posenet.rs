@@ -19,8 +19,9 @@ type Corner = (f64, f64, f64);
 ///
 /// Load it with ``PoseNet.load(path)`` and pass it to
 /// ``Estimator.estimate``. ONNX Runtime is loaded on first use from
-/// ``ORT_DYLIB_PATH``, else from the ``onnxruntime`` package that
-/// ``python3`` imports (``pip install onnxruntime==1.31.1``).
+/// ``ORT_DYLIB_PATH``, else from the ``onnxruntime`` package of the running
+/// interpreter, else from the one ``python3`` imports (``pip install
+/// onnxruntime==1.31.1``).
 #[pyclass(module = "gs2pose", name = "PoseNet")]
 pub struct PyPoseNet {
     pub(crate) coarse: CoarseInit,
@@ -35,6 +36,9 @@ impl PyPoseNet {
     /// cannot be found or started.
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        if let Some(library) = interpreter_runtime_library(py) {
+            coarse::prefer_runtime_library(library);
+        }
         let coarse = py.detach(|| CoarseInit::load(&path)).py()?;
         Ok(Self { coarse, path })
     }
@@ -78,4 +82,12 @@ impl PyPoseNet {
             self.coarse.net.input_size()
         )
     }
+}
+
+/// The ONNX Runtime library of the ``onnxruntime`` package this interpreter
+/// imports (a virtual environment's, say, where ``python3`` on ``PATH`` may
+/// be another Python); None when it has none.
+fn interpreter_runtime_library(py: Python<'_>) -> Option<PathBuf> {
+    let file: PathBuf = py.import("onnxruntime").ok()?.getattr("__file__").ok()?.extract().ok()?;
+    coarse::runtime_library_in(file.parent()?).ok()
 }

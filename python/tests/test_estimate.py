@@ -4,7 +4,10 @@ and bad input raising ValueError. Estimator.estimate: the shipped Pose-Unet
 on the two real LM-O frames of assets/lmo, then the refiner."""
 
 import math
+import os
 import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -187,6 +190,17 @@ def test_posenet_reads_its_metadata(posenet):
     assert all(20 < h - l < 200 for l, h in zip(lo, hi))
     assert posenet.nocs_box(2) is None
     assert "objects [1, 5, 6, 8, 9, 10, 11, 12]" in repr(posenet)
+
+
+def test_posenet_finds_onnxruntime_from_the_running_interpreter(tmp_path):
+    """No ORT_DYLIB_PATH and no python3 on PATH: the runtime comes from the
+    onnxruntime package this interpreter imports."""
+    env = {k: v for k, v in os.environ.items() if k != "ORT_DYLIB_PATH"}
+    env["PATH"] = str(tmp_path)  # an empty folder: no python3 to ask
+    code = f"import gs2pose; print(gs2pose.PoseNet.load({str(POSENET_ONNX)!r}).object_ids)"
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == str(LMO_OBJECTS)
 
 
 def test_missing_onnx_file_raises_file_not_found_naming_it(tmp_path):

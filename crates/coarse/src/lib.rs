@@ -21,7 +21,7 @@ pub use error::{CoarseError, Result};
 pub use nocs::{CropWindow, NocsBox, NocsImage};
 pub use pnp::{solve_pnp_ransac, PoseHypothesis, RansacOptions, RansacResult};
 pub use posenet::{
-    find_runtime_library, NocsPrediction, PoseNet, FORMAT_VERSION, META_CROP_SCALE, META_FORMAT, META_INPUT_SIZE, META_NOCS_BOXES, META_OBJECT_IDS, META_RGB_MEAN,
+    find_runtime_library, prefer_runtime_library, runtime_library_in, NocsPrediction, PoseNet, FORMAT_VERSION, META_CROP_SCALE, META_FORMAT, META_INPUT_SIZE, META_NOCS_BOXES, META_OBJECT_IDS, META_RGB_MEAN,
     META_RGB_STD,
 };
 

@@ -221,12 +221,29 @@ fn environment() -> Result<Environment> {
         .clone()
 }
 
-/// `ORT_DYLIB_PATH` if set, else the library inside the `onnxruntime` Python
-/// package that `python3` imports.
+/// Where a host that embeds Python found the runtime (see
+/// [`prefer_runtime_library`]).
+static PREFERRED_LIBRARY: OnceLock<PathBuf> = OnceLock::new();
+
+/// Names the ONNX Runtime library to load when `ORT_DYLIB_PATH` is unset, in
+/// place of asking `python3`: the Python module passes the `onnxruntime` of
+/// the interpreter it runs in, which may not be the `python3` on `PATH`.
+/// Has no effect once a net was loaded (the runtime starts once) or when
+/// called a second time.
+pub fn prefer_runtime_library(path: PathBuf) {
+    let _ = PREFERRED_LIBRARY.set(path);
+}
+
+/// `ORT_DYLIB_PATH` if set, else the library named by
+/// [`prefer_runtime_library`], else the library inside the `onnxruntime`
+/// Python package that `python3` imports.
 pub fn find_runtime_library() -> Result<PathBuf> {
     if let Some(path) = std::env::var_os("ORT_DYLIB_PATH") {
         let path = PathBuf::from(path);
         return if path.is_file() { Ok(path) } else { Err(CoarseError::RuntimeMissing { searched: format!("ORT_DYLIB_PATH={} is not a file", path.display()) }) };
+    }
+    if let Some(path) = PREFERRED_LIBRARY.get() {
+        return Ok(path.clone());
     }
     let output = std::process::Command::new("python3")
         .args(["-c", "import onnxruntime, os; print(os.path.dirname(onnxruntime.__file__))"])
@@ -235,7 +252,14 @@ pub fn find_runtime_library() -> Result<PathBuf> {
     if !output.status.success() {
         return Err(CoarseError::RuntimeMissing { searched: "ORT_DYLIB_PATH is unset and python3 cannot import onnxruntime".into() });
     }
-    let capi = PathBuf::from(String::from_utf8_lossy(&output.stdout).trim()).join("capi");
+    runtime_library_in(Path::new(String::from_utf8_lossy(&output.stdout).trim()))
+}
+
+/// The shared library inside an installed `onnxruntime` package (the folder
+/// of its `__init__.py`): `capi/libonnxruntime.so.1.31.1`, else the newest
+/// `capi/libonnxruntime.so*`.
+pub fn runtime_library_in(package_dir: &Path) -> Result<PathBuf> {
+    let capi = package_dir.join("capi");
     let preferred = capi.join("libonnxruntime.so.1.31.1");
     if preferred.is_file() {
         return Ok(preferred);
