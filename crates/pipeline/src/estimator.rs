@@ -303,8 +303,12 @@ impl Estimator {
             (None, 1) => accepted.pop(),
             (max_loss, _) => {
                 let window = FitWindow::around_mask(image)?;
-                let mut scored = Vec::with_capacity(accepted.len());
+                let mut scored: Vec<(f64, icp::Registration)> = Vec::with_capacity(accepted.len());
                 for registration in accepted {
+                    // Starts that converged to one pose fit alike: render it once.
+                    if scored.iter().any(|(_, seen)| same_pose(&seen.cam_from_obj, &registration.cam_from_obj)) {
+                        continue;
+                    }
                     scored.push((self.fit_score(model, image, &window, &registration.cam_from_obj)?, registration));
                 }
                 let (fit, best) = scored.into_iter().max_by(|a, b| a.0.total_cmp(&b.0)).expect("one at least");
@@ -351,6 +355,11 @@ impl Estimator {
         }
         Ok(both as f64 / either.max(1) as f64)
     }
+}
+
+/// Whether two registrations ended within 0.1° and 0.2 mm of each other.
+fn same_pose(a: &Se3, b: &Se3) -> bool {
+    a.rotation.angle_to(&b.rotation).to_degrees() < 0.1 && (a.translation - b.translation).norm() < 2e-4
 }
 
 /// Where GS-ICP starts, with the options of each start.
