@@ -53,9 +53,13 @@ fn add_gradient(i: u32, v: f32) { atomicAdd(&v_projected[i], v); }
 fn group_sum(v: vec4<f32>) -> vec4<f32> { return subgroupAdd(v); }
 fn leads_group(thread: u32) -> bool { return subgroupBroadcastFirst(thread) == thread; }
 
+// chunk.components, read once: a storage load between the atomics of the
+// walk would be repeated at every use.
+var<private> wanted_components: u32;
+
 // Adds component c of Gaussian g where it is wanted and not zero.
 fn add_component(g: u32, c: u32, v: f32) {
-    if ((chunk.components >> c) & 1u) != 0u && v != 0.0 {
+    if ((wanted_components >> c) & 1u) != 0u && v != 0.0 {
         add_gradient(V_STRIDE * g + c, v);
     }
 }
@@ -126,6 +130,7 @@ fn replaced(old: mat4x4<f32>, value: vec4<f32>, on: vec4<bool>) -> mat4x4<f32> {
 
 @compute @workgroup_size(64)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lindex: u32) {
+    wanted_components = chunk.components;
     let tile = wid.y * frame.tile_count.x + wid.x;
     let list_start = tile_ranges[2u * tile];
     let px = wid.x * TILE_SIZE + lindex % TILE_SIZE;
