@@ -22,8 +22,9 @@ pub struct DemoArgs {
     /// Refiner iterations per target (the reference's 175 schedule, scaled).
     #[arg(long, default_value_t = 30)]
     iters: u32,
-    /// Longer side of the refiner's crop, pixels.
-    #[arg(long, default_value_t = 64)]
+    /// Longer side of the refiner's crop, pixels (at 64 the smallest LM-O
+    /// objects, ape and duck, get ≈ 40 px crops and refine worse).
+    #[arg(long, default_value_t = 128)]
     crop_side: u32,
 }
 
