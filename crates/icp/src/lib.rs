@@ -38,5 +38,5 @@ mod target;
 pub use error::IcpError;
 pub use observation::Observation;
 pub use raycast::{mask_pixels, GaussianRaycaster, HitRule, SourceCloud};
-pub use register::{register, Dof, IcpOptions, Registration};
+pub use register::{register, register_to, Dof, IcpOptions, Registration};
 pub use target::{TargetCloud, TargetOptions};

@@ -140,6 +140,21 @@ pub fn register(
     options.check()?;
     check_pose(cam_from_obj)?;
     let target = TargetCloud::from_observation(observation, &options.target, options.min_points)?;
+    register_to(raycaster, observation, &target, cam_from_obj, options)
+}
+
+/// [`register`] against a target cloud built beforehand from `observation`
+/// (with `options.target`): for several starts on one frame, which would
+/// otherwise down-sample, clean and fit normals to the same depth each time.
+pub fn register_to(
+    raycaster: &GaussianRaycaster,
+    observation: &Observation,
+    target: &TargetCloud,
+    cam_from_obj: &Se3,
+    options: &IcpOptions,
+) -> Result<Registration, IcpError> {
+    options.check()?;
+    check_pose(cam_from_obj)?;
     let camera = observation.camera();
     let pixels = mask_pixels(observation.mask(), camera.width, options.ray_stride_px);
     let cast = |stage: usize, pose: &Se3| -> Result<SourceCloud, IcpError> {
@@ -157,7 +172,7 @@ pub fn register(
         let source = cast(stage, &pose)?;
         converged = false;
         for _ in 0..options.max_iterations {
-            let pairs = correspondences(&source, &target, &pose, max_distance_m);
+            let pairs = correspondences(&source, target, &pose, max_distance_m);
             let pairs = trimmed(pairs, options.trim_fraction);
             if pairs.len() < options.min_points {
                 let (found, needed) = (pairs.len(), options.min_points);
@@ -178,7 +193,7 @@ pub fn register(
     let last_stage = options.stage_distances_m.len() - 1;
     let final_distance_m = options.stage_distances_m[last_stage];
     let source = cast(last_stage, &pose)?;
-    let inliers = correspondences(&source, &target, &pose, final_distance_m);
+    let inliers = correspondences(&source, target, &pose, final_distance_m);
     if inliers.is_empty() {
         let needed = options.min_points;
         return Err(IcpError::TooFewCorrespondences { stage: last_stage, max_distance_m: final_distance_m, found: 0, needed });

@@ -6,7 +6,7 @@
 mod common;
 
 use common::{lmo_object, median, perturb, pose_errors, random_pose, LmoObject};
-use icp::{register, Dof, GaussianRaycaster, HitRule, IcpOptions, Observation};
+use icp::{register, register_to, Dof, GaussianRaycaster, HitRule, IcpOptions, Observation, TargetCloud};
 use lie::Se3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -105,4 +105,28 @@ fn ground_truth_is_kept() {
     assert!(dt < 0.002 && dr < 1.0, "moved away from GT by {:.2} mm, {dr:.2} deg", dt * 1e3);
     assert!(result.inlier_fraction > 0.9, "inlier fraction {}", result.inlier_fraction);
     assert!(result.rmse_m < 0.003, "rmse {} m", result.rmse_m);
+}
+
+/// One target cloud serves several starts (the pipeline's multi-start ICP)
+/// with the same result as building it for each.
+#[test]
+fn a_prepared_target_registers_like_a_fresh_one() {
+    let camera = lmo_camera(640, 480);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let LmoObject { mesh, gaussians, .. } = lmo_object(5, 15_000);
+    let raycaster = GaussianRaycaster::new(&gaussians, HitRule::default()).unwrap();
+    let gt: Se3 = random_pose(&mut rng, &camera, [0.7, 0.9], 60.0);
+    let gbuffer = rasterize(&camera, &[Instance { model: &mesh, cam_from_obj: gt }]);
+    let mask: Vec<bool> = gbuffer.instance.iter().map(|i| *i == Some(0)).collect();
+    let depth = degrade_depth(&camera, &gbuffer, &DepthNoise::default(), &mut rng);
+    let observation = Observation::new(camera, &depth, &mask).unwrap();
+    let options = IcpOptions::default();
+    let target = TargetCloud::from_observation(&observation, &options.target, options.min_points).unwrap();
+    for _ in 0..2 {
+        let start = perturb(&mut rng, &gt, 0.030, 0.010, 10f64.to_radians());
+        let fresh = register(&raycaster, &observation, &start, &options).unwrap();
+        let prepared = register_to(&raycaster, &observation, &target, &start, &options).unwrap();
+        assert_eq!(fresh, prepared);
+        assert!(pose_errors(&prepared.cam_from_obj, &gt).0 < pose_errors(&start, &gt).0, "the registration did not move toward GT");
+    }
 }

@@ -268,33 +268,8 @@ impl Estimator {
             record.note = Some("skipped: no depth".into());
             return Ok(record);
         };
-        let mut accepted = Vec::new();
-        let mut first_failure = None;
-        match Observation::new(image.camera, depth, image.mask) {
-            Ok(observation) => {
-                for (start, icp_options) in icp_starts(&init, options) {
-                    record.iterations += match icp::register(&model.raycaster, &observation, &start, &icp_options) {
-                        Ok(registration) if registration.inlier_fraction >= options.min_icp_inlier_fraction => {
-                            let iterations = registration.iterations as u32;
-                            accepted.push(registration);
-                            iterations
-                        }
-                        Ok(registration) => {
-                            first_failure.get_or_insert(format!(
-                                "rejected: inlier fraction {:.2} < {:.2}",
-                                registration.inlier_fraction, options.min_icp_inlier_fraction
-                            ));
-                            registration.iterations as u32
-                        }
-                        Err(e) => {
-                            first_failure.get_or_insert(format!("not registrable: {e}"));
-                            0
-                        }
-                    };
-                }
-            }
-            Err(e) => first_failure = Some(format!("not registrable: {e}")),
-        }
+        let (mut accepted, iterations, first_failure) = register_starts(model, image, depth, &init, options);
+        record.iterations = iterations;
         let chosen = match (options.max_icp_fit_loss, accepted.len()) {
             (_, 0) => {
                 record.note = first_failure;
@@ -348,13 +323,54 @@ impl Estimator {
         for (k, &alpha) in rendered.alpha.iter().enumerate() {
             let p = (window.y0 + k / crop.width as usize) * width + window.x0 + k % crop.width as usize;
             let (ours, theirs) = (alpha >= 0.5, image.mask[p]);
-            let observed = image.depth_m.map_or(0.0, |depth| depth[p]);
-            let agrees = observed <= 0.0 || (rendered.depth[k] / alpha - observed).abs() < FIT_DEPTH_TOLERANCE_M;
-            both += usize::from(ours && theirs && agrees);
             either += usize::from(ours || theirs);
+            if ours && theirs {
+                let observed = image.depth_m.map_or(0.0, |depth| depth[p]);
+                both += usize::from(observed <= 0.0 || (rendered.depth[k] / alpha - observed).abs() < FIT_DEPTH_TOLERANCE_M);
+            }
         }
         Ok(both as f64 / either.max(1) as f64)
     }
+}
+
+/// GS-ICP from every start of [`icp_starts`] against one target cloud: the
+/// registrations that passed the inlier test, the Gauss-Newton steps of all
+/// starts, and why the first failed start failed.
+fn register_starts(
+    model: &ObjectModel,
+    image: &TargetImage,
+    depth_m: &[f32],
+    init: &Se3,
+    options: &PipelineOptions,
+) -> (Vec<icp::Registration>, u32, Option<String>) {
+    let target = Observation::new(image.camera, depth_m, image.mask).and_then(|observation| {
+        let target = icp::TargetCloud::from_observation(&observation, &options.icp.target, options.icp.min_points)?;
+        Ok((observation, target))
+    });
+    let (observation, target) = match target {
+        Ok(prepared) => prepared,
+        Err(e) => return (Vec::new(), 0, Some(format!("not registrable: {e}"))),
+    };
+    let (mut accepted, mut iterations, mut first_failure) = (Vec::new(), 0, None);
+    for (start, icp_options) in icp_starts(init, options) {
+        match icp::register_to(&model.raycaster, &observation, &target, &start, &icp_options) {
+            Ok(registration) => {
+                iterations += registration.iterations as u32;
+                if registration.inlier_fraction >= options.min_icp_inlier_fraction {
+                    accepted.push(registration);
+                } else {
+                    first_failure.get_or_insert(format!(
+                        "rejected: inlier fraction {:.2} < {:.2}",
+                        registration.inlier_fraction, options.min_icp_inlier_fraction
+                    ));
+                }
+            }
+            Err(e) => {
+                first_failure.get_or_insert(format!("not registrable: {e}"));
+            }
+        }
+    }
+    (accepted, iterations, first_failure)
 }
 
 /// Whether two registrations ended within 0.1° and 0.2 mm of each other.
