@@ -29,6 +29,11 @@ pub struct ReconstructArgs {
     /// Hold out every k-th view for the report (0: none).
     #[arg(long, default_value_t = 8)]
     held_out: usize,
+    /// Real frames: hold out exactly the frames of this JSON file (the
+    /// formats of --frames) instead of every k-th view; each must show the
+    /// object with at least --visib-min, and none of them is trained on.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["from_mesh", "held_out"])]
+    held_out_frames: Option<PathBuf>,
     /// Real frames: minimum BOP visib_fract.
     #[arg(long, default_value_t = 0.9)]
     visib_min: f64,
@@ -60,10 +65,10 @@ pub struct ReconstructArgs {
 pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
     let dataset = bop::Dataset::open(&args.dataset)?;
     let mesh = dataset.model(args.obj_id)?;
-    let views = if args.from_mesh {
+    let (train, held_out) = if args.from_mesh {
         let options = MeshViewOptions { views: args.views, crop: args.crop, seed: args.seed, ..Default::default() };
         let source = dataset.root().join("models");
-        recon::mesh_views(&mesh, &source, &options)?
+        recon::split_held_out(recon::mesh_views(&mesh, &source, &options)?, args.held_out)
     } else {
         let frames = args.frames.as_deref().map(|path| recon::read_frame_list(path, args.obj_id)).transpose()?;
         let options = FrameViewOptions {
@@ -73,12 +78,19 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             frames,
             ..Default::default()
         };
-        recon::frame_views(&dataset, args.obj_id, &options).with_context(|| match &args.frames {
+        let context = || match &args.frames {
             Some(path) => format!("the frames listed in {}", path.display()),
             None => format!("the frames of split {}", args.split),
-        })?
+        };
+        match &args.held_out_frames {
+            Some(path) => {
+                let held_out = recon::read_frame_list(path, args.obj_id)?;
+                recon::frame_views_holding_out(&dataset, args.obj_id, &options, &held_out)
+                    .with_context(|| format!("{}, holding out those of {}", context(), path.display()))?
+            }
+            None => recon::split_held_out(recon::frame_views(&dataset, args.obj_id, &options).with_context(context)?, args.held_out),
+        }
     };
-    let (train, held_out) = recon::split_held_out(views, args.held_out);
     eprintln!("{} training views, {} held out", train.len(), held_out.len());
     let init = recon::init_from_mesh(&mesh, args.init_gaussians, 3, args.seed)?;
     let options =

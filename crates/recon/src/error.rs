@@ -26,6 +26,8 @@ pub enum ReconError {
     FrameListEmpty { path: PathBuf, obj_id: u32 },
     #[error("listed frame (scene {scene_id}, image {im_id}) is not in the dataset: {source}")]
     ListedFrameMissing { scene_id: u32, im_id: u32, source: bop::BopError },
+    #[error("held-out frame (scene {scene_id}, image {im_id}) gives no view of object {obj_id}: its visib_fract is below {visib_min} or the object is outside the image")]
+    HeldOutFrameUnusable { scene_id: u32, im_id: u32, obj_id: u32, visib_min: f64 },
     #[error("listed frame (scene {scene_id}, image {im_id}) has no ground truth of object {obj_id} in {}", path.display())]
     ListedFrameWithoutObject { scene_id: u32, im_id: u32, obj_id: u32, path: PathBuf },
     #[error(transparent)]

@@ -38,7 +38,7 @@ impl Default for FrameViewOptions {
 }
 
 /// One image of a BOP split.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Deserialize, serde::Serialize)]
 pub struct FrameId {
     pub scene_id: u32,
     pub im_id: u32,
@@ -133,6 +133,27 @@ pub fn frame_views(dataset: &Dataset, obj_id: u32, options: &FrameViewOptions) -
     Ok(views)
 }
 
+/// Training and held-out views when the held-out frames are named: the
+/// views of `held_out` (each must exist, show `obj_id` and meet
+/// `visib_min`, whatever `every` and `frames` say) and the views of
+/// `options` from the other frames.
+pub fn frame_views_holding_out(
+    dataset: &Dataset,
+    obj_id: u32,
+    options: &FrameViewOptions,
+    held_out: &[FrameId],
+) -> Result<(Vec<View>, Vec<View>)> {
+    let held_options = FrameViewOptions { every: 1, frames: Some(held_out.to_vec()), ..options.clone() };
+    let held = frame_views(dataset, obj_id, &held_options)?;
+    let held_ids: BTreeSet<FrameId> = held.iter().filter_map(|v| v.frame).collect();
+    if let Some(id) = held_out.iter().find(|id| !held_ids.contains(id)) {
+        return Err(ReconError::HeldOutFrameUnusable { scene_id: id.scene_id, im_id: id.im_id, obj_id, visib_min: options.visib_min });
+    }
+    let mut train = frame_views(dataset, obj_id, options)?;
+    train.retain(|v| v.frame.is_none_or(|id| !held_ids.contains(&id)));
+    Ok((train, held))
+}
+
 /// Refuses a listed frame that the split lacks or that does not show `obj_id`.
 fn check_listed(split: &bop::Split, obj_id: u32, listed: &BTreeSet<FrameId>) -> Result<()> {
     let mut current: Option<bop::Scene> = None;
@@ -198,5 +219,6 @@ fn crop_view(
     if !inside.iter().any(|&m| m) {
         return Ok(None);
     }
-    Ok(Some(View { camera: crop, cam_from_obj: *cam_from_obj, rgb, mask: inside, depth: depth.map(|_| depth_crop) }))
+    let frame = Some(FrameId { scene_id: frame.scene_id, im_id: frame.im_id });
+    Ok(Some(View { camera: crop, cam_from_obj: *cam_from_obj, rgb, mask: inside, depth: depth.map(|_| depth_crop), frame }))
 }

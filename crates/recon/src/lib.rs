@@ -34,7 +34,7 @@ mod view;
 pub use adam::{AdamConfig, AdamState, RowRates};
 pub use densify::{densify_and_prune, reset_opacity, DensifyCounts, DensifyOptions, DensifyStats, Densified};
 pub use error::{ReconError, Result};
-pub use frames::{frame_views, read_frame_list, FrameId, FrameViewOptions};
+pub use frames::{frame_views, frame_views_holding_out, read_frame_list, FrameId, FrameViewOptions};
 pub use mesh_views::{fibonacci_sphere, init_from_mesh, init_in_box, look_at, mesh_views, MeshViewOptions};
 pub use metrics::{evaluate, masked_psnr, silhouette_iou, write_grid, write_json, Evaluation, ViewScores};
 pub use shaders::kernels;

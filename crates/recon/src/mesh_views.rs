@@ -80,7 +80,7 @@ pub fn mesh_views(mesh: &bop::Mesh, source: &Path, options: &MeshViewOptions) ->
             let linear = synth::shade(&camera, &gbuffer, &light, &background);
             let mask: Vec<bool> = gbuffer.instance.iter().map(|i| i.is_some()).collect();
             let depth = options.with_depth.then(|| gbuffer.depth_m.iter().zip(&mask).map(|(&d, &m)| if m { d } else { 0.0 }).collect());
-            Ok(View { camera, cam_from_obj, rgb: linear.iter().map(|c| c.map(synth::color::linear_to_srgb)).collect(), mask, depth })
+            Ok(View { camera, cam_from_obj, rgb: linear.iter().map(|c| c.map(synth::color::linear_to_srgb)).collect(), mask, depth, frame: None })
         })
         .collect()
 }

@@ -7,6 +7,7 @@ use render::{GpuContext, GpuModel, Renderer};
 use splat::{GaussianModel, RenderSettings};
 
 use crate::error::{ReconError, Result};
+use crate::frames::FrameId;
 use crate::view::View;
 
 /// Rendered alpha above this counts as the object's silhouette.
@@ -21,6 +22,9 @@ pub struct ViewScores {
     pub ssim: f64,
     /// IoU of rendered alpha > 0.5 with the observed mask.
     pub silhouette_iou: f64,
+    /// The BOP frame of the view (absent for rendered views and for means).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frame: Option<FrameId>,
 }
 
 /// The scores of a set of views and their means.
@@ -72,6 +76,7 @@ pub fn evaluate(ctx: &GpuContext, model: &GaussianModel, views: &[View]) -> Resu
             masked_psnr: masked_psnr(&out.rgb, &view.rgb, &view.mask),
             ssim,
             silhouette_iou: silhouette_iou(&silhouette, &view.mask),
+            frame: view.frame,
         });
         renders.push(out.rgb);
     }
@@ -80,6 +85,7 @@ pub fn evaluate(ctx: &GpuContext, model: &GaussianModel, views: &[View]) -> Resu
         masked_psnr: scores.iter().map(|s| s.masked_psnr).sum::<f64>() / n,
         ssim: scores.iter().map(|s| s.ssim).sum::<f64>() / n,
         silhouette_iou: scores.iter().map(|s| s.silhouette_iou).sum::<f64>() / n,
+        frame: None,
     };
     Ok((Evaluation { mean, views: scores }, renders))
 }

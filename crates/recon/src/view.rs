@@ -3,6 +3,7 @@
 use lie::{Camera, Se3};
 
 use crate::error::{ReconError, Result};
+use crate::frames::FrameId;
 
 /// An observed crop of the object. Every image is `camera.width × camera.height`,
 /// row-major, origin top-left.
@@ -19,6 +20,8 @@ pub struct View {
     pub mask: Vec<bool>,
     /// Camera-z depth in metres, ≤ 0 where unknown; `None`: no depth term.
     pub depth: Option<Vec<f32>>,
+    /// The BOP frame it was cut from; `None` for rendered views.
+    pub frame: Option<FrameId>,
 }
 
 impl View {

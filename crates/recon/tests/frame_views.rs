@@ -75,7 +75,11 @@ fn candidates(dataset: &Dataset) -> Vec<Candidate> {
 fn sources<'a>(views: &[View], candidates: &'a [Candidate]) -> Vec<&'a Candidate> {
     views
         .iter()
-        .map(|v| candidates.iter().find(|c| c.cam_from_obj == v.cam_from_obj).expect("a view's pose is a ground-truth pose"))
+        .map(|v| {
+            let source = candidates.iter().find(|c| Some(c.id) == v.frame).expect("a view names a frame of the ape");
+            assert_eq!(source.cam_from_obj, v.cam_from_obj, "{:?}: the view's pose is the ground truth", source.id);
+            source
+        })
         .collect()
 }
 
@@ -150,6 +154,20 @@ fn frame_views_follow_visibility_every_and_the_frame_list() {
     let mut expected = vec![qualifying[0].id, qualifying[2].id];
     expected.sort();
     assert_eq!(ids(&sources(&only, &all)), expected, "exactly the listed frames that qualify");
+
+    // Named held-out frames: taken whatever `every` says, never trained on.
+    let every_2 = FrameViewOptions { every: 2, ..options.clone() };
+    let (train, held) = recon::frame_views_holding_out(&dataset, APE, &every_2, &[qualifying[1].id, qualifying[0].id]).expect("views");
+    assert_eq!(ids(&sources(&held, &all)), vec![qualifying[0].id, qualifying[1].id]);
+    let expected: Vec<FrameId> = qualifying.iter().step_by(2).skip(1).map(|c| c.id).collect();
+    assert_eq!(ids(&sources(&train, &all)), expected, "every 2nd qualifying frame but the held-out one");
+    let unusable = recon::frame_views_holding_out(&dataset, APE, &options, &[qualifying[0].id, rejected[0].id]);
+    let id = rejected[0].id;
+    assert!(
+        matches!(&unusable, Err(ReconError::HeldOutFrameUnusable { scene_id, im_id, obj_id: APE, .. }) if (*scene_id, *im_id) == (id.scene_id, id.im_id)),
+        "{:?}",
+        unusable.as_ref().err()
+    );
 }
 
 #[test]

@@ -41,6 +41,7 @@ fn small_view() -> View {
         rgb: vec![[0.5; 3]; 256],
         mask,
         depth: None,
+        frame: None,
     }
 }
 
