@@ -88,17 +88,34 @@ fn translation_only_keeps_the_rotation_and_removes_most_of_the_offset() {
     assert!(t_after < 0.5 * t_before, "median translation error {:.1} -> {:.1} mm", t_before * 1e3, t_after * 1e3);
 }
 
-/// GT itself is a fixed point: starting there, ICP stays within the noise.
-#[test]
-fn ground_truth_is_kept() {
+/// One synthetic frame of object `obj_id` at a random pose (`random_pose`'s
+/// distance range and spread about the image centre), the model's
+/// raycaster, and the generator for what the test draws next.
+struct SingleFrame {
+    camera: lie::Camera,
+    raycaster: GaussianRaycaster,
+    gt: Se3,
+    depth: Vec<f32>,
+    mask: Vec<bool>,
+    rng: ChaCha8Rng,
+}
+
+fn single_frame(obj_id: u32, seed: u64, distance_m: [f64; 2], spread_px: f64) -> SingleFrame {
     let camera = lmo_camera(640, 480);
-    let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let LmoObject { mesh, gaussians, .. } = lmo_object(6, 15_000);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let LmoObject { mesh, gaussians, .. } = lmo_object(obj_id, 15_000);
     let raycaster = GaussianRaycaster::new(&gaussians, HitRule::default()).unwrap();
-    let gt: Se3 = random_pose(&mut rng, &camera, [0.7, 0.8], 50.0);
+    let gt: Se3 = random_pose(&mut rng, &camera, distance_m, spread_px);
     let gbuffer = rasterize(&camera, &[Instance { model: &mesh, cam_from_obj: gt }]);
     let mask: Vec<bool> = gbuffer.instance.iter().map(|i| *i == Some(0)).collect();
     let depth = degrade_depth(&camera, &gbuffer, &DepthNoise::default(), &mut rng);
+    SingleFrame { camera, raycaster, gt, depth, mask, rng }
+}
+
+/// GT itself is a fixed point: starting there, ICP stays within the noise.
+#[test]
+fn ground_truth_is_kept() {
+    let SingleFrame { camera, raycaster, gt, depth, mask, .. } = single_frame(6, 3, [0.7, 0.8], 50.0);
     let observation = Observation::new(camera, &depth, &mask).unwrap();
     let result = register(&raycaster, &observation, &gt, &IcpOptions::default()).unwrap();
     let (dt, dr) = pose_errors(&result.cam_from_obj, &gt);
@@ -111,14 +128,7 @@ fn ground_truth_is_kept() {
 /// with the same result as building it for each.
 #[test]
 fn a_prepared_target_registers_like_a_fresh_one() {
-    let camera = lmo_camera(640, 480);
-    let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let LmoObject { mesh, gaussians, .. } = lmo_object(5, 15_000);
-    let raycaster = GaussianRaycaster::new(&gaussians, HitRule::default()).unwrap();
-    let gt: Se3 = random_pose(&mut rng, &camera, [0.7, 0.9], 60.0);
-    let gbuffer = rasterize(&camera, &[Instance { model: &mesh, cam_from_obj: gt }]);
-    let mask: Vec<bool> = gbuffer.instance.iter().map(|i| *i == Some(0)).collect();
-    let depth = degrade_depth(&camera, &gbuffer, &DepthNoise::default(), &mut rng);
+    let SingleFrame { camera, raycaster, gt, depth, mask, mut rng } = single_frame(5, 11, [0.7, 0.9], 60.0);
     let observation = Observation::new(camera, &depth, &mask).unwrap();
     let options = IcpOptions::default();
     let target = TargetCloud::from_observation(&observation, &options.target, options.min_points).unwrap();
