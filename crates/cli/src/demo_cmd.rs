@@ -60,6 +60,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             translation_lr_scale: pipeline::TRANSLATION_LR_SCALE,
             no_depth: false,
             icp_starts: pipeline::PipelineOptions::default().icp_starts,
+            light_schedule: pipeline::LIGHT_SCHEDULE,
             vis: Some(args.out.join(format!("vis_{name}"))),
             log: Some(args.out.join(format!("{name}.jsonl"))),
             out: csv.clone(),

@@ -67,6 +67,11 @@ pub struct RunArgs {
     /// ways). The registration that best fits mask and depth is kept.
     #[arg(long, default_value = "translation,turn:20")]
     pub icp_starts: IcpStarts,
+    /// Where GS-light learns the SH colours: `object` (through the object
+    /// refiner's phases, f_rest lr 0.01) or `reference` (the reference
+    /// code's last 15 of 175 iterations, f_rest lr 0.001).
+    #[arg(long, default_value_t = pipeline::LIGHT_SCHEDULE)]
+    pub light_schedule: pipeline::LightSchedule,
     /// Write an overlay PNG per image here (start red, estimate green).
     #[arg(long)]
     pub vis: Option<PathBuf>,
@@ -112,6 +117,7 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
     }
     options.refine.max_crop_side = args.crop_side;
     options.icp_starts = args.icp_starts.clone();
+    options.refine = options.refine.with_light_schedule(args.light_schedule);
 
     let ctx = render::GpuContext::new()?;
     eprintln!("run: {} targets on {}; stages {}, init {}", targets.len(), ctx.describe(), args.stages, args.init);

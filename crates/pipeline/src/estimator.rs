@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use icp::{IcpOptions, Observation};
 use lie::{Camera, Se3, Vector6};
-use refine::{ObservedFrame, RefineOptions, RefineResult, Refiner, StageKind};
+use refine::{LightSchedule, ObservedFrame, RefineOptions, RefineResult, Refiner, StageKind};
 use render::GpuContext;
 use splat::RenderSettings;
 use serde::Serialize;
@@ -169,11 +169,18 @@ pub const DEPTH_WEIGHT_PER_M: f64 = 5.0;
 /// (RGB only) drifted 10 → 134 mm.
 pub const TRANSLATION_LR_SCALE: f64 = 0.1;
 
+/// The reference code's GS-light schedule. [`LightSchedule::ObjectPhases`]
+/// lowers the rotation error where the scene's light differs from the
+/// model's (synthetic frames), but on the real LM-O sample it traded R<5°
+/// (0.689 → 0.635) for the median rotation error and MSSD/MSPD (README,
+/// "GS-light under a changed light"): it is `--light-schedule object`.
+pub const LIGHT_SCHEDULE: LightSchedule = LightSchedule::Reference;
+
 impl PipelineOptions {
     /// The defaults, but with the reference's translation learning rates
     /// scaled by `scale` instead of [`TRANSLATION_LR_SCALE`].
     pub fn with_translation_lr_scale(scale: f64) -> Self {
-        let mut refine = RefineOptions::default();
+        let mut refine = RefineOptions::default().with_light_schedule(LIGHT_SCHEDULE);
         refine.loss.depth_weight = DEPTH_WEIGHT_PER_M;
         for phase in &mut refine.phases {
             phase.lr_translation *= scale;

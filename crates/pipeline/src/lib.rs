@@ -25,10 +25,11 @@ pub mod stages;
 pub mod vis;
 
 pub use error::{PipelineError, Result};
-pub use estimator::{Estimate, Estimator, IcpStarts, PipelineOptions, Stage, StageRecord, TargetImage, DEPTH_WEIGHT_PER_M, TRANSLATION_LR_SCALE};
+pub use estimator::{Estimate, Estimator, IcpStarts, PipelineOptions, Stage, StageRecord, TargetImage, DEPTH_WEIGHT_PER_M, LIGHT_SCHEDULE, TRANSLATION_LR_SCALE};
 pub use init::{mask_bbox, CoarseInit, CsvPoses, GtNoise, InstanceKey};
 pub use masks::{nearest_to_pose, CandidateMask, Detections};
 pub use models::{ModelLibrary, ModelUnits, ObjectModel, ICP_HIT_RULE};
 pub use run::{run_dataset, InitSource, MaskSource, RunConfig, RunProgress, RunSummary};
+pub use refine::LightSchedule;
 pub use stages::Stages;
 pub use vis::{Overlay, Stroke};

@@ -31,7 +31,12 @@
 //! The first block's low rotation rate makes it the translation stage (the
 //! paper: the camera refiner fixes translation); the large rotation rate of
 //! the second makes it the rotation stage; the paper runs GS-light "during
-//! the object refiner", hence the last block. Adam's moments restart with
+//! the object refiner", hence the last block.
+//! [`RefineOptions::with_light_schedule`]`(`[`LightSchedule::ObjectPhases`]`)`
+//! lets the SH learn through all three object blocks instead (for scenes
+//! lit unlike the model), `f_rest` at 0.01: at the reference's rate and share a
+//! short run's SH barely move (a phase that learns the SH reports as
+//! [`StageKind::Light`]). Adam's moments restart with
 //! every phase (a twist means something else under the other
 //! perturbation); the exposure's persist. A phase ends early once an update
 //! has ‖Δτ‖ < `min_step` (1e-4). The switches in [`Stages`] drop phases for
@@ -60,6 +65,6 @@ pub mod trace;
 
 pub use crop::{CropWindow, ObservedFrame};
 pub use error::{RefineError, Result};
-pub use options::{LightOptions, OutlierRejection, Perturbation, Phase, PlannedPhase, RefineOptions, StageKind, Stages};
+pub use options::{LightOptions, LightSchedule, OutlierRejection, Perturbation, Phase, PlannedPhase, RefineOptions, StageKind, Stages};
 pub use refiner::{IterationRecord, RefineResult, Refiner};
 pub use trace::{Trace, TraceFrame};

@@ -92,6 +92,40 @@ impl Default for Stages {
     }
 }
 
+/// Which phases GS-light learns the SH in, and how fast.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LightSchedule {
+    /// The reference code's: the last phase only (15 of 175 iterations),
+    /// `f_rest` at 0.001. Scaled to a short run that is a few steps that
+    /// move the colours by under 1 %.
+    Reference,
+    /// Every object-refiner phase (the paper: GS-light runs "during the
+    /// object refiner"), `f_rest` at 0.01, learning on from phase to phase:
+    /// the colours follow the scene's light while the rotation is found,
+    /// so a shading change pulls the pose less.
+    ObjectPhases,
+}
+
+impl std::str::FromStr for LightSchedule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "reference" => Ok(Self::Reference),
+            "object" => Ok(Self::ObjectPhases),
+            other => Err(format!("unknown light schedule `{other}` (reference or object)")),
+        }
+    }
+}
+
+impl std::fmt::Display for LightSchedule {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Reference => "reference",
+            Self::ObjectPhases => "object",
+        })
+    }
+}
+
 /// GS-light's learning rates (Adam) for the SH coefficients.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LightOptions {
@@ -195,6 +229,23 @@ impl RefineOptions {
         self
     }
 
+    /// GS-light moved to `schedule`'s phases and rate (the phases' other
+    /// settings stay).
+    pub fn with_light_schedule(mut self, schedule: LightSchedule) -> Self {
+        let last = self.phases.len().saturating_sub(1);
+        for (index, phase) in self.phases.iter_mut().enumerate() {
+            phase.light = match schedule {
+                LightSchedule::Reference => index == last,
+                LightSchedule::ObjectPhases => phase.perturbation == Perturbation::Right,
+            };
+        }
+        self.light.lr_sh_rest = match schedule {
+            LightSchedule::Reference => LightOptions::default().lr_sh_rest,
+            LightSchedule::ObjectPhases => 0.01,
+        };
+        self
+    }
+
     /// The phases that run under [`Self::stages`], in order.
     pub fn plan(&self) -> Vec<PlannedPhase> {
         self.phases
@@ -235,5 +286,33 @@ impl RefineOptions {
             check("outliers.depth_ahead_m", f64::from(o.depth_ahead_m), o.depth_ahead_m > 0.0)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn light_phases(options: &RefineOptions) -> Vec<usize> {
+        options.plan().iter().filter(|p| p.learns_light).map(|p| p.index).collect()
+    }
+
+    #[test]
+    fn light_schedules_pick_their_phases_and_rate() {
+        let reference = RefineOptions::default();
+        assert_eq!(light_phases(&reference), [3]);
+        let object = reference.clone().with_light_schedule(LightSchedule::ObjectPhases);
+        assert_eq!(light_phases(&object), [1, 2, 3]);
+        assert_eq!(object.light.lr_sh_rest, 0.01);
+        assert_eq!(object.light.lr_sh_dc, 0.0, "the base colour stays frozen");
+        let back = object.with_total_iterations(30).with_light_schedule(LightSchedule::Reference);
+        assert_eq!(light_phases(&back), [3]);
+        assert_eq!(back.light, LightOptions::default());
+        let frozen = RefineOptions { stages: Stages { light: false, ..Stages::default() }, ..back };
+        assert!(light_phases(&frozen.with_light_schedule(LightSchedule::ObjectPhases)).is_empty());
+        for schedule in [LightSchedule::Reference, LightSchedule::ObjectPhases] {
+            assert_eq!(schedule.to_string().parse::<LightSchedule>(), Ok(schedule));
+        }
+        assert!("last".parse::<LightSchedule>().unwrap_err().contains("last"));
     }
 }

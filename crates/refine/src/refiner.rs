@@ -194,11 +194,17 @@ impl Refiner {
         let mut iteration = 0u32;
         let mut diverged = false;
 
+        // What GS-light has learned carries over into a following light phase.
+        let mut light: Option<LightState> = None;
         'phases: for planned in options.plan() {
             if stages_run.last() != Some(&planned.stage()) {
                 stages_run.push(planned.stage());
             }
-            let mut light = if planned.learns_light { Some(start_light(ctx, &mut self.light_model, host)?) } else { None };
+            if !planned.learns_light {
+                light = None;
+            } else if light.is_none() {
+                light = Some(start_light(ctx, &mut self.light_model, host)?);
+            }
             let mut pose_adam = Adam::new(6);
             for _ in 0..planned.phase.iterations {
                 let iteration_started = Instant::now();
