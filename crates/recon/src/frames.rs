@@ -125,7 +125,7 @@ pub fn frame_views(dataset: &Dataset, obj_id: u32, options: &FrameViewOptions) -
             if !(qualifying - 1).is_multiple_of(options.every) {
                 continue;
             }
-            if let Some(view) = crop_view(frame, &gt.cam_from_obj, &mask, &centre, radius, options)? {
+            if let Some(view) = crop_view(frame, id, &gt.cam_from_obj, &mask, &centre, radius, options)? {
                 views.push(view);
             }
         }
@@ -182,6 +182,7 @@ fn check_listed(split: &bop::Split, obj_id: u32, listed: &BTreeSet<FrameId>) -> 
 /// object is behind the camera or the crop holds none of its mask.
 fn crop_view(
     frame: &Frame,
+    id: FrameId,
     cam_from_obj: &lie::Se3,
     mask: &bop::Mask,
     centre: &lie::Vector3<f64>,
@@ -219,6 +220,5 @@ fn crop_view(
     if !inside.iter().any(|&m| m) {
         return Ok(None);
     }
-    let frame = Some(FrameId { scene_id: frame.scene_id, im_id: frame.im_id });
-    Ok(Some(View { camera: crop, cam_from_obj: *cam_from_obj, rgb, mask: inside, depth: depth.map(|_| depth_crop), frame }))
+    Ok(Some(View { camera: crop, cam_from_obj: *cam_from_obj, rgb, mask: inside, depth: depth.map(|_| depth_crop), frame: Some(id) }))
 }
