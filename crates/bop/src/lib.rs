@@ -39,4 +39,4 @@ pub use json::read_json;
 pub use mesh::Mesh;
 pub use models_info::{read_models_info, ContinuousSymmetry, ModelInfo};
 pub use results::{read_results, write_results, ResultRow, ResultsWriter};
-pub use scene::{BBox, Frame, GtInfo, GtInstance, Scene};
+pub use scene::{BBox, Frame, FrameId, GtInfo, GtInstance, Scene};

@@ -21,6 +21,13 @@ pub struct Scene {
     has_gt: bool,
 }
 
+/// Names one image of a BOP split.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Deserialize, serde::Serialize)]
+pub struct FrameId {
+    pub scene_id: u32,
+    pub im_id: u32,
+}
+
 /// One image of a scene. The metadata is in memory; the images are read
 /// from disk by the methods that return them.
 #[derive(Clone, Debug)]
@@ -255,6 +262,10 @@ fn attach_gt_info(path: &Path, gt: &mut BTreeMap<u32, Vec<GtInstance>>) -> Resul
 }
 
 impl Frame {
+    pub fn id(&self) -> FrameId {
+        FrameId { scene_id: self.scene_id, im_id: self.im_id }
+    }
+
     /// The camera of this frame: `cam_K` with the image size of
     /// `camera.json`, or, without one, of the colour image.
     pub fn camera(&self) -> Result<Camera> {

@@ -1,7 +1,9 @@
 //! `gs2pose nocs-data`: Pose-Unet training crops, a thin shell over
-//! `synth::generate_nocs_data`.
+//! `synth::generate_nocs_data` (synthetic frames from meshes) and
+//! `synth::generate_real_nocs_data` (real posed BOP frames, `--dataset`).
 
-use std::path::PathBuf;
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::Args;
@@ -9,9 +11,30 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 #[derive(Args)]
 pub struct NocsDataArgs {
-    /// A BOP models folder (obj_NNNNNN.ply and models_info.json).
-    #[arg(long)]
-    models: PathBuf,
+    /// A BOP models folder (obj_NNNNNN.ply and models_info.json): crops of
+    /// synthetic frames drawn from these meshes; with --dataset, the meshes
+    /// that give the masks and NOCS (default: the dataset's models/).
+    #[arg(long, required_unless_present = "dataset")]
+    models: Option<PathBuf>,
+    /// A BOP dataset folder instead: crops of its real frames at their
+    /// ground-truth poses, NOCS from the meshes.
+    #[arg(long, conflicts_with_all = ["samples", "light_variation"])]
+    dataset: Option<PathBuf>,
+    /// With --dataset: the split to read.
+    #[arg(long, default_value = "test", requires = "dataset")]
+    split: String,
+    /// With --dataset: only these frames (a JSON list of {"scene_id", "im_id"}
+    /// or a BOP targets file).
+    #[arg(long, requires = "dataset")]
+    frames: Option<PathBuf>,
+    /// With --dataset: never these frames (the same formats): the frames kept
+    /// out of training to measure generalisation.
+    #[arg(long, requires = "dataset")]
+    exclude_frames: Option<PathBuf>,
+    /// With --dataset: crops per instance, the first at the visible box and
+    /// the others with the box shifted (±10 %) and scaled (0.85–1.15) at random.
+    #[arg(long, default_value_t = 1, requires = "dataset")]
+    copies: usize,
     /// The folder to write (rgb/, mask/, nocs/, samples.csv).
     #[arg(long)]
     out: PathBuf,
@@ -19,7 +42,7 @@ pub struct NocsDataArgs {
     /// Default: every object of models_info.json.
     #[arg(long, value_delimiter = ',')]
     objects: Vec<u32>,
-    /// Crops per object.
+    /// Crops per object (synthetic frames).
     #[arg(long, default_value_t = 1000)]
     samples: usize,
     /// Side of the square crops, pixels (the net's input size).
@@ -31,27 +54,70 @@ pub struct NocsDataArgs {
     /// Objects less visible than this in a frame give no crop there.
     #[arg(long, default_value_t = 0.3)]
     min_visib_fract: f64,
+    /// Random seed: of the synthetic scenes, or with --dataset of the box jitter.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// 0 = the same light in every frame, 1 = the strongest changes.
+    /// Synthetic frames: 0 = the same light in every frame, 1 = the strongest changes.
     #[arg(long, default_value_t = 0.8)]
     light_variation: f32,
 }
 
 pub fn run(args: &NocsDataArgs) -> Result<()> {
-    let scene = synth::SynthConfig { objects: args.objects.clone(), seed: args.seed, light_variation: args.light_variation, ..synth::SynthConfig::new(&args.models, &args.out) };
-    let config = synth::NocsDataConfig { scene, samples_per_object: args.samples, size: args.size, crop_scale: args.crop_scale, min_visib_fract: args.min_visib_fract };
+    let summary = match (&args.dataset, &args.models) {
+        (Some(dataset), _) => real(args, dataset)?,
+        (None, Some(models)) => synthetic(args, models)?,
+        (None, None) => anyhow::bail!("nocs-data needs --models or --dataset"),
+    };
+    let per_object: Vec<String> = summary.samples.iter().map(|(id, n)| format!("{id}: {n}")).collect();
+    eprintln!("nocs-data: {} frames, crops per object {{{}}} in {}", summary.frames, per_object.join(", "), args.out.display());
+    Ok(())
+}
+
+fn progress_bar(template: &str) -> ProgressBar {
     let bar = ProgressBar::new(0);
-    if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} frames at most, {eta} left") {
+    if let Ok(style) = ProgressStyle::with_template(template) {
         bar.set_style(style);
     }
+    bar
+}
+
+fn real(args: &NocsDataArgs, dataset_dir: &Path) -> Result<synth::NocsDataSummary> {
+    let dataset = bop::Dataset::open(dataset_dir).with_context(|| format!("opening the BOP dataset {}", dataset_dir.display()))?;
+    let list = |path: &Option<PathBuf>| -> Result<Option<BTreeSet<bop::FrameId>>> {
+        Ok(path.as_deref().map(recon::read_frame_list_all).transpose()?.map(|frames| frames.into_iter().collect()))
+    };
+    let config = synth::RealNocsConfig {
+        split: args.split.clone(),
+        models_dir: args.models.clone(),
+        objects: args.objects.clone(),
+        frames: list(&args.frames)?,
+        exclude: list(&args.exclude_frames)?.unwrap_or_default(),
+        size: args.size,
+        crop_scale: args.crop_scale,
+        min_visib_fract: args.min_visib_fract,
+        copies: args.copies,
+        seed: args.seed,
+        out_dir: args.out.clone(),
+    };
+    let bar = progress_bar("{bar:40} {pos}/{len} frames, {eta} left");
+    let summary = synth::generate_real_nocs_data(&dataset, &config, |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })
+    .with_context(|| format!("writing NOCS crops of {} to {}", dataset_dir.display(), args.out.display()))?;
+    bar.finish_and_clear();
+    Ok(summary)
+}
+
+fn synthetic(args: &NocsDataArgs, models: &Path) -> Result<synth::NocsDataSummary> {
+    let scene = synth::SynthConfig { objects: args.objects.clone(), seed: args.seed, light_variation: args.light_variation, ..synth::SynthConfig::new(models, &args.out) };
+    let config = synth::NocsDataConfig { scene, samples_per_object: args.samples, size: args.size, crop_scale: args.crop_scale, min_visib_fract: args.min_visib_fract };
+    let bar = progress_bar("{bar:40} {pos}/{len} frames at most, {eta} left");
     let summary = synth::generate_nocs_data(&config, |done, budget| {
         bar.set_length(budget as u64);
         bar.set_position(done as u64);
     })
     .with_context(|| format!("writing NOCS crops to {}", args.out.display()))?;
     bar.finish_and_clear();
-    let per_object: Vec<String> = summary.samples.iter().map(|(id, n)| format!("{id}: {n}")).collect();
-    eprintln!("nocs-data: {} frames, crops per object {{{}}} in {}", summary.frames, per_object.join(", "), args.out.display());
-    Ok(())
+    Ok(summary)
 }

@@ -64,3 +64,77 @@ fn the_same_seed_gives_the_same_crops() {
         }
     }
 }
+
+fn shipped_lmo() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/lmo")
+}
+
+/// Real frames: only the frames not excluded, `--copies` crops per instance
+/// visible enough, and NOCS targets that put every masked pixel's surface
+/// point back where the ground-truth pose projects it.
+#[test]
+fn nocs_data_from_real_frames_cuts_gt_consistent_crops_of_the_frames_kept() {
+    let dir = fresh_dir("nocs_data_real");
+    let out = dir.join("crops");
+    std::fs::create_dir_all(&dir).unwrap();
+    let exclude = dir.join("held_out.json");
+    std::fs::write(&exclude, r#"[{"scene_id": 2, "im_id": 402}]"#).unwrap();
+    let (size, crop_scale, min_visib) = (48u32, 1.2, 0.9);
+    gs2pose([
+        "nocs-data", "--dataset", path_arg(&shipped_lmo()), "--models", path_arg(&shipped_lmo().join("models_eval")), "--exclude-frames",
+        path_arg(&exclude), "--out", path_arg(&out), "--size", "48",
+        "--copies", "2", "--min-visib-fract", "0.9",
+    ]);
+
+    let dataset = bop::Dataset::open(shipped_lmo()).unwrap();
+    let info = bop::read_models_info(&shipped_lmo().join("models_eval/models_info.json")).unwrap();
+    let frame = dataset.split("test").unwrap().scene(2).unwrap().frame(773).unwrap().clone();
+    let kept: Vec<&bop::GtInstance> = frame.gt.iter().filter(|g| g.info.unwrap().visib_fract >= min_visib).collect();
+    assert!(kept.len() >= 3 && kept.len() < frame.gt.len(), "the frame should have instances on both sides of the threshold");
+
+    let csv = std::fs::read_to_string(out.join("samples.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("rgb,mask,nocs,obj_id,visib_fract,scene_id,im_id"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 2 * kept.len(), "two crops of each instance at least 90 % visible, of frame 773 only:\n{csv}");
+    for (pair, gt) in rows.chunks(2).zip(&kept) {
+        for row in pair {
+            assert_eq!((row[3], row[5], row[6]), (gt.obj_id.to_string().as_str(), "2", "773"), "{row:?}");
+        }
+        // The first crop is the window PoseNet cuts around the visible box.
+        let window = synth::CropSquare::around(&gt.info.unwrap().bbox_visib, crop_scale, size);
+        let mask = image::open(out.join(pair[0][1])).unwrap().to_luma8();
+        let nocs = image::open(out.join(pair[0][2])).unwrap().to_rgb8();
+        let model = &info[&gt.obj_id];
+        let (mut checked, mut worst_px) = (0, 0.0f64);
+        for (x, y, m) in mask.enumerate_pixels() {
+            let n = nocs.get_pixel(x, y).0;
+            if m.0[0] == 0 {
+                assert_eq!(n, [0, 0, 0], "{}: NOCS off the mask", pair[0][2]);
+                continue;
+            }
+            let p_obj = model.min_m + nalgebra::Vector3::new(n[0], n[1], n[2]).map(|v| f64::from(v) / 255.0).component_mul(&model.size_m);
+            let [u, v] = frame.intrinsics.project(&gt.cam_from_obj.transform(&p_obj));
+            let [cu, cv] = window.frame_from_crop(x, y);
+            worst_px = worst_px.max(((u - cu).powi(2) + (v - cv).powi(2)).sqrt() / (window.side_px / f64::from(size)));
+            checked += 1;
+        }
+        assert!(checked > 100, "{}: {checked} object pixels", pair[0][1]);
+        // Nearest-pixel sampling and 8-bit NOCS: within about a crop pixel (0.7 measured).
+        assert!(worst_px < 1.5, "{}: a NOCS value projects {worst_px:.2} crop pixels from its pixel", pair[0][2]);
+    }
+}
+
+#[test]
+fn nocs_data_names_a_missing_frame_list_and_refuses_synthetic_options_on_real_frames() {
+    let dir = fresh_dir("nocs_data_real_errors");
+    let missing = dir.join("no such list.json");
+    let output = common::gs2pose_output([
+        "nocs-data", "--dataset", path_arg(&shipped_lmo()), "--frames", path_arg(&missing), "--out", path_arg(&dir.join("crops")),
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("no such list.json"), "{stderr}");
+    let output = common::gs2pose_output(["nocs-data", "--dataset", path_arg(&shipped_lmo()), "--samples", "3", "--out", path_arg(&dir.join("crops"))]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("--samples"), "{stderr}");
+}

@@ -1,8 +1,11 @@
-//! The shipped Pose-Unet (`assets/models/posenet_lmo.onnx`, trained on
-//! synthetic crops only) on the real LM-O frames of `shared/data/lmo`.
+//! The shipped Pose-Unet (`assets/models/posenet_lmo.onnx`) on the real
+//! LM-O frames of `shared/data/lmo`: the 25 frames of
+//! `python/training/lmo_heldout_frames.json`, never trained on, and
+//! separately the other 75, whose crops the net was trained on.
 //!
 //! `lmo_heldout_table` (ignored: about a minute in release) prints, per
-//! object, over the ground-truth instances with BOP `visib_fract` ≥ 0.5:
+//! group of frames and object, over the ground-truth instances with BOP
+//! `visib_fract` ≥ 0.5:
 //! the median rotation error (symmetry-aware), the median translation error,
 //! the share with rotation error < 15° and < 5°, ADD(-S) recall at 0.1·d,
 //! the NOCS L1 against the ground-truth NOCS inside the mask, and the median
@@ -31,6 +34,12 @@ fn lmo() -> PathBuf {
 
 fn shipped_model() -> PathBuf {
     root().join("assets/models/posenet_lmo.onnx")
+}
+
+/// The frames kept out of the net's training (`gs2pose nocs-data --exclude-frames`).
+fn held_out_frames() -> std::collections::BTreeSet<bop::FrameId> {
+    let path = root().join("python/training/lmo_heldout_frames.json");
+    serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap()
 }
 
 #[test]
@@ -101,7 +110,9 @@ fn lmo_heldout_table() {
     let mut net = PoseNet::load(&shipped_model()).unwrap();
     let option_sets = option_sets();
 
-    let mut outcomes: BTreeMap<u32, Vec<Outcome>> = BTreeMap::new();
+    let held_out = held_out_frames();
+    // Keyed by (trained on, object).
+    let mut outcomes: BTreeMap<(bool, u32), Vec<Outcome>> = BTreeMap::new();
     let scene = dataset.split("test").unwrap().scene(2).unwrap();
     for frame in scene.frames() {
         let camera = frame.camera().unwrap();
@@ -151,22 +162,24 @@ fn lmo_heldout_table() {
                     (pnp_ms, pose)
                 })
                 .collect();
-            outcomes.entry(gt.obj_id).or_default().push(Outcome { nocs_l1: l1_sum / l1_count.max(1) as f64, infer_ms, poses });
+            outcomes.entry((!held_out.contains(&frame.id()), gt.obj_id)).or_default().push(Outcome { nocs_l1: l1_sum / l1_count.max(1) as f64, infer_ms, poses });
         }
     }
 
-    for (set, (name, _)) in option_sets.iter().enumerate() {
-        println!("\ncorrespondence and RANSAC options: {name}\n");
-        println!("| obj | targets | no pose | median R err (deg) | median t err (mm) | R < 15° | R < 5° | ADD(-S) < 0.1d | NOCS L1 | infer (ms) | PnP (ms) |");
-        println!("|---|---|---|---|---|---|---|---|---|---|---|");
-        let mut all: Vec<&Outcome> = Vec::new();
-        for (obj_id, list) in &outcomes {
-            print_row(&obj_id.to_string(), &list.iter().collect::<Vec<_>>(), set);
-            all.extend(list);
+    for (trained, frames) in [(false, "held-out frames"), (true, "training frames")] {
+        for (set, (name, _)) in option_sets.iter().enumerate() {
+            println!("\n{frames}, correspondence and RANSAC options: {name}\n");
+            println!("| obj | targets | no pose | median R err (deg) | median t err (mm) | R < 15° | R < 5° | ADD(-S) < 0.1d | NOCS L1 | infer (ms) | PnP (ms) |");
+            println!("|---|---|---|---|---|---|---|---|---|---|---|");
+            let mut all: Vec<&Outcome> = Vec::new();
+            for ((_, obj_id), list) in outcomes.range((trained, 0)..=(trained, u32::MAX)) {
+                print_row(&obj_id.to_string(), &list.iter().collect::<Vec<_>>(), set);
+                all.extend(list);
+            }
+            print_row("all", &all, set);
         }
-        print_row("all", &all, set);
     }
-    assert!(!outcomes.is_empty(), "no target with visib_fract ≥ {MIN_VISIB_FRACT}");
+    assert!(outcomes.keys().any(|&(trained, _)| !trained), "no held-out target with visib_fract ≥ {MIN_VISIB_FRACT}");
 }
 
 /// The row of option set `set`; a failed estimate counts as wrong in every

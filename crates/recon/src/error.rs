@@ -22,8 +22,8 @@ pub enum ReconError {
     FrameListRead { path: PathBuf, source: std::io::Error },
     #[error("frame list {}: not a JSON list of {{\"scene_id\", \"im_id\"}} entries: {source}", path.display())]
     FrameListJson { path: PathBuf, source: serde_json::Error },
-    #[error("frame list {}: lists no frame of object {obj_id}", path.display())]
-    FrameListEmpty { path: PathBuf, obj_id: u32 },
+    #[error("frame list {}: lists no frame{}", path.display(), obj_id.map(|id| format!(" of object {id}")).unwrap_or_default())]
+    FrameListEmpty { path: PathBuf, obj_id: Option<u32> },
     #[error("listed frame (scene {scene_id}, image {im_id}) is not in the dataset: {source}")]
     ListedFrameMissing { scene_id: u32, im_id: u32, source: bop::BopError },
     #[error("held-out frame (scene {scene_id}, image {im_id}) gives no view of object {obj_id}: its visib_fract is below {visib_min} or the object is outside the image")]

@@ -6,7 +6,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use bop::{Dataset, Frame};
+use bop::{Dataset, Frame, FrameId};
 
 use crate::error::{ReconError, Result};
 use crate::view::View;
@@ -37,13 +37,6 @@ impl Default for FrameViewOptions {
     }
 }
 
-/// One image of a BOP split.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Deserialize, serde::Serialize)]
-pub struct FrameId {
-    pub scene_id: u32,
-    pub im_id: u32,
-}
-
 /// An entry of a frame list file: a [`FrameId`], or a line of a BOP targets
 /// file (`test_targets_bop19.json`), whose other fields say which object.
 #[derive(serde::Deserialize)]
@@ -57,12 +50,21 @@ struct ListedFrame {
 /// BOP targets file, of which only the entries of `obj_id` count. Repeats
 /// are dropped; the result is in scene and image order.
 pub fn read_frame_list(path: &Path, obj_id: u32) -> Result<Vec<FrameId>> {
+    read_listed_frames(path, Some(obj_id))
+}
+
+/// [`read_frame_list`] for every object: all the frames a list or targets file names.
+pub fn read_frame_list_all(path: &Path) -> Result<Vec<FrameId>> {
+    read_listed_frames(path, None)
+}
+
+fn read_listed_frames(path: &Path, obj_id: Option<u32>) -> Result<Vec<FrameId>> {
     let text = std::fs::read_to_string(path).map_err(|source| ReconError::FrameListRead { path: path.to_path_buf(), source })?;
     let entries: Vec<ListedFrame> =
         serde_json::from_str(&text).map_err(|source| ReconError::FrameListJson { path: path.to_path_buf(), source })?;
     let frames: BTreeSet<FrameId> = entries
         .iter()
-        .filter(|e| e.obj_id.is_none_or(|id| id == obj_id))
+        .filter(|e| obj_id.is_none() || e.obj_id.is_none_or(|id| Some(id) == obj_id))
         .map(|e| FrameId { scene_id: e.scene_id, im_id: e.im_id })
         .collect();
     if frames.is_empty() {
@@ -96,7 +98,7 @@ pub fn frame_views(dataset: &Dataset, obj_id: u32, options: &FrameViewOptions) -
     for scene_id in scene_ids {
         let scene = split.scene(scene_id)?;
         for frame in scene.frames() {
-            let id = FrameId { scene_id: frame.scene_id, im_id: frame.im_id };
+            let id = frame.id();
             if listed.as_ref().is_some_and(|listed| !listed.contains(&id)) {
                 continue;
             }

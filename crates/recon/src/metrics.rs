@@ -7,7 +7,7 @@ use render::{GpuContext, GpuModel, Renderer};
 use splat::{GaussianModel, RenderSettings};
 
 use crate::error::{ReconError, Result};
-use crate::frames::FrameId;
+use bop::FrameId;
 use crate::view::View;
 
 /// Rendered alpha above this counts as the object's silhouette.

@@ -3,7 +3,7 @@
 use lie::{Camera, Se3};
 
 use crate::error::{ReconError, Result};
-use crate::frames::FrameId;
+use bop::FrameId;
 
 /// An observed crop of the object. Every image is `camera.width × camera.height`,
 /// row-major, origin top-left.

@@ -185,7 +185,14 @@ fn frame_lists_are_read_from_json_or_targets_files_and_checked() {
     let targets = dataset.root().join("test_targets_bop19.json");
     let from_targets = recon::read_frame_list(&targets, APE).expect("targets");
     assert_eq!(from_targets, all.iter().map(|c| c.id).collect::<Vec<_>>());
-    assert!(matches!(recon::read_frame_list(&targets, CAT), Err(ReconError::FrameListEmpty { obj_id: CAT, .. })));
+    assert!(matches!(recon::read_frame_list(&targets, CAT), Err(ReconError::FrameListEmpty { obj_id: Some(CAT), .. })));
+    // Every object's frames, once each, in order.
+    let lines: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&targets).expect("read targets")).expect("targets JSON");
+    let every: std::collections::BTreeSet<bop::FrameId> = lines
+        .iter()
+        .map(|l| bop::FrameId { scene_id: l["scene_id"].as_u64().expect("scene_id") as u32, im_id: l["im_id"].as_u64().expect("im_id") as u32 })
+        .collect();
+    assert_eq!(recon::read_frame_list_all(&targets).expect("all frames"), every.into_iter().collect::<Vec<_>>());
 
     let missing = tmp.path().join("no such list.json");
     let error = recon::read_frame_list(&missing, APE).expect_err("missing file");

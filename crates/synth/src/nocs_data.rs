@@ -1,23 +1,27 @@
-//! Training crops for Pose-Unet: synthetic frames made as [`generate`](crate::generate)
-//! makes them (LM-O-like poses, clutter, occluders, backgrounds, light),
-//! cut to the square window the coarse stage's `PoseNet` gives the net,
-//! with the object's NOCS image as the target.
+//! Training crops for Pose-Unet, cut to the square window the coarse
+//! stage's `PoseNet` gives the net, with the object's NOCS image as the
+//! target: from synthetic frames made as [`generate`](crate::generate) makes
+//! them (LM-O-like poses, clutter, occluders, backgrounds, light;
+//! [`generate_nocs_data`]), or from real posed BOP frames
+//! ([`generate_real_nocs_data`]).
 //!
 //! Written to `out_dir`: `rgb/`, `mask/` and `nocs/` PNGs of `size`² pixels
 //! and `samples.csv` (`rgb,mask,nocs,obj_id,visib_fract`, paths relative to
-//! `out_dir`), the layout `python/training/gs2pose_training/dataset.py` reads.
+//! `out_dir`; real crops add `scene_id,im_id`), the layout
+//! `python/training/gs2pose_training/dataset.py` reads.
 //! A NOCS value is the object-frame point normalised into the object's
 //! `models_info.json` box, `n = (p − min)/size` (as `coarse::NocsBox::nocs`),
 //! stored as `round(255·n)`; pixels off the visible object are 0.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use bop::{BBox, Mask, ModelInfo};
+use bop::{BBox, Dataset, FrameId, Mask, ModelInfo};
 use image::RgbImage;
 use lie::{Camera, Se3, Vector3};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
@@ -25,7 +29,8 @@ use crate::bop_files::{create_dir, write_mask, write_rgb};
 use crate::error::{Result, SynthError};
 use crate::generate::{compose_frame, Assets, SynthConfig};
 use crate::gt::{object_gt, Visibility};
-use crate::models::models_info;
+use crate::models::{load_models, models_info};
+use crate::raster::{rasterize, Instance};
 use crate::raster::GBuffer;
 
 /// What [`generate_nocs_data`] makes. [`NocsDataConfig::new`] gives the defaults.
@@ -94,19 +99,10 @@ pub fn generate_nocs_data(config: &NocsDataConfig, on_frame: impl Fn(usize, usiz
     config.validate()?;
     let info = models_info(&config.scene.models_dir)?;
     let assets = Assets::load(&config.scene, &info)?;
-    let root = &config.scene.out_dir;
-    for folder in ["rgb", "mask", "nocs"] {
-        create_dir(&root.join(folder))?;
-    }
-    let csv_path = root.join("samples.csv");
-    let mut csv = std::io::BufWriter::new(std::fs::File::create(&csv_path).map_err(|e| SynthError::io(&csv_path, e))?);
-    let write_csv = |csv: &mut std::io::BufWriter<std::fs::File>, line: String| writeln!(csv, "{line}").map_err(|e| SynthError::io(&csv_path, e));
-    write_csv(&mut csv, "rgb,mask,nocs,obj_id,visib_fract".into())?;
-
+    let mut writer = CropWriter::create(&config.scene.out_dir, "")?;
     let mut summary = NocsDataSummary { frames: 0, samples: assets.target_ids().map(|id| (id, 0)).collect() };
     let budget = FRAMES_PER_SAMPLE * config.samples_per_object;
     let done = AtomicUsize::new(0);
-    let mut written = 0usize;
     while summary.frames < budget && summary.samples.values().any(|&n| n < config.samples_per_object) {
         let batch: Vec<usize> = (summary.frames..(summary.frames + FRAME_BATCH).min(budget)).collect();
         let crops: Vec<Vec<Sample>> = batch
@@ -124,16 +120,209 @@ pub fn generate_nocs_data(config: &NocsDataConfig, on_frame: impl Fn(usize, usiz
                 continue;
             }
             *count += 1;
-            let name = format!("{written:06}.png");
-            write_rgb(&root.join("rgb").join(&name), &sample.crop.rgb)?;
-            write_mask(&root.join("mask").join(&name), &sample.crop.mask)?;
-            write_rgb(&root.join("nocs").join(&name), &sample.crop.nocs_rgb8())?;
-            write_csv(&mut csv, format!("rgb/{name},mask/{name},nocs/{name},{},{:.4}", sample.obj_id, sample.visib_fract))?;
-            written += 1;
+            writer.write(&sample, "")?;
         }
     }
-    csv.flush().map_err(|e| SynthError::io(&csv_path, e))?;
+    writer.finish()?;
     Ok(summary)
+}
+
+/// `samples.csv` and the PNGs beside it, numbered in the order written.
+struct CropWriter {
+    root: PathBuf,
+    csv_path: PathBuf,
+    csv: std::io::BufWriter<std::fs::File>,
+    written: usize,
+}
+
+impl CropWriter {
+    /// `extra_columns` (",a,b" or "") follow the columns every reader knows.
+    fn create(root: &Path, extra_columns: &str) -> Result<Self> {
+        for folder in ["rgb", "mask", "nocs"] {
+            create_dir(&root.join(folder))?;
+        }
+        let csv_path = root.join("samples.csv");
+        let csv = std::io::BufWriter::new(std::fs::File::create(&csv_path).map_err(|e| SynthError::io(&csv_path, e))?);
+        let mut writer = Self { root: root.to_path_buf(), csv_path, csv, written: 0 };
+        writer.line(format!("rgb,mask,nocs,obj_id,visib_fract{extra_columns}"))?;
+        Ok(writer)
+    }
+
+    fn line(&mut self, line: String) -> Result<()> {
+        writeln!(self.csv, "{line}").map_err(|e| SynthError::io(&self.csv_path, e))
+    }
+
+    fn write(&mut self, sample: &Sample, extra_values: &str) -> Result<()> {
+        let name = format!("{:06}.png", self.written);
+        write_rgb(&self.root.join("rgb").join(&name), &sample.crop.rgb)?;
+        write_mask(&self.root.join("mask").join(&name), &sample.crop.mask)?;
+        write_rgb(&self.root.join("nocs").join(&name), &sample.crop.nocs_rgb8())?;
+        self.line(format!("rgb/{name},mask/{name},nocs/{name},{},{:.4}{extra_values}", sample.obj_id, sample.visib_fract))?;
+        self.written += 1;
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<()> {
+        self.csv.flush().map_err(|e| SynthError::io(&self.csv_path, e))
+    }
+}
+
+/// What [`generate_real_nocs_data`] cuts from a BOP split: the crops the
+/// net will meet at test time (real camera, light, background and clutter),
+/// each with the NOCS the dataset's mesh gives at the ground-truth pose.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RealNocsConfig {
+    pub split: String,
+    /// The meshes (and `models_info.json`) that give the masks and NOCS
+    /// targets; `None`: the dataset's `models/`.
+    pub models_dir: Option<PathBuf>,
+    /// Objects to cut crops of; empty: every annotated object.
+    pub objects: Vec<u32>,
+    /// Only these frames (`None`: every frame of the split).
+    pub frames: Option<BTreeSet<FrameId>>,
+    /// Never these frames, whatever `frames` says: the held-out ones.
+    pub exclude: BTreeSet<FrameId>,
+    /// Side S of the square crops, pixels: the net's input size.
+    pub size: u32,
+    /// Crop side over the larger side of the visible box (`gs2pose.crop_scale`).
+    pub crop_scale: f64,
+    /// Instances less visible than this give no crop. BOP's `visib_fract`
+    /// is used where the dataset has one: it was measured against the real
+    /// depth, so it sees occluders that carry no ground truth (LM-O's
+    /// benchvise, a toy car), which a mask rendered from the annotated
+    /// models alone counts as object.
+    pub min_visib_fract: f64,
+    /// Crops per instance: the first exactly where `PoseNet` looks for the
+    /// visible box, the others with that box shifted by up to ±10 % and
+    /// scaled by 0.85–1.15 of its side (a detector's box is never exact, and
+    /// a few real frames are few crops).
+    pub copies: usize,
+    /// Seed of the jitter.
+    pub seed: u64,
+    pub out_dir: PathBuf,
+}
+
+impl RealNocsConfig {
+    /// Every frame and object of the test split, the dataset's models, one crop each at 64², crop
+    /// scale 1.2, instances at least 30 % visible.
+    pub fn new(out_dir: impl Into<PathBuf>) -> Self {
+        Self {
+            split: "test".into(),
+            models_dir: None,
+            objects: Vec::new(),
+            frames: None,
+            exclude: BTreeSet::new(),
+            size: 64,
+            crop_scale: 1.2,
+            min_visib_fract: 0.3,
+            copies: 1,
+            seed: 0,
+            out_dir: out_dir.into(),
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        let invalid = |field, reason: String| Err(SynthError::InvalidConfig { field, reason });
+        if self.size == 0 {
+            return invalid("size", "must be at least 1".into());
+        }
+        if self.copies == 0 {
+            return invalid("copies", "must be at least 1".into());
+        }
+        if !(self.crop_scale.is_finite() && self.crop_scale > 0.0) {
+            return invalid("crop_scale", format!("must be positive, got {}", self.crop_scale));
+        }
+        if !(0.0..=1.0).contains(&self.min_visib_fract) {
+            return invalid("min_visib_fract", format!("must be in [0, 1], got {}", self.min_visib_fract));
+        }
+        Ok(())
+    }
+}
+
+/// Writes the crops `config` asks for from the frames of `dataset`, frame by frame in scene and image order.
+/// The mask is BOP's `mask_visib` where the dataset has the file (cut to the
+/// pixels where the mesh is the nearest annotated surface, so that every
+/// mask pixel has a NOCS value), else the one rendered from the annotated
+/// models; a mask file that exists but cannot be read is an error.
+/// `on_frame(done, total)` is called after each frame.
+/// `NocsDataSummary::frames` counts the frames read.
+pub fn generate_real_nocs_data(dataset: &Dataset, config: &RealNocsConfig, mut on_frame: impl FnMut(usize, usize)) -> Result<NocsDataSummary> {
+    config.validate()?;
+    let models_dir = config.models_dir.clone().unwrap_or_else(|| dataset.root().join("models"));
+    let info = models_info(&models_dir)?;
+    for &obj_id in &config.objects {
+        if !info.contains_key(&obj_id) {
+            return Err(SynthError::UnknownObject { obj_id, models_info: models_dir.join("models_info.json") });
+        }
+    }
+    let models = load_models(&models_dir, &info, info.keys().copied())?;
+    let split = dataset.split(&config.split)?;
+    let mut frames = Vec::new();
+    for &scene_id in split.scene_ids() {
+        let scene = split.scene(scene_id)?;
+        frames.extend(scene.frames().iter().filter(|f| config.frames.as_ref().is_none_or(|listed| listed.contains(&f.id())) && !config.exclude.contains(&f.id())).cloned());
+    }
+    let wanted = |obj_id: u32| config.objects.is_empty() || config.objects.contains(&obj_id);
+    let mut writer = CropWriter::create(&config.out_dir, ",scene_id,im_id")?;
+    let mut summary = NocsDataSummary { frames: 0, samples: BTreeMap::new() };
+    for (done, frame) in frames.iter().enumerate() {
+        let camera = frame.camera()?;
+        let rgb = frame.rgb()?;
+        let instances = frame
+            .gt
+            .iter()
+            .map(|g| {
+                let model = models.get(&g.obj_id).ok_or_else(|| SynthError::UnknownObject { obj_id: g.obj_id, models_info: models_dir.join("models_info.json") })?;
+                Ok(Instance { model, cam_from_obj: g.cam_from_obj })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let gbuffer = rasterize(&camera, &instances);
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+        rng.set_stream((u64::from(frame.scene_id) << 32) | u64::from(frame.im_id));
+        for (index, (gt, instance)) in frame.gt.iter().zip(&instances).enumerate() {
+            if !wanted(gt.obj_id) {
+                continue;
+            }
+            let visibility = Visibility::ZBuffer { frame: &gbuffer, index: index as u32 };
+            let object = object_gt(&camera, instance.model, &instance.cam_from_obj, visibility, None);
+            let (visib_fract, bbox) = gt.info.map_or((object.info.visib_fract, object.info.bbox_visib), |i| (i.visib_fract, i.bbox_visib));
+            if visib_fract < config.min_visib_fract || object.info.px_count_visib == 0 {
+                continue;
+            }
+            let mask = match frame.mask_visib(index) {
+                Ok(measured) => Mask {
+                    width: measured.width,
+                    height: measured.height,
+                    inside: measured.inside.iter().zip(&gbuffer.instance).map(|(&m, &i)| m && i == Some(index as u32)).collect(),
+                },
+                Err(bop::BopError::MissingFile { .. }) => object.mask_visib,
+                Err(error) => return Err(error.into()),
+            };
+            let nocs = object_nocs(&camera, &gbuffer, index as u32, &gt.cam_from_obj, &info[&gt.obj_id]);
+            for copy in 0..config.copies {
+                let window = if copy == 0 { bbox } else { jittered(&bbox, &mut rng) };
+                let crop = cut_crop(&rgb, &mask, &nocs, &window, config.crop_scale, config.size);
+                *summary.samples.entry(gt.obj_id).or_default() += 1;
+                writer.write(&Sample { obj_id: gt.obj_id, visib_fract, crop }, &format!(",{},{}", frame.scene_id, frame.im_id))?;
+            }
+        }
+        summary.frames += 1;
+        on_frame(done + 1, frames.len());
+    }
+    writer.finish()?;
+    Ok(summary)
+}
+
+/// `bbox` with its centre moved by up to ±10 % of its larger side and its
+/// sides scaled by one factor in [0.85, 1.15].
+fn jittered(bbox: &BBox, rng: &mut impl Rng) -> BBox {
+    let side = f64::from(bbox.width.max(bbox.height).max(1));
+    let scale = rng.random_range(0.85..1.15);
+    let (dx, dy) = (rng.random_range(-0.1..0.1) * side, rng.random_range(-0.1..0.1) * side);
+    let (width, height) = (f64::from(bbox.width) * scale, f64::from(bbox.height) * scale);
+    let centre_x = f64::from(bbox.x) + 0.5 * f64::from(bbox.width) + dx;
+    let centre_y = f64::from(bbox.y) + 0.5 * f64::from(bbox.height) + dy;
+    BBox::from([(centre_x - 0.5 * width).round() as i32, (centre_y - 0.5 * height).round() as i32, width.round() as i32, height.round() as i32])
 }
 
 /// One training crop before it is written.

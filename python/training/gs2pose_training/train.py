@@ -1,5 +1,9 @@
-"""Trains Pose-Unet on a folder of NOCS crops (see `dataset.py`, written by
+"""Trains Pose-Unet on folders of NOCS crops (see `dataset.py`, written by
 `gs2pose nocs-data`) and exports it to ONNX.
+
+Several `--data` folders are drawn from together; `--repeat` lists how many
+times each one counts per epoch (e.g. a few hundred real crops next to
+thousands of synthetic ones: `--data synth real --repeat 1 4`).
 
 The reference settings are SGD lr 5e-4, momentum 0.9, weight decay 1e-4,
 batch 8 (`--optimizer sgd --lr 5e-4 --batch 8`). With a CPU budget of under
@@ -10,7 +14,7 @@ written every `--checkpoint-every` steps and at the end, so an interrupted
 run still leaves a model that `python -m gs2pose_training.export` turns
 into ONNX.
 
-python -m gs2pose_training.train --data DIR --objects 1,5,6 --boxes models_info.json --out pose_unet.onnx
+python -m gs2pose_training.train --data DIR [DIR ...] --objects 1,5,6 --boxes models_info.json --out pose_unet.onnx
 """
 from __future__ import annotations
 
@@ -21,7 +25,7 @@ import time
 from pathlib import Path
 
 import torch
-from torch.utils.data import DataLoader
+from torch.utils.data import ConcatDataset, DataLoader
 
 from .dataset import NocsCrops
 from .export import export_checkpoint
@@ -78,9 +82,23 @@ def boxes_from_models_info(path: Path, object_ids: list[int]) -> dict[int, tuple
     return boxes
 
 
+def training_set(folders: list[Path], repeat: list[int] | None, object_ids: list[int], size: int) -> ConcatDataset:
+    """The crops of every folder, each folder `repeat[i]` times over."""
+    repeat = repeat or [1] * len(folders)
+    if len(repeat) != len(folders) or min(repeat) < 1:
+        raise SystemExit(f"--repeat needs one count ≥ 1 per --data folder, got {repeat} for {len(folders)} folders")
+    parts = []
+    for folder, times in zip(folders, repeat):
+        crops = NocsCrops(folder, object_ids, size, augment=True)
+        parts.extend([crops] * times)
+    return ConcatDataset(parts)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", type=Path, required=True)
+    parser.add_argument("--data", type=Path, nargs="+", required=True, help="folders of crops with a samples.csv each")
+    parser.add_argument("--repeat", type=int, nargs="+", default=None,
+                        help="times each --data folder counts per epoch (default 1 each)")
     parser.add_argument("--objects", required=True, help="comma-separated BOP object ids")
     parser.add_argument("--boxes", type=Path, required=True, help="BOP models_info.json giving each object's NOCS box")
     parser.add_argument("--out", type=Path, required=True, help="the ONNX file; the checkpoint goes next to it as <out>.pt")
@@ -102,7 +120,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     object_ids = [int(s) for s in args.objects.split(",")]
-    data = NocsCrops(args.data, object_ids, args.size, augment=True)
+    data = training_set(args.data, args.repeat, object_ids, args.size)
     loader = DataLoader(data, batch_size=args.batch, shuffle=True, drop_last=True, num_workers=0)
     model = PoseUnet(len(object_ids), depth=args.depth, width=args.width).to(args.device).train()
     optimizer = make_optimizer(model, args.optimizer, args.lr)

@@ -17,7 +17,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gs2pose_training.export import export_onnx, metadata  # noqa: E402
 from gs2pose_training.model import PoseUnet, masked_l1  # noqa: E402
-from gs2pose_training.train import train_steps  # noqa: E402
+from gs2pose_training.train import train_steps, training_set  # noqa: E402
 
 SIZE = 64
 
@@ -32,6 +32,44 @@ def random_batches(count: int = 2, batch: int = 8):
         mask = (torch.rand(batch, 1, SIZE, SIZE, generator=gen) > 0.5).float()
         out.append((image, obj_index, target, mask))
     return out
+
+
+def write_crops(folder: Path, obj_ids: list[int], nocs: int) -> None:
+    """A `gs2pose nocs-data` folder of tiny crops, one per id."""
+    from PIL import Image
+
+    for sub in ("rgb", "mask", "nocs"):
+        (folder / sub).mkdir(parents=True)
+    lines = ["rgb,mask,nocs,obj_id,visib_fract"]
+    for n, obj_id in enumerate(obj_ids):
+        name = f"{n:06}.png"
+        Image.new("RGB", (SIZE, SIZE), (n, 2 * n, 3 * n)).save(folder / "rgb" / name)
+        Image.new("L", (SIZE, SIZE), 255).save(folder / "mask" / name)
+        Image.new("RGB", (SIZE, SIZE), (nocs, nocs, n)).save(folder / "nocs" / name)
+        lines.append(f"rgb/{name},mask/{name},nocs/{name},{obj_id},1.0")
+    (folder / "samples.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_folders_are_drawn_from_together_as_often_as_repeat_says():
+    with tempfile.TemporaryDirectory() as tmp:
+        synthetic, real = Path(tmp) / "synthetic", Path(tmp) / "real"
+        write_crops(synthetic, [1, 5, 5], nocs=10)
+        write_crops(real, [5, 1], nocs=200)
+        assert len(training_set([synthetic, real], None, [1, 5], SIZE)) == 5
+        both = training_set([synthetic, real], [1, 3], [1, 5], SIZE)
+        assert len(both) == 3 + 3 * 2
+        # Items 3.. are the real crops, three times over (the colours are jittered on each draw, the targets are not).
+        targets = [both[i][2][:, 0, 0] for i in range(len(both))]
+        assert [round(float(t[0]) * 255) for t in targets] == [10] * 3 + [200] * 6
+        assert [round(float(t[2]) * 255) for t in targets] == [0, 1, 2] + [0, 1] * 3
+        assert [int(both[i][1]) for i in range(3, 9)] == [1, 0] * 3
+        for repeat in ([1], [1, 0]):
+            try:
+                training_set([synthetic, real], repeat, [1, 5], SIZE)
+            except SystemExit as error:
+                assert "--repeat" in str(error)
+            else:
+                raise AssertionError(f"--repeat {repeat} accepted")
 
 
 def test_training_lowers_the_loss_and_the_export_runs():
@@ -70,6 +108,7 @@ def test_masked_l1_ignores_pixels_outside_the_mask():
 
 
 if __name__ == "__main__":
+    test_folders_are_drawn_from_together_as_often_as_repeat_says()
     test_training_lowers_the_loss_and_the_export_runs()
     test_masked_l1_ignores_pixels_outside_the_mask()
     print("ok")
