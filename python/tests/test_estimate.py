@@ -222,17 +222,15 @@ def coarse_outcome(estimator, models, posenet, target, mask):
         return error
 
 
-def test_estimate_on_real_frames_gives_a_rigid_pose_or_no_pose_error(estimator, lmo_models, posenet, lmo_targets):
-    # The shipped net, trained on synthetic crops only, is nearly useless on
-    # real frames (README): of the 16 targets only the ape of frame 773 gets
-    # a pose; the others have too few trusted NOCS pixels for PnP.
-    posed = set()
+def test_estimate_on_real_frames_gives_rigid_poses_mostly_within_15_degrees(estimator, lmo_models, posenet, lmo_targets):
+    # Frames 402 and 773 are among the frames the shipped net was never
+    # trained on (python/training/lmo_heldout_frames.json). Every target gets
+    # a pose; 9 of the 16 are within 15° of the truth (symmetries ignored
+    # here), translations are often 5-20 cm off (README).
+    within_15 = 0
     for target in lmo_targets:
         outcome = coarse_outcome(estimator, lmo_models, posenet, target, target["mask"])
-        if isinstance(outcome, gs2pose.NoPoseError):
-            assert re.search(r"correspondences passed the filters, at least \d+ are needed", str(outcome))
-            continue
-        posed.add((target["im_id"], target["obj_id"]))
+        assert not isinstance(outcome, gs2pose.NoPoseError), f"{target['im_id']}/{target['obj_id']}: {outcome}"
         pose = outcome["cam_from_obj"]
         assert_rigid(pose)
         assert pose[2, 3] > 0, "the object should be in front of the camera"
@@ -242,17 +240,19 @@ def test_estimate_on_real_frames_gives_a_rigid_pose_or_no_pose_error(estimator, 
         assert 6 <= coarse["inliers"] <= coarse["correspondences"]
         assert coarse["inlier_ratio"] == pytest.approx(coarse["inliers"] / coarse["correspondences"])
         assert 0 <= coarse["reprojection_rms_px"] < 10 and coarse["ransac_iterations"] >= 1
-        # A uint8 mask means its nonzero pixels: the same as the bool mask.
-        as_bool = coarse_outcome(estimator, lmo_models, posenet, target, target["mask"] > 0)
-        np.testing.assert_array_equal(as_bool["cam_from_obj"], pose)
-    assert posed == {(773, 1)}
+        within_15 += rotation_error_deg(pose, target["truth"]) < 15
+        if target["im_id"] == 773:
+            # A uint8 mask means its nonzero pixels: the same as the bool mask.
+            as_bool = coarse_outcome(estimator, lmo_models, posenet, target, target["mask"] > 0)
+            np.testing.assert_array_equal(as_bool["cam_from_obj"], pose)
+    assert within_15 >= 8, f"only {within_15} of {len(lmo_targets)} coarse poses within 15°"
 
 
 def test_estimate_refines_from_the_coarse_pose(estimator, lmo_models, posenet, lmo_targets):
     ape = next(t for t in lmo_targets if (t["im_id"], t["obj_id"]) == (773, 1))
     coarse_only = coarse_outcome(estimator, lmo_models, posenet, ape, ape["mask"])
-    # This coarse pose is 34 cm off; in 6 iterations only the object stage
-    # finds a lower loss than the start's (the camera stage keeps the start).
+    # This coarse pose is about 11° and 8 mm off; the object stage ends on a
+    # lower loss than the camera stage.
     result = estimator.estimate(lmo_models[1], ape["rgb"], ape["mask"], ape["K"], posenet, obj_id=1, stages="camera,object", iters=6, crop_side=48)  # fmt: skip
     stages = result["stages"]
     assert [s["stage"] for s in stages] == ["init", "camera", "object"]

@@ -3,7 +3,12 @@
 //! The reference implementation keeps pixels whose 8-bit NOCS brightness is
 //! ≥ 120 and whose Sobel gradient is < 40: dark NOCS values are where the net
 //! blends into the black background, and steep gradients sit on edges and
-//! self-occlusion boundaries where a pixel mixes two surfaces.
+//! self-occlusion boundaries where a pixel mixes two surfaces
+//! ([`CorrespondenceOptions::reference`]). Our NOCS is the point in the
+//! object's box, `(p − min)/size`, so a dark value is also the whole corner
+//! of the object nearest `min`: the brightness filter drops about half of
+//! the object, on one side. The defaults keep the gradient filter only
+//! (measured in `crates/coarse/tests/lmo_heldout.rs`).
 
 use nalgebra::Vector3;
 
@@ -27,9 +32,22 @@ pub struct CorrespondenceOptions {
     pub max_correspondences: usize,
 }
 
+impl CorrespondenceOptions {
+    /// The reference code's filters: confidence ≥ 0.5, brightness ≥ 120/255,
+    /// gradient < 40/255.
+    pub fn reference() -> Self {
+        Self { min_confidence: 0.5, min_brightness: 120.0 / 255.0, ..Self::default() }
+    }
+}
+
 impl Default for CorrespondenceOptions {
+    /// The gradient filter alone. On the 25 held-out real LM-O frames (179
+    /// targets, the shipped net) the reference filters give a median
+    /// rotation error of 20.7° and ADD(-S) 11 %; without the brightness
+    /// filter 13.5° / 17 %, and the confidence filter then changes little
+    /// (13.2° / 21 %, with the wider RANSAC threshold 12.7° / 26 %).
     fn default() -> Self {
-        Self { min_confidence: 0.5, min_brightness: 120.0 / 255.0, max_gradient: Some(40.0 / 255.0), max_correspondences: 4000 }
+        Self { min_confidence: 0.0, min_brightness: 0.0, max_gradient: Some(40.0 / 255.0), max_correspondences: 4000 }
     }
 }
 

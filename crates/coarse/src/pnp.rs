@@ -33,10 +33,15 @@ pub struct RansacOptions {
 }
 
 impl Default for RansacOptions {
+    /// The inlier threshold is 8 px: a Pose-Unet crop pixel covers 2–5 frame
+    /// pixels on LM-O, and the net's NOCS (L1 ≈ 0.05 on held-out real frames)
+    /// scatter by more than one of them; on the held-out LM-O frames 3 px
+    /// gives a median rotation error of 13.2°, 5 px 12.6°, 8 px 12.7° with
+    /// the most targets under 15° (58 %) and ADD(-S) 26 % (23 % at 5 px).
     fn default() -> Self {
         Self {
             sample_size: 4,
-            inlier_threshold_px: 3.0,
+            inlier_threshold_px: 8.0,
             confidence: 0.999,
             max_iterations: 1000,
             min_inliers: 6,

@@ -19,7 +19,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use coarse::{estimate_coarse, CoarseOptions, NocsBox, PoseNet};
+use coarse::{estimate_coarse, CoarseOptions, CorrespondenceOptions, NocsBox, PoseNet, RansacOptions};
 use synth::{CropSquare, Instance};
 
 const MIN_VISIB_FRACT: f64 = 0.5;
@@ -77,16 +77,21 @@ struct PoseOutcome {
     add_correct: bool,
 }
 
-/// The coarse stage's defaults, and filters loose enough for a net whose
-/// confidence channel has not learnt much (it is trained towards "error
-/// below 0.05", which a weak net rarely reaches) and whose NOCS is blurred.
+/// The coarse stage's defaults, the reference code's filters and RANSAC
+/// threshold, and each default change alone.
 fn option_sets() -> Vec<(&'static str, CoarseOptions)> {
     let defaults = CoarseOptions::default();
-    let mut relaxed = defaults;
-    relaxed.correspondences.min_confidence = 0.0;
-    relaxed.correspondences.min_brightness = 0.0;
-    relaxed.ransac.inlier_threshold_px = 8.0;
-    vec![("defaults", defaults), ("relaxed: confidence ≥ 0, brightness ≥ 0, inliers < 8 px", relaxed)]
+    let reference = CoarseOptions { correspondences: CorrespondenceOptions::reference(), ransac: RansacOptions { inlier_threshold_px: 3.0, ..defaults.ransac } };
+    let mut no_brightness = reference;
+    no_brightness.correspondences.min_brightness = 0.0;
+    let mut no_brightness_confidence = no_brightness;
+    no_brightness_confidence.correspondences.min_confidence = 0.0;
+    vec![
+        ("defaults: gradient filter only, inliers < 8 px", defaults),
+        ("reference: confidence ≥ 0.5, brightness ≥ 120/255, gradient, inliers < 3 px", reference),
+        ("reference without the brightness filter", no_brightness),
+        ("reference without the brightness and confidence filters", no_brightness_confidence),
+    ]
 }
 
 fn median(mut values: Vec<f64>) -> f64 {

@@ -9,7 +9,7 @@ use common::{ape_scene, corrupt, pose_error};
 fn unfiltered() -> CoarseOptions {
     CoarseOptions {
         correspondences: CorrespondenceOptions { min_confidence: 0.0, min_brightness: 0.0, max_gradient: None, max_correspondences: 4000 },
-        ransac: RansacOptions::default(),
+        ransac: RansacOptions { inlier_threshold_px: 3.0, ..RansacOptions::default() },
     }
 }
 
@@ -41,17 +41,34 @@ fn half_outliers_are_rejected() {
     assert!(pose.best.reprojection_rms_px < 0.5, "rms {} px", pose.best.reprojection_rms_px);
 }
 
+/// The defaults (wider inlier threshold, gradient filter only) on the same
+/// half-corrupted image.
+#[test]
+fn half_outliers_are_rejected_with_the_defaults() {
+    let mut scene = ape_scene();
+    corrupt(&mut scene, 0.5, 7);
+    let pose = estimate_coarse(&scene.nocs, &scene.mask, &scene.intrinsics, &scene.model_box, &CoarseOptions::default()).expect("pose");
+    let (rot_deg, trans_m) = pose_error(&pose.best.cam_from_obj, &scene.cam_from_obj);
+    assert!(rot_deg < 1.0 && trans_m < 0.002, "error {rot_deg}° {trans_m} m");
+    // 8 px lets a few more random values in than 3 px, not many.
+    assert!(pose.best.inlier_ratio > 0.4 && pose.best.inlier_ratio < 0.6, "inlier ratio {}", pose.best.inlier_ratio);
+}
+
 #[test]
 fn the_reference_filters_keep_enough_clean_pixels() {
     let scene = ape_scene();
     let all = CorrespondenceOptions { max_correspondences: usize::MAX, ..unfiltered().correspondences };
-    let filtered = CorrespondenceOptions { max_correspondences: usize::MAX, ..CorrespondenceOptions::default() };
+    let filtered = CorrespondenceOptions { max_correspondences: usize::MAX, ..CorrespondenceOptions::reference() };
     let count = |options| select_correspondences(&scene.nocs, &scene.mask, &scene.model_box, &options).expect("correspondences").len();
     let (kept, total) = (count(filtered), count(all));
     assert_eq!(total, scene.mask.count());
+    // The defaults' gradient filter drops the silhouette only.
+    let defaults = count(CorrespondenceOptions { max_correspondences: usize::MAX, ..CorrespondenceOptions::default() });
+    assert!(defaults > kept && defaults > total * 3 / 4, "defaults keep {defaults}, the reference filters {kept}, of {total}");
     // Brightness drops the dark part of the box, the gradient the silhouette.
     assert!(kept > 100 && kept < total * 9 / 10, "{kept} of {total} kept");
-    let pose = estimate_coarse(&scene.nocs, &scene.mask, &scene.intrinsics, &scene.model_box, &CoarseOptions::default()).expect("pose");
+    let reference = CoarseOptions { correspondences: CorrespondenceOptions::reference(), ..unfiltered() };
+    let pose = estimate_coarse(&scene.nocs, &scene.mask, &scene.intrinsics, &scene.model_box, &reference).expect("pose");
     let (rot_deg, trans_m) = pose_error(&pose.best.cam_from_obj, &scene.cam_from_obj);
     assert!(rot_deg < 1e-3 && trans_m < 1e-5, "error {rot_deg}° {trans_m} m");
 }
