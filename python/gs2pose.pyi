@@ -162,11 +162,11 @@ class StageRecord(TypedDict):
     """What one stage of ``Estimator.refine`` or ``Estimator.estimate`` did."""
 
     stage: str
-    """``init``, ``icp``, ``camera``, ``object`` or ``light``."""
+    """``init``, ``align``, ``icp``, ``camera``, ``object`` or ``light``."""
     cam_from_obj: _F64
     """(4, 4) float64, the pose after the stage, t in mm."""
     loss: Optional[float]
-    """ICP: RMSE in mm; refiner stages: the lowest loss of the stage."""
+    """ICP: RMSE in mm; align: 1 − the silhouette IoU; refiner stages: the lowest loss of the stage."""
     iterations: int
     """ICP: Gauss-Newton steps; refiner stages: iterations."""
     seconds: Optional[float]
@@ -236,7 +236,8 @@ class Estimator:
         ``init``: 4×4 start pose, p_cam = R·p_obj + t, t in mm.
         ``depth``: (H, W) float32 in mm, 0 where there is no measurement;
         None for RGB only (GS-ICP is then skipped).
-        ``stages``: "none" or a comma list of ``icp``, ``camera``, ``object``,
+        ``stages``: "none" or a comma list of ``align`` (fit the start's
+        translation to the mask's silhouette), ``icp``, ``camera``, ``object``,
         ``light``.
         ``iters``: the refiner's whole schedule (175 iterations by default)
         scaled to this many, each phase keeping its share; phases of stages
@@ -259,7 +260,7 @@ class Estimator:
         depth: Optional[_F32] = None,
         *,
         obj_id: int,
-        stages: str = "icp,camera,object,light",
+        stages: str = "align,icp,camera,object,light",
         iters: Optional[int] = None,
         crop_side: int = 128,
     ) -> EstimateResult:
@@ -270,7 +271,8 @@ class Estimator:
 
         ``coarse``: a ``PoseNet`` with a head for ``obj_id``. The other
         arguments are those of ``refine``; ``obj_id`` also picks the net's
-        head. ``stages="none"`` returns the coarse pose.
+        head. By default the coarse translation is first fitted to the mask's
+        silhouette (``align``); ``stages="none"`` returns the coarse pose.
 
         Returns the dict of ``refine``, the coarse pose being the ``init``
         stage, with ``coarse`` filled. Raises NoPoseError when the net's NOCS

@@ -69,7 +69,8 @@ impl PyEstimator {
     /// ``init``: 4×4 start pose, p_cam = R·p_obj + t, t in mm.
     /// ``depth``: (H, W) float32 in mm, 0 where there is no measurement;
     /// None for RGB only (GS-ICP is then skipped).
-    /// ``stages``: "none" or a comma list of ``icp``, ``camera``,
+    /// ``stages``: "none" or a comma list of ``align`` (fit the start's
+    /// translation to the mask's silhouette), ``icp``, ``camera``,
     /// ``object``, ``light``.
     /// ``iters``: the refiner's whole schedule (175 iterations by default)
     /// scaled to this many, each phase keeping its share; phases of stages
@@ -80,9 +81,9 @@ impl PyEstimator {
     ///
     /// Returns a dict: ``cam_from_obj`` (4, 4) float64, t in mm; ``score``,
     /// 1/(1 + the refined loss), 1 without refinement; ``stages``, one dict
-    /// per stage, the initial pose first: ``stage`` (init, icp, camera,
-    /// object, light), ``cam_from_obj`` after it, ``loss`` (ICP: RMSE in
-    /// mm; refiner: the lowest loss of the stage) or None, ``iterations``,
+    /// per stage, the initial pose first: ``stage`` (init, align, icp,
+    /// camera, object, light), ``cam_from_obj`` after it, ``loss`` (ICP: RMSE in
+    /// mm; align: 1 − the silhouette IoU; refiner: the lowest loss of the stage) or None, ``iterations``,
     /// ``seconds`` (wall time; a refiner stage's is the sum of its
     /// iterations) or None, ``note`` (why a stage was skipped or rejected)
     /// or None; ``refine_seconds``, the refiner's wall time,
@@ -121,7 +122,9 @@ impl PyEstimator {
     ///
     /// ``coarse``: a ``PoseNet`` with a head for ``obj_id``. The other
     /// arguments are those of ``refine``; ``obj_id`` also picks the net's
-    /// head. ``stages="none"`` returns the coarse pose.
+    /// head. By default the coarse translation is first fitted to the
+    /// mask's silhouette (``align``); ``stages="none"`` returns the coarse
+    /// pose.
     ///
     /// Returns the dict of ``refine``, the coarse pose being the ``init``
     /// stage, with ``coarse``: ``inliers`` (RANSAC inliers of the pose),
@@ -130,7 +133,7 @@ impl PyEstimator {
     /// ``ransac_iterations``. NoPoseError when the net's NOCS image yields
     /// no pose, ValueError for bad input or an object the net does not
     /// know. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, coarse, depth=None, *, obj_id, stages="icp,camera,object,light", iters=None, crop_side=128))]
+    #[pyo3(signature = (model, rgb, mask, K, coarse, depth=None, *, obj_id, stages="align,icp,camera,object,light", iters=None, crop_side=128))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -330,6 +333,7 @@ fn pipeline_options(stages: &str, iters: Option<u32>, crop_side: u32) -> PyResul
 fn stage_name(stage: Stage) -> &'static str {
     match stage {
         Stage::Init => "init",
+        Stage::Align => "align",
         Stage::Icp => "icp",
         Stage::Camera => "camera",
         Stage::Object => "object",

@@ -54,7 +54,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             coarse_model: Some(posenet.clone()),
             init: init.into(),
             masks: "mask_visib".into(),
-            stages: pipeline::Stages::all(),
+            stages: None,
             iters: Some(args.iters),
             crop_side: args.crop_side,
             translation_lr_scale: pipeline::TRANSLATION_LR_SCALE,

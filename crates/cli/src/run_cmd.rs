@@ -44,9 +44,11 @@ pub struct RunArgs {
     /// truth and the meshes), or `detections:FILE` (BOP detection JSON with RLE).
     #[arg(long, default_value = "mask_visib")]
     pub masks: String,
-    /// Stages after the initial pose: a comma list of icp,camera,object,light, or none.
-    #[arg(long, default_value = "icp,camera,object,light")]
-    pub stages: Stages,
+    /// Stages after the initial pose: a comma list of align,icp,camera,object,light,
+    /// or none. Default: align,icp,camera,object,light from --init coarse (align
+    /// fits the PnP translation to the mask's silhouette), else icp,camera,object,light.
+    #[arg(long)]
+    pub stages: Option<Stages>,
     /// Refiner iterations in all (the reference schedule, 175, scaled to this).
     #[arg(long)]
     pub iters: Option<u32>,
@@ -111,7 +113,8 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
             None => bail!("--masks must be mask_visib, gt-render or detections:FILE, got `{other}`"),
         },
     };
-    let mut options = PipelineOptions { stages: args.stages, ..PipelineOptions::with_translation_lr_scale(args.translation_lr_scale) };
+    let stages = args.stages.unwrap_or(if matches!(init, InitSource::Coarse(_)) { Stages::from_coarse() } else { Stages::all() });
+    let mut options = PipelineOptions { stages, ..PipelineOptions::with_translation_lr_scale(args.translation_lr_scale) };
     if let Some(iters) = args.iters {
         options.refine = options.refine.with_total_iterations(iters);
     }
@@ -120,7 +123,7 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
     options.refine = options.refine.with_light_schedule(args.light_schedule);
 
     let ctx = render::GpuContext::new()?;
-    eprintln!("run: {} targets on {}; stages {}, init {}", targets.len(), ctx.describe(), args.stages, args.init);
+    eprintln!("run: {} targets on {}; stages {}, init {}", targets.len(), ctx.describe(), stages, args.init);
     let mut estimator = Estimator::new(ctx);
     let mut models = ModelLibrary::new(&args.models, args.model_units);
     let mut config = RunConfig {

@@ -32,6 +32,7 @@ pub struct TargetImage<'a> {
 #[serde(rename_all = "lowercase")]
 pub enum Stage {
     Init,
+    Align,
     Icp,
     Camera,
     Object,
@@ -54,7 +55,8 @@ pub struct StageRecord {
     pub stage: Stage,
     /// The pose after the stage (metres).
     pub cam_from_obj: Se3,
-    /// Refiner stages: the lowest loss seen in the stage.
+    /// Refiner stages: the lowest loss seen in the stage; align: 1 − the
+    /// silhouette IoU it ends with; ICP: the RMSE of its inliers, metres.
     pub loss: Option<f64>,
     /// ICP: Gauss-Newton steps; refiner stages: iterations.
     pub iterations: u32,
@@ -247,6 +249,11 @@ impl Estimator {
         }
         let mut stages = vec![StageRecord { stage: Stage::Init, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None }];
         let mut pose = init;
+        if options.stages.align {
+            let record = self.align_stage(model, image, pose)?;
+            pose = record.cam_from_obj;
+            stages.push(record);
+        }
         if options.stages.icp {
             let record = self.icp_stage(model, image, pose, options)?;
             pose = record.cam_from_obj;
@@ -314,6 +321,62 @@ impl Estimator {
         }
         record.seconds = Some(started.elapsed().as_secs_f64());
         Ok(record)
+    }
+
+    /// The start with its translation scaled along its ray until the model's
+    /// silhouette covers as many pixels as the mask, then shifted until the
+    /// silhouette's centroid is the mask's (twice: the shift changes what
+    /// the window sees). PnP on a 64² NOCS crop gets the direction to the
+    /// object right and its depth only to ±10 %; the silhouette's size pins
+    /// the depth where the object is not occluded (an occluded mask is
+    /// smaller, so the object is pushed back). Kept only if the silhouette
+    /// overlaps the mask better than the start's.
+    fn align_stage(&mut self, model: &ObjectModel, image: &TargetImage, init: Se3) -> Result<StageRecord> {
+        let started = Instant::now();
+        let mut record = StageRecord { stage: Stage::Align, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None };
+        let window = FitWindow::around_mask(image)?;
+        let width = image.camera.width as usize;
+        let mask_pixels: Vec<(f64, f64)> =
+            image.mask.iter().enumerate().filter(|(_, &m)| m).map(|(i, _)| ((i % width) as f64, (i / width) as f64)).collect();
+        let mask_area = mask_pixels.len() as f64;
+        let mask_centroid = mask_pixels.iter().fold((0.0, 0.0), |(u, v), p| (u + p.0 / mask_area, v + p.1 / mask_area));
+        let mut pose = init;
+        for _ in 0..2 {
+            let rendered = self.refiner.renderer().render(&self.ctx, &model.gpu, &pose, &window.camera, &RenderSettings::default())?.read(&self.ctx)?;
+            // The silhouette as the fit score and the masks draw it: alpha ≥ 0.5.
+            let (mut area, mut su, mut sv) = (0.0, 0.0, 0.0);
+            for (k, _) in rendered.alpha.iter().enumerate().filter(|(_, &alpha)| alpha >= 0.5) {
+                area += 1.0;
+                su += (window.x0 + k % window.camera.width as usize) as f64;
+                sv += (window.y0 + k / window.camera.width as usize) as f64;
+            }
+            if area == 0.0 {
+                record.note = Some("skipped: the model is not seen around the mask".into());
+                return Ok(record);
+            }
+            // Along the ray the silhouette scales and its centroid stays put.
+            let mut t = pose.translation * (area / mask_area).sqrt();
+            let intrinsics = &image.camera.intrinsics;
+            t.x += (mask_centroid.0 - su / area) * t.z / intrinsics.fx;
+            t.y += (mask_centroid.1 - sv / area) * t.z / intrinsics.fy;
+            pose = Se3::new(pose.rotation, t);
+            record.iterations += 1;
+        }
+        let (before, after) = (self.silhouette_iou(model, image, &window, &init)?, self.silhouette_iou(model, image, &window, &pose)?);
+        record.loss = Some(1.0 - after.max(before));
+        if after > before {
+            record.cam_from_obj = pose;
+        } else {
+            record.note = Some(format!("rejected: silhouette IoU {after:.3} ≤ {before:.3} at the start"));
+        }
+        record.seconds = Some(started.elapsed().as_secs_f64());
+        Ok(record)
+    }
+
+    /// The IoU of the model's silhouette (alpha ≥ 0.5) at `cam_from_obj` with the mask over `window`.
+    fn silhouette_iou(&mut self, model: &ObjectModel, image: &TargetImage, window: &FitWindow, cam_from_obj: &Se3) -> Result<f64> {
+        let without_depth = TargetImage { rgb: image.rgb, depth_m: None, mask: image.mask, camera: image.camera.clone() };
+        self.fit_score(model, &without_depth, window, cam_from_obj)
     }
 
     /// How well the model at `cam_from_obj` explains the mask and the depth
@@ -490,8 +553,6 @@ mod tests {
     use lie::{Intrinsics, So3, Vector3};
     use splat::{GaussianModel, InitOptions};
 
-    /// A 10 cm square plate of opaque discs facing the camera, 0.5 m away,
-    /// and the mask of its own silhouette there.
     #[test]
     fn icp_starts_parse_and_round_trip() {
         for text in ["init", "translation", "turn:20", "translation,turn:12.5"] {
@@ -513,9 +574,9 @@ mod tests {
         assert_eq!(icp_starts(&init, &PipelineOptions { icp_starts: IcpStarts::none(), ..options }).len(), 1);
     }
 
-    #[test]
-    fn the_fit_score_is_one_in_place_and_drops_when_the_model_moves() {
-        let ctx = GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)");
+    /// A 10 cm square plate of opaque discs facing the camera 0.5 m away,
+    /// and what the renderer draws of it there.
+    fn plate_scene(estimator: &mut Estimator) -> (ObjectModel, Camera, Se3, splat::RenderOutput) {
         let positions: Vec<[f32; 3]> =
             (0..40).flat_map(|i| (0..40).map(move |j| [i as f32 * 0.0025 - 0.05, j as f32 * 0.0025 - 0.05, 0.0])).collect();
         let normals = vec![[0.0, 0.0, 1.0]; positions.len()];
@@ -524,15 +585,21 @@ mod tests {
         let model = ObjectModel {
             obj_id: 1,
             path: "plate".into(),
-            gpu: render::GpuModel::upload(&ctx, &host).unwrap(),
+            gpu: render::GpuModel::upload(&estimator.ctx, &host).unwrap(),
             raycaster: icp::GaussianRaycaster::new(&host, icp::HitRule::default()).unwrap(),
             host,
         };
         let camera = Camera::new(Intrinsics::new(240.0, 240.0, 63.5, 47.5).unwrap(), 128, 96);
         let pose = Se3::new(So3::identity(), Vector3::new(0.0, 0.0, 0.5));
-        let mut estimator = Estimator::new(ctx);
         let frame = estimator.refiner.renderer().render(&estimator.ctx, &model.gpu, &pose, &camera, &RenderSettings::default()).unwrap();
         let images = frame.read(&estimator.ctx).unwrap();
+        (model, camera, pose, images)
+    }
+
+    #[test]
+    fn the_fit_score_is_one_in_place_and_drops_when_the_model_moves() {
+        let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
+        let (model, camera, pose, images) = plate_scene(&mut estimator);
         let mask: Vec<bool> = images.alpha.iter().map(|&a| a >= 0.5).collect();
         let depth: Vec<f32> = images.alpha.iter().zip(&images.depth).map(|(&a, &d)| if a >= 0.5 { d / a } else { 0.0 }).collect();
         let rgb = vec![[0.0; 3]; mask.len()];
@@ -553,5 +620,28 @@ mod tests {
                 Some(_) => assert!(behind < 0.05, "{behind}"),
             }
         }
+    }
+
+    /// A start 8 % too far and 6 mm to the side (PnP's typical depth error
+    /// on a Pose-Unet crop): the alignment brings it back to the mask.
+    #[test]
+    fn the_alignment_fits_depth_and_centre_to_the_mask() {
+        let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
+        let (model, camera, pose, images) = plate_scene(&mut estimator);
+        let mask: Vec<bool> = images.alpha.iter().map(|&a| a >= 0.5).collect();
+        let rgb = vec![[0.0; 3]; mask.len()];
+        let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, camera };
+        for start in [Vector3::new(0.006, 0.0, 0.54), Vector3::new(-0.004, 0.005, 0.47)] {
+            let start = Se3::new(pose.rotation, start);
+            let record = estimator.align_stage(&model, &image, start).unwrap();
+            assert_eq!((record.stage, record.note.as_deref()), (Stage::Align, None));
+            let error_mm = 1e3 * (record.cam_from_obj.translation - pose.translation).norm();
+            let before_mm = 1e3 * (start.translation - pose.translation).norm();
+            assert!(error_mm < 0.1 * before_mm, "{before_mm:.1} mm -> {error_mm:.1} mm");
+            assert_eq!(record.cam_from_obj.rotation, pose.rotation, "the rotation is not the alignment's to change");
+        }
+        // In place already: no better overlap to be had, the start stays.
+        let record = estimator.align_stage(&model, &image, pose).unwrap();
+        assert!(1e3 * (record.cam_from_obj.translation - pose.translation).norm() < 0.5, "{:?}", record);
     }
 }

@@ -1,5 +1,6 @@
-//! Which stages run for a target: GS-ICP, then the refiner's camera,
-//! object and light stages (the paper's ablation), each switchable.
+//! Which stages run for a target: the silhouette alignment of a coarse
+//! start, GS-ICP, then the refiner's camera, object and light stages (the
+//! paper's ablation), each switchable.
 
 use std::fmt;
 use std::str::FromStr;
@@ -7,6 +8,10 @@ use std::str::FromStr;
 /// The stages after the initial pose, in the order they run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Stages {
+    /// Scale and shift the start's translation so that the model's
+    /// silhouette matches the mask in area and centroid (for starts whose
+    /// depth is unreliable: PnP on a Pose-Unet NOCS crop).
+    pub align: bool,
     /// GS-ICP against the observed depth (skipped when there is none).
     pub icp: bool,
     /// The refiner's stages.
@@ -14,14 +19,20 @@ pub struct Stages {
 }
 
 impl Stages {
-    /// All four: the full GS2POSE pipeline.
+    /// GS-ICP and the three refiner stages: the full GS2POSE pipeline from a
+    /// given start.
     pub fn all() -> Self {
-        Self { icp: true, refine: refine::Stages { camera: true, object: true, light: true } }
+        Self { align: false, icp: true, refine: refine::Stages { camera: true, object: true, light: true } }
+    }
+
+    /// [`Stages::all`] after the silhouette alignment: from the coarse stage.
+    pub fn from_coarse() -> Self {
+        Self { align: true, ..Self::all() }
     }
 
     /// No stage: the initial pose is the answer.
     pub fn none() -> Self {
-        Self { icp: false, refine: refine::Stages { camera: false, object: false, light: false } }
+        Self { align: false, icp: false, refine: refine::Stages { camera: false, object: false, light: false } }
     }
 
     /// Whether any refiner stage runs.
@@ -40,7 +51,7 @@ impl Default for Stages {
 impl FromStr for Stages {
     type Err = String;
 
-    /// `none`, or a comma list of `icp`, `camera`, `object`, `light`.
+    /// `none`, or a comma list of `align`, `icp`, `camera`, `object`, `light`.
     fn from_str(s: &str) -> Result<Self, String> {
         let mut stages = Self::none();
         if s.trim() == "none" {
@@ -48,11 +59,12 @@ impl FromStr for Stages {
         }
         for name in s.split(',').map(str::trim) {
             let flag = match name {
+                "align" => &mut stages.align,
                 "icp" => &mut stages.icp,
                 "camera" => &mut stages.refine.camera,
                 "object" => &mut stages.refine.object,
                 "light" => &mut stages.refine.light,
-                other => return Err(format!("unknown stage `{other}`: use a comma list of icp, camera, object, light, or none")),
+                other => return Err(format!("unknown stage `{other}`: use a comma list of align, icp, camera, object, light, or none")),
             };
             if *flag {
                 return Err(format!("stage `{name}` is listed twice in `{s}`"));
@@ -66,7 +78,7 @@ impl FromStr for Stages {
 impl fmt::Display for Stages {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let r = self.refine;
-        let names: Vec<&str> = [(self.icp, "icp"), (r.camera, "camera"), (r.object, "object"), (r.light, "light")]
+        let names: Vec<&str> = [(self.align, "align"), (self.icp, "icp"), (r.camera, "camera"), (r.object, "object"), (r.light, "light")]
             .into_iter()
             .filter_map(|(on, name)| on.then_some(name))
             .collect();
@@ -90,6 +102,8 @@ mod tests {
         assert!(some.icp && some.refine.object && !some.refine.camera && !some.refine.light);
         assert_eq!(some.to_string(), "icp,object");
         assert_eq!(Stages::none().to_string(), "none");
+        assert_eq!("align,icp,camera,object,light".parse::<Stages>().unwrap(), Stages::from_coarse());
+        assert_eq!(Stages::from_coarse().to_string(), "align,icp,camera,object,light");
         assert!("icp,icp".parse::<Stages>().unwrap_err().contains("twice"));
         assert!("camera,gravity".parse::<Stages>().unwrap_err().contains("gravity"));
     }
