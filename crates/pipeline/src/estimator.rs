@@ -375,7 +375,7 @@ impl Estimator {
 
     /// The IoU of the model's silhouette (alpha ≥ 0.5) at `cam_from_obj` with the mask over `window`.
     fn silhouette_iou(&mut self, model: &ObjectModel, image: &TargetImage, window: &FitWindow, cam_from_obj: &Se3) -> Result<f64> {
-        let without_depth = TargetImage { rgb: image.rgb, depth_m: None, mask: image.mask, camera: image.camera.clone() };
+        let without_depth = TargetImage { rgb: image.rgb, depth_m: None, mask: image.mask, camera: image.camera };
         self.fit_score(model, &without_depth, window, cam_from_obj)
     }
 
