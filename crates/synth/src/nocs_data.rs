@@ -62,16 +62,7 @@ impl NocsDataConfig {
         if self.samples_per_object == 0 {
             return invalid("samples_per_object", "must be at least 1".into());
         }
-        if self.size == 0 {
-            return invalid("size", "must be at least 1".into());
-        }
-        if !(self.crop_scale.is_finite() && self.crop_scale > 0.0) {
-            return invalid("crop_scale", format!("must be positive, got {}", self.crop_scale));
-        }
-        if !(0.0..=1.0).contains(&self.min_visib_fract) {
-            return invalid("min_visib_fract", format!("must be in [0, 1], got {}", self.min_visib_fract));
-        }
-        Ok(())
+        validate_crops(self.size, self.crop_scale, self.min_visib_fract)
     }
 }
 
@@ -222,21 +213,26 @@ impl RealNocsConfig {
     }
 
     fn validate(&self) -> Result<()> {
-        let invalid = |field, reason: String| Err(SynthError::InvalidConfig { field, reason });
-        if self.size == 0 {
-            return invalid("size", "must be at least 1".into());
-        }
         if self.copies == 0 {
-            return invalid("copies", "must be at least 1".into());
+            return Err(SynthError::InvalidConfig { field: "copies", reason: "must be at least 1".into() });
         }
-        if !(self.crop_scale.is_finite() && self.crop_scale > 0.0) {
-            return invalid("crop_scale", format!("must be positive, got {}", self.crop_scale));
-        }
-        if !(0.0..=1.0).contains(&self.min_visib_fract) {
-            return invalid("min_visib_fract", format!("must be in [0, 1], got {}", self.min_visib_fract));
-        }
-        Ok(())
+        validate_crops(self.size, self.crop_scale, self.min_visib_fract)
     }
+}
+
+/// The crop settings both kinds of NOCS data share.
+fn validate_crops(size: u32, crop_scale: f64, min_visib_fract: f64) -> Result<()> {
+    let invalid = |field, reason: String| Err(SynthError::InvalidConfig { field, reason });
+    if size == 0 {
+        return invalid("size", "must be at least 1".into());
+    }
+    if !(crop_scale.is_finite() && crop_scale > 0.0) {
+        return invalid("crop_scale", format!("must be positive, got {crop_scale}"));
+    }
+    if !(0.0..=1.0).contains(&min_visib_fract) {
+        return invalid("min_visib_fract", format!("must be in [0, 1], got {min_visib_fract}"));
+    }
+    Ok(())
 }
 
 /// Writes the crops `config` asks for from the frames of `dataset`, frame by frame in scene and image order.
