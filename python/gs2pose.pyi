@@ -162,11 +162,12 @@ class StageRecord(TypedDict):
     """What one stage of ``Estimator.refine`` or ``Estimator.estimate`` did."""
 
     stage: str
-    """``init``, ``align``, ``icp``, ``camera``, ``object`` or ``light``."""
+    """``init``, ``align``, ``icp``, ``camera``, ``object``, ``light`` or ``realign``."""
     cam_from_obj: _F64
     """(4, 4) float64, the pose after the stage, t in mm."""
     loss: Optional[float]
-    """ICP: RMSE in mm; align: 1 − the silhouette IoU; refiner stages: the lowest loss of the stage."""
+    """ICP: RMSE in mm; align, realign: 1 − the fit score (the silhouette IoU; with depth,
+    realign counts only pixels whose depth agrees); refiner stages: the lowest loss of the stage."""
     iterations: int
     """ICP: Gauss-Newton steps; refiner stages: iterations."""
     seconds: Optional[float]
@@ -219,6 +220,7 @@ class Estimator:
         init: npt.ArrayLike,
         depth: Optional[_F32] = None,
         *,
+        occluders: Optional[Union[npt.NDArray[np.bool_], npt.NDArray[np.uint8]]] = None,
         stages: str = "icp,camera,object,light",
         iters: Optional[int] = None,
         crop_side: int = 128,
@@ -236,9 +238,12 @@ class Estimator:
         ``init``: 4×4 start pose, p_cam = R·p_obj + t, t in mm.
         ``depth``: (H, W) float32 in mm, 0 where there is no measurement;
         None for RGB only (GS-ICP is then skipped).
+        ``occluders``: (H, W) bool or uint8, the other objects' masks in the
+        image: the object may be hidden behind them, so the silhouette fits
+        (``align``, the choice between ICP starts) do not count them.
         ``stages``: "none" or a comma list of ``align`` (fit the start's
         translation to the mask's silhouette), ``icp``, ``camera``, ``object``,
-        ``light``.
+        ``light``, ``realign`` (``align`` after the refiner).
         ``iters``: the refiner's whole schedule (175 iterations by default)
         scaled to this many, each phase keeping its share; phases of stages
         that are off do not run.
@@ -260,7 +265,8 @@ class Estimator:
         depth: Optional[_F32] = None,
         *,
         obj_id: int,
-        stages: str = "align,icp,camera,object,light",
+        occluders: Optional[Union[npt.NDArray[np.bool_], npt.NDArray[np.uint8]]] = None,
+        stages: str = "align,icp,camera,object,light,realign",
         iters: Optional[int] = None,
         crop_side: int = 128,
     ) -> EstimateResult:
@@ -272,7 +278,8 @@ class Estimator:
         ``coarse``: a ``PoseNet`` with a head for ``obj_id``. The other
         arguments are those of ``refine``; ``obj_id`` also picks the net's
         head. By default the coarse translation is first fitted to the mask's
-        silhouette (``align``); ``stages="none"`` returns the coarse pose.
+        silhouette (``align``), and again after the refiner (``realign``);
+        ``stages="none"`` returns the coarse pose.
 
         Returns the dict of ``refine``, the coarse pose being the ``init``
         stage, with ``coarse`` filled. Raises NoPoseError when the net's NOCS

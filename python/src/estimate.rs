@@ -69,9 +69,12 @@ impl PyEstimator {
     /// ``init``: 4×4 start pose, p_cam = R·p_obj + t, t in mm.
     /// ``depth``: (H, W) float32 in mm, 0 where there is no measurement;
     /// None for RGB only (GS-ICP is then skipped).
+    /// ``occluders``: (H, W) bool or uint8, the other objects' masks in the
+    /// image: the object may be hidden behind them, so the silhouette fits
+    /// (``align``, the choice between ICP starts) do not count them.
     /// ``stages``: "none" or a comma list of ``align`` (fit the start's
     /// translation to the mask's silhouette), ``icp``, ``camera``,
-    /// ``object``, ``light``.
+    /// ``object``, ``light``, ``realign`` (``align`` after the refiner).
     /// ``iters``: the refiner's whole schedule (175 iterations by default)
     /// scaled to this many, each phase keeping its share; phases of stages
     /// that are off do not run.
@@ -82,14 +85,14 @@ impl PyEstimator {
     /// Returns a dict: ``cam_from_obj`` (4, 4) float64, t in mm; ``score``,
     /// 1/(1 + the refined loss), 1 without refinement; ``stages``, one dict
     /// per stage, the initial pose first: ``stage`` (init, align, icp,
-    /// camera, object, light), ``cam_from_obj`` after it, ``loss`` (ICP: RMSE in
-    /// mm; align: 1 − the silhouette IoU; refiner: the lowest loss of the stage) or None, ``iterations``,
+    /// camera, object, light, realign), ``cam_from_obj`` after it, ``loss`` (ICP: RMSE in
+    /// mm; align, realign: 1 − the fit score; refiner: the lowest loss of the stage) or None, ``iterations``,
     /// ``seconds`` (wall time; a refiner stage's is the sum of its
     /// iterations) or None, ``note`` (why a stage was skipped or rejected)
     /// or None; ``refine_seconds``, the refiner's wall time,
     /// None when it did not run; ``coarse``, None (see ``estimate``).
     /// ValueError for bad input. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, stages="icp,camera,object,light", iters=None, crop_side=128, obj_id=0))]
+    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, stages="icp,camera,object,light", iters=None, crop_side=128, obj_id=0))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn refine<'py>(
         &mut self,
@@ -100,12 +103,13 @@ impl PyEstimator {
         K: &Bound<'py, PyAny>,
         init: &Bound<'py, PyAny>,
         depth: Option<&Bound<'py, PyAny>>,
+        occluders: Option<&Bound<'py, PyAny>>,
         stages: &str,
         iters: Option<u32>,
         crop_side: u32,
         obj_id: u32,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let target = TargetArgs::new(rgb, mask, K, depth)?;
+        let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
         let init = pose_from_mm("init", init)?;
         let options = pipeline_options(stages, iters, crop_side)?;
         let model = model.get();
@@ -123,7 +127,8 @@ impl PyEstimator {
     /// ``coarse``: a ``PoseNet`` with a head for ``obj_id``. The other
     /// arguments are those of ``refine``; ``obj_id`` also picks the net's
     /// head. By default the coarse translation is first fitted to the
-    /// mask's silhouette (``align``); ``stages="none"`` returns the coarse
+    /// mask's silhouette (``align``), and again after the refiner
+    /// (``realign``); ``stages="none"`` returns the coarse
     /// pose.
     ///
     /// Returns the dict of ``refine``, the coarse pose being the ``init``
@@ -133,7 +138,7 @@ impl PyEstimator {
     /// ``ransac_iterations``. NoPoseError when the net's NOCS image yields
     /// no pose, ValueError for bad input or an object the net does not
     /// know. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, coarse, depth=None, *, obj_id, stages="align,icp,camera,object,light", iters=None, crop_side=128))]
+    #[pyo3(signature = (model, rgb, mask, K, coarse, depth=None, *, obj_id, occluders=None, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -145,11 +150,12 @@ impl PyEstimator {
         coarse: &Bound<'py, PyPoseNet>,
         depth: Option<&Bound<'py, PyAny>>,
         obj_id: u32,
+        occluders: Option<&Bound<'py, PyAny>>,
         stages: &str,
         iters: Option<u32>,
         crop_side: u32,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let target = TargetArgs::new(rgb, mask, K, depth)?;
+        let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
         let options = pipeline_options(stages, iters, crop_side)?;
         let frame = target.rgb8()?;
         let model = model.get();
@@ -203,6 +209,7 @@ struct TargetArgs {
     /// [0, 1], row-major.
     rgb: Vec<[f32; 3]>,
     mask: bop::Mask,
+    occluders: Option<Vec<bool>>,
     depth_m: Option<Vec<f32>>,
     camera: Camera,
 }
@@ -214,10 +221,14 @@ impl TargetArgs {
         mask: &Bound<'_, PyAny>,
         K: &Bound<'_, PyAny>,
         depth: Option<&Bound<'_, PyAny>>,
+        occluders: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let (rgb, height, width) = rgb_image(rgb)?;
         let image_shape = [Dim::Is(height), Dim::Is(width)];
-        let inside = mask_pixels(mask, &image_shape)?;
+        let inside = mask_pixels("mask", mask, &image_shape)?;
+        let occluders = occluders
+            .map(|o| mask_pixels("occluders", o, &image_shape))
+            .transpose()?;
         let depth_m = depth
             .map(|depth| depth_metres(depth, &image_shape))
             .transpose()?;
@@ -238,6 +249,7 @@ impl TargetArgs {
                 height,
                 inside,
             },
+            occluders,
             depth_m,
             camera: Camera::new(intrinsics, width, height),
         })
@@ -248,6 +260,7 @@ impl TargetArgs {
             rgb: &self.rgb,
             depth_m: self.depth_m.as_deref(),
             mask: &self.mask.inside,
+            occluders: self.occluders.as_deref(),
             camera: self.camera,
         }
     }
@@ -287,13 +300,13 @@ fn rgb_image(value: &Bound<'_, PyAny>) -> PyResult<(Vec<[f32; 3]>, usize, usize)
 
 /// The mask as one bool per pixel: bool, or uint8 with nonzero inside (as
 /// BOP's mask PNGs read).
-fn mask_pixels(value: &Bound<'_, PyAny>, shape: &[Dim]) -> PyResult<Vec<bool>> {
+fn mask_pixels(name: &str, value: &Bound<'_, PyAny>, shape: &[Dim]) -> PyResult<Vec<bool>> {
     let dtypes = "bool or uint8";
     if is_array_of::<u8>(value) {
-        let (bytes, _) = typed_array::<u8>("mask", value, shape, dtypes)?;
+        let (bytes, _) = typed_array::<u8>(name, value, shape, dtypes)?;
         Ok(bytes.into_iter().map(|b| b != 0).collect())
     } else {
-        Ok(typed_array::<bool>("mask", value, shape, dtypes)?.0)
+        Ok(typed_array::<bool>(name, value, shape, dtypes)?.0)
     }
 }
 
@@ -338,6 +351,7 @@ fn stage_name(stage: Stage) -> &'static str {
         Stage::Camera => "camera",
         Stage::Object => "object",
         Stage::Light => "light",
+        Stage::Realign => "realign",
     }
 }
 

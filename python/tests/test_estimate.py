@@ -132,6 +132,7 @@ def test_uint8_rgb_without_depth_skips_icp(estimator, ape, frame):
         (dict(stages="icp,gravity"), r"stages: unknown stage `gravity`"),
         (dict(iters=0), r"iters must be at least 1"),
         (dict(crop_side=4), r"max_crop_side"),
+        (dict(occluders=np.zeros((120, 161), bool)), r"occluders must be a bool or uint8 numpy array of shape \(120, 160\)"),
     ],
 )  # fmt: skip
 def test_bad_input_raises_value_error(estimator, ape, frame, change, message):
@@ -275,6 +276,7 @@ def test_estimate_refines_from_the_coarse_pose(estimator, lmo_models, posenet, l
         (dict(rgb=np.zeros((480, 640, 3))), ValueError, r"rgb must be a uint8 or float32 numpy array"),
         (dict(K=np.eye(2)), ValueError, r"K must be a real \(3, 3\) array"),
         (dict(stages="icp,gravity"), ValueError, r"stages: unknown stage `gravity`"),
+        (dict(occluders=np.zeros((480, 640), np.float32)), ValueError, r"occluders must be a bool or uint8 numpy array"),
         (dict(coarse=str(POSENET_ONNX)), TypeError, r"is not an instance of 'PoseNet'"),
     ],
 )  # fmt: skip
@@ -283,3 +285,37 @@ def test_estimate_bad_input(estimator, lmo_models, posenet, lmo_targets, change,
     args = dict(rgb=target["rgb"], mask=target["mask"], K=target["K"], coarse=posenet, obj_id=target["obj_id"], stages="none") | change  # fmt: skip
     with pytest.raises(error, match=message):
         estimator.estimate(lmo_models[1], **args)
+
+
+def test_occluders_keep_the_alignment_from_pushing_hidden_objects_back(estimator, lmo_models, posenet, lmo_targets):
+    """Coarse pose + align on the targets of the demo's frames that other
+    annotated objects hide in part: told of those objects' masks, the
+    alignment no longer reads the smaller mask as a farther object."""
+    errors = {"told": [], "blind": []}
+    for im_id in (402, 773):
+        frame = [t for t in lmo_targets if t["im_id"] == im_id]
+        for target in frame:
+            others = np.any([t["mask"] > 0 for t in frame if t is not target], axis=0)
+            mask = target["mask"] > 0
+            # Hidden in part: another object's mask borders this one's.
+            grown = mask.copy()
+            for axis in (0, 1):
+                for shift in (-2, 2):
+                    grown |= np.roll(mask, shift, axis=axis)
+            if not np.any(grown & others):
+                continue
+            estimate = lambda occluders: estimator.estimate(
+                lmo_models[target["obj_id"]], target["rgb"], target["mask"], target["K"], posenet,
+                obj_id=target["obj_id"], occluders=occluders, stages="align")  # fmt: skip
+            blind, told = estimate(None), estimate(others)
+            none_hidden = estimate(np.zeros_like(others))
+            np.testing.assert_array_equal(none_hidden["cam_from_obj"], blind["cam_from_obj"])
+            truth = target["truth"][:3, 3]
+            for name, result in (("told", told), ("blind", blind)):
+                # Signed: how much farther from the camera than the truth.
+                errors[name].append(np.dot(result["cam_from_obj"][:3, 3] - truth, truth / np.linalg.norm(truth)))
+    print({k: np.round(v, 1) for k, v in errors.items()})
+    assert len(errors["told"]) >= 4, "the demo's frames should have targets hidden by other targets"
+    assert np.mean(errors["told"]) < np.mean(errors["blind"]) - 5.0
+    assert np.median(np.abs(errors["told"])) < np.median(np.abs(errors["blind"]))
+

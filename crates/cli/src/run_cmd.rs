@@ -44,9 +44,10 @@ pub struct RunArgs {
     /// truth and the meshes), or `detections:FILE` (BOP detection JSON with RLE).
     #[arg(long, default_value = "mask_visib")]
     pub masks: String,
-    /// Stages after the initial pose: a comma list of align,icp,camera,object,light,
-    /// or none. Default: align,icp,camera,object,light from --init coarse (align
-    /// fits the PnP translation to the mask's silhouette), else icp,camera,object,light.
+    /// Stages after the initial pose: a comma list of align,icp,camera,object,light,realign,
+    /// or none. Default: align,icp,camera,object,light,realign from --init coarse (align
+    /// fits the PnP translation to the mask's silhouette, realign does it again after
+    /// the refiner), else icp,camera,object,light.
     #[arg(long)]
     pub stages: Option<Stages>,
     /// Refiner iterations in all (the reference schedule, 175, scaled to this).

@@ -8,7 +8,7 @@ use icp::{IcpOptions, Observation};
 use lie::{Camera, Se3, Vector6};
 use refine::{LightSchedule, ObservedFrame, RefineOptions, RefineResult, Refiner, StageKind};
 use render::GpuContext;
-use splat::RenderSettings;
+use splat::{RenderOutput, RenderSettings};
 use serde::Serialize;
 
 use crate::error::{PipelineError, Result};
@@ -24,6 +24,11 @@ pub struct TargetImage<'a> {
     /// Depth in metres (≤ 0: none); `None` for RGB-only estimation.
     pub depth_m: Option<&'a [f32]>,
     pub mask: &'a [bool],
+    /// Pixels of the other objects' masks (the other instances of the
+    /// frame): the object may lie hidden behind them, so its silhouette is
+    /// not scored there. Without them an occluded object's mask looks too
+    /// small and the silhouette fits push it away from the camera.
+    pub occluders: Option<&'a [bool]>,
     pub camera: Camera,
 }
 
@@ -37,6 +42,7 @@ pub enum Stage {
     Camera,
     Object,
     Light,
+    Realign,
 }
 
 impl From<StageKind> for Stage {
@@ -55,8 +61,8 @@ pub struct StageRecord {
     pub stage: Stage,
     /// The pose after the stage (metres).
     pub cam_from_obj: Se3,
-    /// Refiner stages: the lowest loss seen in the stage; align: 1 − the
-    /// silhouette IoU it ends with; ICP: the RMSE of its inliers, metres.
+    /// Refiner stages: the lowest loss seen in the stage; align, realign:
+    /// 1 − the fit score it ends with; ICP: the RMSE of its inliers, metres.
     pub loss: Option<f64>,
     /// ICP: Gauss-Newton steps; refiner stages: iterations.
     pub iterations: u32,
@@ -250,7 +256,7 @@ impl Estimator {
         let mut stages = vec![StageRecord { stage: Stage::Init, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None }];
         let mut pose = init;
         if options.stages.align {
-            let record = self.align_stage(model, image, pose)?;
+            let record = self.align_stage(model, image, pose, Stage::Align)?;
             pose = record.cam_from_obj;
             stages.push(record);
         }
@@ -268,6 +274,11 @@ impl Estimator {
             pose = result.cam_from_obj;
             refine_seconds = Some(result.elapsed.as_secs_f64());
             refine = Some(result);
+        }
+        if options.stages.realign {
+            let record = self.align_stage(model, image, pose, Stage::Realign)?;
+            pose = record.cam_from_obj;
+            stages.push(record);
         }
         Ok(Estimate { cam_from_obj: pose, stages, refine, refine_seconds })
     }
@@ -325,30 +336,43 @@ impl Estimator {
 
     /// The start with its translation scaled along its ray until the model's
     /// silhouette covers as many pixels as the mask, then shifted until the
-    /// silhouette's centroid is the mask's (twice: the shift changes what
-    /// the window sees). PnP on a 64² NOCS crop gets the direction to the
-    /// object right and its depth only to ±10 %; the silhouette's size pins
-    /// the depth where the object is not occluded (an occluded mask is
-    /// smaller, so the object is pushed back). Kept only if the silhouette
-    /// overlaps the mask better than the start's.
-    fn align_stage(&mut self, model: &ObjectModel, image: &TargetImage, init: Se3) -> Result<StageRecord> {
+    /// silhouette's centroid is the mask's, a few times over: the update is
+    /// exact only for an unhidden silhouette, and converges to where the
+    /// visible one matches. PnP on a 64² NOCS crop gets the direction to
+    /// the object right and its depth only to ±10 %; the silhouette's size
+    /// pins the depth. Pixels of `image.occluders` are not counted, as an
+    /// occluded mask is smaller; occluders the image does not name still
+    /// push the object back. Kept only if the silhouette overlaps the mask
+    /// better than the start's; as `Stage::Realign` (after the refiner),
+    /// only if the [`Estimator::fit_score`] with depth does.
+    fn align_stage(&mut self, model: &ObjectModel, image: &TargetImage, init: Se3, stage: Stage) -> Result<StageRecord> {
         let started = Instant::now();
-        let mut record = StageRecord { stage: Stage::Align, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None };
+        let mut record = StageRecord { stage, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None };
         let window = FitWindow::around_mask(image)?;
         let width = image.camera.width as usize;
         let mask_pixels: Vec<(f64, f64)> =
             image.mask.iter().enumerate().filter(|(_, &m)| m).map(|(i, _)| ((i % width) as f64, (i / width) as f64)).collect();
         let mask_area = mask_pixels.len() as f64;
         let mask_centroid = mask_pixels.iter().fold((0.0, 0.0), |(u, v), p| (u + p.0 / mask_area, v + p.1 / mask_area));
+        // Before ICP the depth of a coarse start is off by more than the fit
+        // score's tolerance everywhere, so only the silhouette can judge.
+        let judged = if stage == Stage::Realign { *image } else { TargetImage { depth_m: None, ..*image } };
+        let hidden = |p: usize| image.occluders.is_some_and(|o| o[p]);
         let mut pose = init;
-        for _ in 0..2 {
+        let mut before = None;
+        for _ in 0..ALIGN_STEPS {
             let rendered = self.refiner.renderer().render(&self.ctx, &model.gpu, &pose, &window.camera, &RenderSettings::default())?.read(&self.ctx)?;
-            // The silhouette as the fit score and the masks draw it: alpha ≥ 0.5.
+            before.get_or_insert_with(|| overlap(&judged, &window, &rendered));
+            // The silhouette as the fit score and the masks draw it: alpha ≥ 0.5,
+            // where no other object may hide it.
             let (mut area, mut su, mut sv) = (0.0, 0.0, 0.0);
             for (k, _) in rendered.alpha.iter().enumerate().filter(|(_, &alpha)| alpha >= 0.5) {
-                area += 1.0;
-                su += (window.x0 + k % window.camera.width as usize) as f64;
-                sv += (window.y0 + k / window.camera.width as usize) as f64;
+                let (u, v) = (window.x0 + k % window.camera.width as usize, window.y0 + k / window.camera.width as usize);
+                if !hidden(v * width + u) {
+                    area += 1.0;
+                    su += u as f64;
+                    sv += v as f64;
+                }
             }
             if area == 0.0 {
                 record.note = Some("skipped: the model is not seen around the mask".into());
@@ -362,21 +386,15 @@ impl Estimator {
             pose = Se3::new(pose.rotation, t);
             record.iterations += 1;
         }
-        let (before, after) = (self.silhouette_iou(model, image, &window, &init)?, self.silhouette_iou(model, image, &window, &pose)?);
+        let (before, after) = (before.expect("the loop ran"), self.fit_score(model, &judged, &window, &pose)?);
         record.loss = Some(1.0 - after.max(before));
         if after > before {
             record.cam_from_obj = pose;
         } else {
-            record.note = Some(format!("rejected: silhouette IoU {after:.3} ≤ {before:.3} at the start"));
+            record.note = Some(format!("rejected: fit {after:.3} ≤ {before:.3} at the start"));
         }
         record.seconds = Some(started.elapsed().as_secs_f64());
         Ok(record)
-    }
-
-    /// The IoU of the model's silhouette (alpha ≥ 0.5) at `cam_from_obj` with the mask over `window`.
-    fn silhouette_iou(&mut self, model: &ObjectModel, image: &TargetImage, window: &FitWindow, cam_from_obj: &Se3) -> Result<f64> {
-        let without_depth = TargetImage { rgb: image.rgb, depth_m: None, mask: image.mask, camera: image.camera };
-        self.fit_score(model, &without_depth, window, cam_from_obj)
     }
 
     /// How well the model at `cam_from_obj` explains the mask and the depth
@@ -385,23 +403,35 @@ impl Estimator {
     /// [`FIT_DEPTH_TOLERANCE_M`] of the observed one (or nothing was
     /// observed there). Rendered at frame resolution inside the window only.
     fn fit_score(&mut self, model: &ObjectModel, image: &TargetImage, window: &FitWindow, cam_from_obj: &Se3) -> Result<f64> {
-        let crop = &window.camera;
         let rendered =
-            self.refiner.renderer().render(&self.ctx, &model.gpu, cam_from_obj, crop, &RenderSettings::default())?.read(&self.ctx)?;
-        let width = image.camera.width as usize;
-        let (mut both, mut either) = (0usize, 0usize);
-        for (k, &alpha) in rendered.alpha.iter().enumerate() {
-            let p = (window.y0 + k / crop.width as usize) * width + window.x0 + k % crop.width as usize;
-            let (ours, theirs) = (alpha >= 0.5, image.mask[p]);
-            either += usize::from(ours || theirs);
-            if ours && theirs {
-                let observed = image.depth_m.map_or(0.0, |depth| depth[p]);
-                both += usize::from(observed <= 0.0 || (rendered.depth[k] / alpha - observed).abs() < FIT_DEPTH_TOLERANCE_M);
-            }
-        }
-        Ok(both as f64 / either.max(1) as f64)
+            self.refiner.renderer().render(&self.ctx, &model.gpu, cam_from_obj, &window.camera, &RenderSettings::default())?.read(&self.ctx)?;
+        Ok(overlap(image, window, &rendered))
     }
 }
+
+/// [`Estimator::fit_score`] of a render over `window`. Pixels of the
+/// occluders outside the mask count for neither side.
+fn overlap(image: &TargetImage, window: &FitWindow, rendered: &RenderOutput) -> f64 {
+    let crop = &window.camera;
+    let width = image.camera.width as usize;
+    let (mut both, mut either) = (0usize, 0usize);
+    for (k, &alpha) in rendered.alpha.iter().enumerate() {
+        let p = (window.y0 + k / crop.width as usize) * width + window.x0 + k % crop.width as usize;
+        let (ours, theirs) = (alpha >= 0.5, image.mask[p]);
+        if !theirs && image.occluders.is_some_and(|o| o[p]) {
+            continue;
+        }
+        either += usize::from(ours || theirs);
+        if ours && theirs {
+            let observed = image.depth_m.map_or(0.0, |depth| depth[p]);
+            both += usize::from(observed <= 0.0 || (rendered.depth[k] / alpha - observed).abs() < FIT_DEPTH_TOLERANCE_M);
+        }
+    }
+    both as f64 / either.max(1) as f64
+}
+
+/// Updates of [`Estimator::align_stage`]; each costs one render of the fit window.
+const ALIGN_STEPS: usize = 4;
 
 /// GS-ICP from every start of [`icp_starts`] against one target cloud: the
 /// registrations that passed the inlier test, the Gauss-Newton steps of all
@@ -541,6 +571,9 @@ fn check_image(image: &TargetImage) -> Result<()> {
     if let Some(depth) = image.depth_m {
         check("depth", depth.len())?;
     }
+    if let Some(occluders) = image.occluders {
+        check("occluders", occluders.len())?;
+    }
     if !image.mask.iter().any(|&m| m) {
         return Err(PipelineError::NoMask("the object mask is empty".into()));
     }
@@ -604,7 +637,7 @@ mod tests {
         let depth: Vec<f32> = images.alpha.iter().zip(&images.depth).map(|(&a, &d)| if a >= 0.5 { d / a } else { 0.0 }).collect();
         let rgb = vec![[0.0; 3]; mask.len()];
         for depth_m in [None, Some(depth.as_slice())] {
-            let image = TargetImage { rgb: &rgb, depth_m, mask: &mask, camera };
+            let image = TargetImage { rgb: &rgb, depth_m, mask: &mask, occluders: None, camera };
             let window = FitWindow::around_mask(&image).unwrap();
             let in_place = estimator.fit_score(&model, &image, &window, &pose).unwrap();
             assert!(in_place > 0.999, "{in_place}");
@@ -630,10 +663,10 @@ mod tests {
         let (model, camera, pose, images) = plate_scene(&mut estimator);
         let mask: Vec<bool> = images.alpha.iter().map(|&a| a >= 0.5).collect();
         let rgb = vec![[0.0; 3]; mask.len()];
-        let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, camera };
+        let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, occluders: None, camera };
         for start in [Vector3::new(0.006, 0.0, 0.54), Vector3::new(-0.004, 0.005, 0.47)] {
             let start = Se3::new(pose.rotation, start);
-            let record = estimator.align_stage(&model, &image, start).unwrap();
+            let record = estimator.align_stage(&model, &image, start, Stage::Align).unwrap();
             assert_eq!((record.stage, record.note.as_deref()), (Stage::Align, None));
             let error_mm = 1e3 * (record.cam_from_obj.translation - pose.translation).norm();
             let before_mm = 1e3 * (start.translation - pose.translation).norm();
@@ -641,7 +674,58 @@ mod tests {
             assert_eq!(record.cam_from_obj.rotation, pose.rotation, "the rotation is not the alignment's to change");
         }
         // In place already: no better overlap to be had, the start stays.
-        let record = estimator.align_stage(&model, &image, pose).unwrap();
+        let record = estimator.align_stage(&model, &image, pose, Stage::Align).unwrap();
         assert!(1e3 * (record.cam_from_obj.translation - pose.translation).norm() < 0.5, "{:?}", record);
+    }
+
+    #[test]
+    fn the_alignment_does_not_count_what_other_objects_hide() {
+        let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
+        let (model, camera, pose, images) = plate_scene(&mut estimator);
+        // Another object in front covers the plate's right half: the mask is
+        // its left half only.
+        let width = camera.width as usize;
+        let occluders: Vec<bool> = (0..images.alpha.len()).map(|p| p % width >= 64).collect();
+        let mask: Vec<bool> = images.alpha.iter().zip(&occluders).map(|(&a, &o)| a >= 0.5 && !o).collect();
+        let rgb = vec![[0.0; 3]; mask.len()];
+        let start = Se3::new(pose.rotation, Vector3::new(0.003, -0.002, 0.53));
+        let before_mm = 1e3 * (start.translation - pose.translation).norm();
+        let mut error_mm = |occluders: Option<&[bool]>| {
+            let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, occluders, camera };
+            let record = estimator.align_stage(&model, &image, start, Stage::Align).unwrap();
+            1e3 * (record.cam_from_obj.translation - pose.translation).norm()
+        };
+        let told = error_mm(Some(&occluders));
+        let blind = error_mm(None);
+        assert!(told < 0.2 * before_mm, "told of the occluder: {before_mm:.1} mm -> {told:.1} mm");
+        // Blind to it, the half mask reads as a plate ~1.4 times as far: at
+        // best the IoU check refuses that, and the start stays as wrong.
+        assert!(blind > 0.9 * before_mm, "blind to the occluder: {before_mm:.1} mm -> {blind:.1} mm");
+    }
+
+    #[test]
+    fn the_realignment_is_judged_by_the_depth_where_there_is_depth() {
+        let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
+        let (model, camera, pose, _) = plate_scene(&mut estimator);
+        // The mask says the plate is 6 cm farther than the depth does.
+        let far = Se3::new(pose.rotation, pose.translation + Vector3::new(0.0, 0.0, 0.06));
+        let mask: Vec<bool> = render_alpha(&mut estimator, &model, &far, &camera).iter().map(|&a| a >= 0.5).collect();
+        let near_alpha = render_alpha(&mut estimator, &model, &pose, &camera);
+        let depth: Vec<f32> = near_alpha.iter().map(|&a| if a >= 0.5 { pose.translation.z as f32 } else { 0.0 }).collect();
+        let rgb = vec![[0.0; 3]; mask.len()];
+        let image = TargetImage { rgb: &rgb, depth_m: Some(&depth), mask: &mask, occluders: None, camera };
+        let moved_mm = |record: &StageRecord| 1e3 * (record.cam_from_obj.translation - pose.translation).norm();
+        // Before ICP only the silhouette judges: the plate goes where the mask is.
+        let align = estimator.align_stage(&model, &image, pose, Stage::Align).unwrap();
+        assert!((moved_mm(&align) - 60.0).abs() < 6.0, "{align:?}");
+        // After the refiner the depth judges too, and it disagrees.
+        let realign = estimator.align_stage(&model, &image, pose, Stage::Realign).unwrap();
+        assert_eq!(moved_mm(&realign), 0.0, "{realign:?}");
+        assert!(realign.note.as_deref().is_some_and(|n| n.starts_with("rejected")), "{realign:?}");
+    }
+
+    fn render_alpha(estimator: &mut Estimator, model: &ObjectModel, pose: &Se3, camera: &Camera) -> Vec<f32> {
+        let frame = estimator.refiner.renderer().render(&estimator.ctx, &model.gpu, pose, camera, &RenderSettings::default()).unwrap();
+        frame.read(&estimator.ctx).unwrap().alpha
     }
 }

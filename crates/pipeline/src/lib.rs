@@ -8,7 +8,7 @@
 //! let mut estimator = Estimator::new(GpuContext::new()?);
 //! let mut models = ModelLibrary::new("models_3dgs/", ModelUnits::Millimetres);
 //! let model = models.get(estimator.ctx(), obj_id)?;
-//! let estimate = estimator.estimate(model, &TargetImage { rgb, depth_m, mask, camera }, init, &PipelineOptions::default())?;
+//! let estimate = estimator.estimate(model, &TargetImage { rgb, depth_m, mask, occluders: None, camera }, init, &PipelineOptions::default())?;
 //! estimate.cam_from_obj                                   // metres
 //! ```
 //!

@@ -196,11 +196,13 @@ pub fn run_dataset(
             };
             for job in jobs {
                 let instance_started = Instant::now();
+                let occluders = job.mask.gt_index.map(|own| other_masks(&gt_masks, own));
                 let outcome = models.get(estimator.ctx(), job.key.obj_id).and_then(|model| {
                     let image = TargetImage {
                         rgb: &loaded.rgb,
                         depth_m: loaded.depth.as_ref().map(|d| d.depth_m.as_slice()),
                         mask: &job.mask.mask.inside,
+                        occluders: occluders.as_deref(),
                         camera,
                     };
                     let estimate = estimator.estimate(model, &image, job.init, &config.options)?;
@@ -295,6 +297,17 @@ fn frame_masks(
         }
         MaskSource::Detections(_) => Ok(Vec::new()),
     }
+}
+
+/// The union of the ground-truth masks of every instance but `own`: where
+/// another annotated object is in front. (Detections get none: their
+/// masks overlap and repeat one another, and would hide the object itself.)
+fn other_masks(gt_masks: &[CandidateMask], own: usize) -> Vec<bool> {
+    let mut union = vec![false; gt_masks.get(own).map_or(0, |m| m.mask.inside.len())];
+    for other in gt_masks.iter().enumerate().filter(|(i, _)| *i != own).map(|(_, m)| &m.mask.inside) {
+        union.iter_mut().zip(other).for_each(|(u, &o)| *u |= o);
+    }
+    union
 }
 
 /// The instances of `target` to estimate, each with its start and mask.
