@@ -357,7 +357,8 @@ impl Estimator {
         // Before ICP the depth of a coarse start is off by more than the fit
         // score's tolerance everywhere, so only the silhouette can judge.
         let judged = if stage == Stage::Realign { *image } else { TargetImage { depth_m: None, ..*image } };
-        let hidden = |p: usize| image.occluders.is_some_and(|o| o[p]);
+        // As in `overlap`: the mask wins where a caller's occluders overlap it.
+        let hidden = |p: usize| !image.mask[p] && image.occluders.is_some_and(|o| o[p]);
         let mut pose = init;
         let mut before = None;
         for _ in 0..ALIGN_STEPS {
