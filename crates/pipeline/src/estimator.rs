@@ -32,6 +32,15 @@ pub struct TargetImage<'a> {
     pub camera: Camera,
 }
 
+impl TargetImage<'_> {
+    /// Whether another object may hide the object at pixel `p`: one of the
+    /// occluders and not the object's own (the mask wins where a caller's
+    /// occluders overlap it).
+    fn may_hide(&self, p: usize) -> bool {
+        !self.mask[p] && self.occluders.is_some_and(|o| o[p])
+    }
+}
+
 /// A stage of [`Estimate::stages`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -357,8 +366,6 @@ impl Estimator {
         // Before ICP the depth of a coarse start is off by more than the fit
         // score's tolerance everywhere, so only the silhouette can judge.
         let judged = if stage == Stage::Realign { *image } else { TargetImage { depth_m: None, ..*image } };
-        // As in `overlap`: the mask wins where a caller's occluders overlap it.
-        let hidden = |p: usize| !image.mask[p] && image.occluders.is_some_and(|o| o[p]);
         let mut pose = init;
         let mut before = None;
         for _ in 0..ALIGN_STEPS {
@@ -369,7 +376,7 @@ impl Estimator {
             let (mut area, mut su, mut sv) = (0.0, 0.0, 0.0);
             for (k, _) in rendered.alpha.iter().enumerate().filter(|(_, &alpha)| alpha >= 0.5) {
                 let (u, v) = (window.x0 + k % window.camera.width as usize, window.y0 + k / window.camera.width as usize);
-                if !hidden(v * width + u) {
+                if !image.may_hide(v * width + u) {
                     area += 1.0;
                     su += u as f64;
                     sv += v as f64;
@@ -418,10 +425,10 @@ fn overlap(image: &TargetImage, window: &FitWindow, rendered: &RenderOutput) -> 
     let (mut both, mut either) = (0usize, 0usize);
     for (k, &alpha) in rendered.alpha.iter().enumerate() {
         let p = (window.y0 + k / crop.width as usize) * width + window.x0 + k % crop.width as usize;
-        let (ours, theirs) = (alpha >= 0.5, image.mask[p]);
-        if !theirs && image.occluders.is_some_and(|o| o[p]) {
+        if image.may_hide(p) {
             continue;
         }
+        let (ours, theirs) = (alpha >= 0.5, image.mask[p]);
         either += usize::from(ours || theirs);
         if ours && theirs {
             let observed = image.depth_m.map_or(0.0, |depth| depth[p]);
