@@ -22,7 +22,8 @@ struct LossParams {
     l1_weight: f32,
     dssim_weight: f32,
     depth_weight: f32,
-    _pad: u32,
+    // Pixels whose SSIM the mean counts (those not MASK_UNKNOWN).
+    ssim_pixels: u32,
 }
 
 // One observed pixel (`ObservedPixel` in src/loss.rs), 20 bytes.
@@ -32,9 +33,14 @@ struct Observed {
     b: f32,
     // Model units; ≤ 0 where the sensor has none (or no depth was given).
     depth: f32,
-    // 1 inside the object's mask, 0 outside.
+    // MASK_OUTSIDE, MASK_INSIDE, or MASK_UNKNOWN where another object hides
+    // what lies there (no term counts the pixel).
     mask: u32,
 }
+
+const MASK_OUTSIDE: u32 = 0u;
+const MASK_INSIDE: u32 = 1u;
+const MASK_UNKNOWN: u32 = 2u;
 
 // Planes of the rendered colour's moments before and after the blur
 // (9 planes), and of the SSIM map's derivatives with respect to them.
@@ -77,10 +83,10 @@ fn exposed(params: LossParams, rgb: vec3<f32>) -> vec3<f32> {
 
 // Whether the colour L1 counts this pixel.
 fn colour_counted(params: LossParams, p: Pixel, o: Observed) -> bool {
-    return o.mask != 0u && (params.use_min_alpha == 0u || p.alpha > params.min_alpha);
+    return o.mask == MASK_INSIDE && (params.use_min_alpha == 0u || p.alpha > params.min_alpha);
 }
 
 // Whether the depth L1 counts this pixel.
 fn depth_counted(o: Observed) -> bool {
-    return o.mask != 0u && o.depth > 0.0;
+    return o.mask == MASK_INSIDE && o.depth > 0.0;
 }

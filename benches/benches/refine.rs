@@ -23,7 +23,8 @@ fn refine(c: &mut Criterion) {
     let camera = common::camera();
     let truth = common::pose([2.0, 0.4, -0.3], [0.02, -0.01, 0.5]);
     let target = common::render_target(&mut gpu, &model, &truth, &camera);
-    let observed = ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, camera };
+    let observed =
+        ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, occluders: None, camera };
     let init = common::perturb(&mut ChaCha8Rng::seed_from_u64(1), &truth, 7.0, 0.01, false);
     let common::Gpu { ctx, refiner, .. } = &mut *gpu;
     let mut group = c.benchmark_group(format!("refine on {}", ctx.describe()));

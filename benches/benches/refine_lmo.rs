@@ -31,7 +31,7 @@ fn refine_lmo(c: &mut Criterion) {
         let path = Path::new(ASSETS).join(format!("models/lmo/obj_{:06}.ply", gt.obj_id));
         let model = ObjectModel::load(&ctx, gt.obj_id, &path, ModelUnits::Millimetres).expect("shipped model");
         let mask = frame.mask_visib(index).expect("mask_visib");
-        let observed = ObservedFrame { rgb: &rgb, depth: None, mask: &mask.inside, camera };
+        let observed = ObservedFrame { rgb: &rgb, depth: None, mask: &mask.inside, occluders: None, camera };
         let key = InstanceKey { scene_id: 2, im_id: 402, obj_id: gt.obj_id, instance: 0 };
         let init = noise.perturb(&gt.cam_from_obj, key);
         for crop_side in [64, 128] {

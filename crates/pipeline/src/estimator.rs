@@ -276,7 +276,13 @@ impl Estimator {
         }
         let (mut refine, mut refine_seconds) = (None, None);
         if options.stages.refines() {
-            let observed = ObservedFrame { rgb: image.rgb, depth: image.depth_m, mask: image.mask, camera: image.camera };
+            let observed = ObservedFrame {
+                rgb: image.rgb,
+                depth: image.depth_m,
+                mask: image.mask,
+                occluders: image.occluders,
+                camera: image.camera,
+            };
             let refine_options = RefineOptions { stages: options.stages.refine, ..options.refine.clone() };
             let result = self.refiner.refine(&self.ctx, &observed, &model.gpu, &model.host, pose, &refine_options)?;
             stages.extend(refine_stage_records(&result));

@@ -364,7 +364,7 @@ fn upload_views<'a>(ctx: &GpuContext, loss: &mut GpuLoss, views: &'a [View]) -> 
         .map(|view| {
             let rgb = view.masked_rgb();
             let depth = view.masked_depth();
-            let observation = Observation { rgb: &rgb, depth: depth.as_deref(), mask: None };
+            let observation = Observation { rgb: &rgb, depth: depth.as_deref(), mask: None, unknown: None };
             let observation = loss.upload_observation(ctx, view.camera.width, view.camera.height, &observation)?;
             Ok(GpuView { view, observation, target: AlphaTarget::upload(ctx, &view.mask) })
         })

@@ -22,6 +22,11 @@ pub struct ObservedFrame<'a> {
     /// `None`: RGB-only refinement (no depth loss).
     pub depth: Option<&'a [f32]>,
     pub mask: &'a [bool],
+    /// Pixels outside the mask where something else stands in front (the
+    /// other objects' masks): what lies behind them is unknown, so no loss
+    /// term counts them, and the object may extend under them unpunished.
+    /// `None`: nothing is known to hide the object.
+    pub occluders: Option<&'a [bool]>,
     pub camera: Camera,
 }
 
@@ -72,14 +77,7 @@ impl CropWindow {
         let (w, h) = (i64::from(camera.width), i64::from(camera.height));
         let (cx0, cx1, cy0, cy1) = (x0.max(0), x1.min(w), y0.max(0), y1.min(h));
         if cx1 <= cx0 || cy1 <= cy0 {
-            return Err(RefineError::CropOutsideImage {
-                x0,
-                x1,
-                y0,
-                y1,
-                width: camera.width,
-                height: camera.height,
-            });
+            return Err(RefineError::CropOutsideImage { x0, x1, y0, y1, width: camera.width, height: camera.height });
         }
         let (width, height) = ((cx1 - cx0) as u32, (cy1 - cy0) as u32);
         let native = camera.crop(cx0, cy0, width, height)?;
@@ -106,12 +104,14 @@ impl CropWindow {
     /// outside the mask is set to the render background (black), as the
     /// reference masks its target image; depth is averaged over valid pixels
     /// on the render pixel's side of the mask, so silhouettes do not blend
-    /// the object's depth with the background's.
+    /// the object's depth with the background's. A render pixel outside the
+    /// mask is unknown when most of its pixels are occluders.
     pub(crate) fn resample(&self, observed: &ObservedFrame) -> CroppedObservation {
         let n = (self.camera.width * self.camera.height) as usize;
         let mut rgb_sum = vec![[0.0f64; 3]; n];
         let mut count = vec![0u32; n];
         let mut masked = vec![0u32; n];
+        let mut hidden = vec![0u32; n];
         let image_width = i64::from(observed.camera.width);
         let index = |x: i64, y: i64| (y * image_width + x) as usize;
         for y in self.y0..self.y0 + i64::from(self.height) {
@@ -122,9 +122,11 @@ impl CropWindow {
                 }
                 count[r] += 1;
                 masked[r] += u32::from(observed.mask[s]);
+                hidden[r] += u32::from(!observed.mask[s] && observed.occluders.is_some_and(|o| o[s]));
             }
         }
         let mask: Vec<bool> = (0..n).map(|r| 2 * masked[r] > count[r]).collect();
+        let unknown = (0..n).map(|r| !mask[r] && 2 * hidden[r] > count[r]).collect();
         let rgb = (0..n)
             .map(|r| match (mask[r], count[r]) {
                 (true, c) if c > 0 => rgb_sum[r].map(|v| (v / f64::from(c)) as f32),
@@ -146,7 +148,7 @@ impl CropWindow {
             }
             (0..n).map(|r| if valid[r] > 0 { (sum[r] / f64::from(valid[r])) as f32 } else { 0.0 }).collect()
         });
-        CroppedObservation { rgb, depth, mask }
+        CroppedObservation { rgb, depth, mask, unknown }
     }
 }
 
@@ -157,6 +159,8 @@ pub(crate) struct CroppedObservation {
     /// Metres, 0 where missing.
     pub depth: Option<Vec<f32>>,
     pub mask: Vec<bool>,
+    /// Outside the mask and hidden by occluders: counted by no loss term.
+    pub unknown: Vec<bool>,
 }
 
 #[cfg(test)]
@@ -221,12 +225,21 @@ mod tests {
         let rgb: Vec<[f32; 3]> = (0..16).map(|i| [i as f32 / 16.0; 3]).collect();
         let mask: Vec<bool> = (0..16).map(|i| i % 4 < 2).collect();
         let depth: Vec<f32> = (0..16).map(|i| if i == 0 { 0.0 } else { 1.0 }).collect();
-        let observed = ObservedFrame { rgb: &rgb, depth: Some(&depth), mask: &mask, camera: cam };
+        let observed = ObservedFrame { rgb: &rgb, depth: Some(&depth), mask: &mask, occluders: None, camera: cam };
         let out = window.resample(&observed);
         assert_eq!(out.mask, vec![true, false, true, false]);
         // Top-left block: pixels 0, 1, 4, 5.
         assert!((out.rgb[0][0] - 10.0 / 64.0).abs() < 1e-6);
         assert_eq!(out.rgb[1], [0.0; 3]);
         assert_eq!(out.depth.unwrap()[0], 1.0);
+        assert_eq!(out.unknown, vec![false; 4]);
+
+        // Occluders over columns 2–3 of the top rows and over mask pixel 0:
+        // the mask wins where they overlap, and a render pixel is unknown
+        // where most of its pixels are hidden.
+        let occluders: Vec<bool> = (0..16).map(|i| i == 0 || (i < 8 && i % 4 >= 2) || i == 14).collect();
+        let out = window.resample(&ObservedFrame { occluders: Some(&occluders), ..observed });
+        assert_eq!(out.mask, vec![true, false, true, false]);
+        assert_eq!(out.unknown, vec![false, true, false, false]);
     }
 }

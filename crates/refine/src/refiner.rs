@@ -324,8 +324,12 @@ impl Refiner {
 
 impl Pipelines {
     fn upload(&mut self, ctx: &GpuContext, crop: &CropWindow, target: &CroppedObservation) -> Result<GpuObservation> {
-        let observation =
-            Observation { rgb: &target.rgb, depth: target.depth.as_deref(), mask: Some(&target.mask) };
+        let observation = Observation {
+            rgb: &target.rgb,
+            depth: target.depth.as_deref(),
+            mask: Some(&target.mask),
+            unknown: Some(&target.unknown),
+        };
         Ok(self.loss.upload_observation(ctx, crop.camera.width, crop.camera.height, &observation)?)
     }
 
@@ -443,6 +447,9 @@ fn check_sizes(observed: &ObservedFrame) -> Result<()> {
     };
     check("rgb", observed.rgb.len())?;
     check("mask", observed.mask.len())?;
+    if let Some(occluders) = observed.occluders {
+        check("occluders", occluders.len())?;
+    }
     if let Some(depth) = observed.depth {
         check("depth", depth.len())?;
     }

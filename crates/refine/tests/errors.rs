@@ -20,12 +20,14 @@ fn refuses_bad_input() {
     let model = GpuModel::upload(&gpu.ctx, &host).unwrap();
     let camera = camera();
     let target = render_target(&mut gpu, &model, &truth(), &camera);
-    let observed = ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, camera };
+    let observed =
+        ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, occluders: None, camera };
     let options = RefineOptions::default();
     let Gpu { ctx, refiner, .. } = &mut *gpu;
-    let mut run = |observed: &ObservedFrame, model: &GpuModel, host: &GaussianModel, init: Se3, options: &RefineOptions| {
-        refiner.refine(ctx, observed, model, host, init, options).map(|_| ()).unwrap_err()
-    };
+    let mut run =
+        |observed: &ObservedFrame, model: &GpuModel, host: &GaussianModel, init: Se3, options: &RefineOptions| {
+            refiner.refine(ctx, observed, model, host, init, options).map(|_| ()).unwrap_err()
+        };
 
     let mut nan = truth();
     nan.translation.x = f64::NAN;
@@ -75,13 +77,14 @@ fn an_absurd_learning_rate_never_returns_a_worse_pose() {
     let camera = camera();
     let target = render_target(&mut gpu, &model, &truth(), &camera);
     // RGB only: no depth loss (and the path without depth runs).
-    let observed = ObservedFrame { rgb: &target.rgb, depth: None, mask: &target.mask, camera };
+    let observed = ObservedFrame { rgb: &target.rgb, depth: None, mask: &target.mask, occluders: None, camera };
     let mut options = short_options(12, 64);
     for phase in &mut options.phases {
         phase.lr_rotation = 3.0;
         phase.lr_translation = 0.3;
     }
-    let init = perturb(&mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(5), &truth(), 3.0, 0.005, true);
+    let init =
+        perturb(&mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(5), &truth(), 3.0, 0.005, true);
     let Gpu { ctx, refiner, .. } = &mut *gpu;
     let result = refiner.refine(ctx, &observed, &model, &host, init, &options).unwrap();
     let start = result.history[0].loss;

@@ -18,8 +18,11 @@ fn gs_light_lowers_the_error_under_a_changed_light() {
     let mut gpu = gpu();
     let camera = camera();
     let built_under = synth::Light::default();
-    let changed =
-        synth::Light { direction_cam: Vector3::new(0.7, -0.2, -0.68).normalize(), color: [1.0, 0.8, 0.6], ..synth::Light::default() };
+    let changed = synth::Light {
+        direction_cam: Vector3::new(0.7, -0.2, -0.68).normalize(),
+        color: [1.0, 0.8, 0.6],
+        ..synth::Light::default()
+    };
     let mut options = short_options(32, 64).with_light_schedule(LightSchedule::ObjectPhases);
     // The pipeline's scaling of the reference's translation rates (metres
     // per step), without which translations run off.
@@ -38,7 +41,13 @@ fn gs_light_lowers_the_error_under_a_changed_light() {
             let host = lit_model_from_mesh(&mesh, 3000, 13, &built_under, &truth);
             let model = GpuModel::upload(&gpu.ctx, &host).unwrap();
             let target = synth_target(&mesh, &truth, &camera, &changed);
-            let observed = ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, camera };
+            let observed = ObservedFrame {
+                rgb: &target.rgb,
+                depth: Some(&target.depth),
+                mask: &target.mask,
+                occluders: None,
+                camera,
+            };
             let init = perturb(&mut rng, &truth, 5.0, 0.005, true);
             let Gpu { ctx, refiner, .. } = &mut *gpu;
             let lit = refiner.refine(ctx, &observed, &model, &host, init, &options).unwrap();

@@ -17,7 +17,8 @@ fn recovers_a_perturbed_pose_of_a_rendered_model() {
     let camera = camera();
     let truth = pose([2.0, 0.4, -0.3], [0.02, -0.01, 0.8]);
     let target = render_target(&mut gpu, &model, &truth, &camera);
-    let observed = ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, camera };
+    let observed =
+        ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, occluders: None, camera };
     let options = refine::RefineOptions { trace_iterations: vec![0, 20, 50], ..short_options(100, 96) };
     let init = perturb(&mut ChaCha8Rng::seed_from_u64(3), &truth, 7.0, 0.02 * 0.8, false);
     let Gpu { ctx, refiner, .. } = &mut *gpu;

@@ -32,7 +32,8 @@ fn refines_synthetic_rgbd_from_ten_degrees_and_a_centimetre() {
         let host = lit_model_from_mesh(&mesh, 1500, 11, &light, truth);
         let model = GpuModel::upload(&gpu.ctx, &host).unwrap();
         let target = synth_target(&mesh, truth, &camera, &light);
-        let observed = ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, camera };
+        let observed =
+            ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, occluders: None, camera };
         let init = perturb(&mut rng, truth, 10.0, 0.01, true);
         let Gpu { ctx, refiner, .. } = &mut *gpu;
         let result = refiner.refine(ctx, &observed, &model, &host, init, &options).unwrap();

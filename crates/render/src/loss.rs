@@ -178,12 +178,14 @@ impl<'a> RenderedPixels<'a> {
 }
 
 /// An observed frame on the GPU, uploaded once and reused by every
-/// evaluation against it: colour, depth (0 where absent), mask, and the
-/// blurred moments blur(y), blur(y²) of its colour.
+/// evaluation against it: colour, depth (0 where absent), mask (with the
+/// unknown pixels), and the blurred moments blur(y), blur(y²) of its colour.
 #[derive(Debug)]
 pub struct GpuObservation {
     width: u32,
     height: u32,
+    /// Pixels that are not unknown: the SSIM mean's count.
+    known_pixels: u32,
     pixels: wgpu::Buffer,
     moments: wgpu::Buffer,
 }
@@ -197,6 +199,11 @@ impl GpuObservation {
         self.height
     }
 }
+
+/// `MASK_*` of `shaders/loss_common.wgsl`: the values of [`ObservedPixel::mask`].
+const MASK_OUTSIDE: u32 = 0;
+const MASK_INSIDE: u32 = 1;
+const MASK_UNKNOWN: u32 = 2;
 
 /// `Observed` in `shaders/loss_common.wgsl`.
 #[repr(C)]
@@ -220,7 +227,7 @@ struct LossUniforms {
     l1_weight: f32,
     dssim_weight: f32,
     depth_weight: f32,
-    _pad: u32,
+    ssim_pixels: u32,
 }
 
 /// `Blur` in `shaders/loss_blur.wgsl`.
@@ -247,7 +254,8 @@ struct ReduceUniforms {
 /// The weights of the last recorded evaluation, to turn its sums into terms.
 #[derive(Clone, Copy, Debug)]
 struct Recorded {
-    pixels: u32,
+    /// Pixels the SSIM mean counts.
+    ssim_pixels: u32,
     l1_weight: f64,
     depth_weight: f64,
 }
@@ -328,6 +336,9 @@ impl GpuLoss {
         if let Some(mask) = observation.mask {
             check_len("mask", mask.len())?;
         }
+        if let Some(unknown) = observation.unknown {
+            check_len("unknown", unknown.len())?;
+        }
         let non_finite = |field, p: usize, value: f32| LossError::NonFinite {
             field,
             x: p as u32 % width,
@@ -345,13 +356,21 @@ impl GpuLoss {
             return Err(non_finite("depth", p, value));
         }
 
+        let unknown = |p: usize| observation.unknown.is_some_and(|u| u[p]);
         let observed: Vec<ObservedPixel> = (0..expected)
             .map(|p| ObservedPixel {
                 rgb: observation.rgb[p],
                 depth: observation.depth.map_or(0.0, |d| d[p]),
-                mask: u32::from(observation.mask.is_none_or(|m| m[p])),
+                mask: if unknown(p) {
+                    MASK_UNKNOWN
+                } else if observation.mask.is_none_or(|m| m[p]) {
+                    MASK_INSIDE
+                } else {
+                    MASK_OUTSIDE
+                },
             })
             .collect();
+        let known_pixels = (0..expected).filter(|&p| !unknown(p)).count() as u32;
         // Planes y (r, g, b), then y² (r, g, b).
         let planes: Vec<f32> = (0..OBSERVED_MOMENT_PLANES as usize)
             .flat_map(|k| observation.rgb.iter().map(move |c| if k < 3 { c[k] } else { c[k - 3] * c[k - 3] }))
@@ -363,6 +382,7 @@ impl GpuLoss {
         let uploaded = GpuObservation {
             width,
             height,
+            known_pixels,
             pixels: storage_from(ctx, "observed pixels", &observed),
             moments: storage_from(ctx, "observed moments", &planes),
         };
@@ -411,7 +431,7 @@ impl GpuLoss {
                 rendered_height: height,
             });
         }
-        let params = loss_uniforms(width, height, config, exposure)?;
+        let params = loss_uniforms(width, height, observed.known_pixels, config, exposure)?;
         let n = width * height;
         let f32s = |planes: u32| u64::from(planes) * u64::from(n) * 4;
         self.moments.ensure(ctx, f32s(MOMENT_PLANES))?;
@@ -447,6 +467,7 @@ impl GpuLoss {
                 observed.moments.as_entire_binding(),
                 self.scratch.buffer().as_entire_binding(),
                 self.partials.buffer().as_entire_binding(),
+                observed.pixels.as_entire_binding(),
             ],
         );
         let gradient = bind_group(
@@ -477,7 +498,11 @@ impl GpuLoss {
         drop(pass);
 
         self.v_images = Some(v_images);
-        self.recorded = Some(Recorded { pixels: n, l1_weight: config.l1_weight, depth_weight: config.depth_weight });
+        self.recorded = Some(Recorded {
+            ssim_pixels: observed.known_pixels,
+            l1_weight: config.l1_weight,
+            depth_weight: config.depth_weight,
+        });
         Ok(())
     }
 
@@ -514,7 +539,7 @@ impl GpuLoss {
         let mean = |total: f64, count: f64| if count > 0.0 { total / count } else { 0.0 };
         let l1 = mean(sum(slot::L1), 3.0 * sum(slot::L1_PIXELS));
         let depth_l1 = mean(sum(slot::DEPTH), sum(slot::DEPTH_PIXELS));
-        let dssim = sum(slot::DSSIM) / (3.0 * f64::from(recorded.pixels));
+        let dssim = mean(sum(slot::DSSIM), 3.0 * f64::from(recorded.ssim_pixels));
         let total = recorded.l1_weight * l1 + (1.0 - recorded.l1_weight) * dssim + recorded.depth_weight * depth_l1;
         Ok(LossValues {
             terms: LossTerms { total, l1, dssim, depth_l1 },
@@ -640,7 +665,13 @@ fn checked_pixels(width: u32, height: u32) -> Result<u32> {
     Ok(n as u32)
 }
 
-fn loss_uniforms(width: u32, height: u32, config: &LossConfig, exposure: &Exposure) -> Result<LossUniforms> {
+fn loss_uniforms(
+    width: u32,
+    height: u32,
+    ssim_pixels: u32,
+    config: &LossConfig,
+    exposure: &Exposure,
+) -> Result<LossUniforms> {
     let settings = [
         ("l1_weight", config.l1_weight),
         ("depth_weight", config.depth_weight),
@@ -667,7 +698,7 @@ fn loss_uniforms(width: u32, height: u32, config: &LossConfig, exposure: &Exposu
         l1_weight: config.l1_weight as f32,
         dssim_weight: (1.0 - config.l1_weight) as f32,
         depth_weight: config.depth_weight as f32,
-        _pad: 0,
+        ssim_pixels,
     })
 }
 
@@ -709,6 +740,11 @@ mod tests {
             ("SUM_V_SCALE", slot::V_SCALE),
             ("SUM_V_OFFSET", slot::V_OFFSET),
         ] {
+            assert!(common.contains(&format!("const {name}: u32 = {value}u;")), "{name}");
+        }
+        for (name, value) in
+            [("MASK_OUTSIDE", MASK_OUTSIDE), ("MASK_INSIDE", MASK_INSIDE), ("MASK_UNKNOWN", MASK_UNKNOWN)]
+        {
             assert!(common.contains(&format!("const {name}: u32 = {value}u;")), "{name}");
         }
         assert!(shaders::loss_reduce().source.contains(&format!("const REDUCE_BLOCK: u32 = {REDUCE_BLOCK}u;")));

@@ -37,11 +37,17 @@ struct Case {
     observed_rgb: Vec<[f32; 3]>,
     observed_depth: Option<Vec<f32>>,
     mask: Option<Vec<bool>>,
+    unknown: Option<Vec<bool>>,
 }
 
 impl Case {
     fn observation(&self) -> Observation<'_> {
-        Observation { rgb: &self.observed_rgb, depth: self.observed_depth.as_deref(), mask: self.mask.as_deref() }
+        Observation {
+            rgb: &self.observed_rgb,
+            depth: self.observed_depth.as_deref(),
+            mask: self.mask.as_deref(),
+            unknown: self.unknown.as_deref(),
+        }
     }
 
     fn size(&self) -> (u32, u32) {
@@ -77,7 +83,7 @@ fn random_case(r: &mut ChaCha8Rng, width: u32, height: u32, with_depth: bool, wi
         nocs: vec![[0.0; 3]; n],
         last_contributor: vec![0; n],
     };
-    Case { rendered, observed_rgb, observed_depth, mask }
+    Case { rendered, observed_rgb, observed_depth, mask, unknown: None }
 }
 
 fn upload_rendered(ctx: &GpuContext, images: &RasterImages) -> wgpu::Buffer {
@@ -167,7 +173,13 @@ fn assert_matches(
 ) {
     let ((g, gv), (c, cv, magnitude)) = (gpu, cpu);
     let (gt, ct) = (g.terms, c.terms);
-    let error = |a: f64, b: f64| if b == 0.0 { (a - b).abs() } else { ((a - b) / b).abs() };
+    let error = |a: f64, b: f64| {
+        if b == 0.0 {
+            (a - b).abs()
+        } else {
+            ((a - b) / b).abs()
+        }
+    };
     eprintln!(
         "{what}: relative error l1 {:.1e}, depth_l1 {:.1e}, total {:.1e}; D-SSIM {:.6} |Δ| {:.1e}",
         error(gt.l1, ct.l1),
@@ -220,17 +232,26 @@ fn random_images_match_the_reference() {
     let tinted = Exposure { scale: [1.1, 0.9, 1.05], offset: [-0.02, 0.03, 0.0] };
     let no_threshold = LossConfig { min_rendered_alpha: None, ..LossConfig::default() };
     let half = LossConfig { min_rendered_alpha: Some(0.5), depth_weight: 0.1, ..LossConfig::default() };
-    // (width, height, depth, mask, config, exposure)
+    // (width, height, depth, mask, unknown, config, exposure)
     let cases = [
-        (37, 29, false, false, LossConfig::default(), Exposure::default()),
-        (64, 64, true, true, LossConfig::default(), tinted),
-        (128, 96, true, true, no_threshold, Exposure::global(0.9, 0.05)),
-        (128, 96, true, false, half, tinted),
-        (37, 29, false, true, LossConfig::default(), Exposure::default()),
+        (37, 29, false, false, false, LossConfig::default(), Exposure::default()),
+        (64, 64, true, true, false, LossConfig::default(), tinted),
+        (128, 96, true, true, false, no_threshold, Exposure::global(0.9, 0.05)),
+        (128, 96, true, false, false, half.clone(), tinted),
+        (37, 29, false, true, false, LossConfig::default(), Exposure::default()),
+        (64, 64, true, true, true, LossConfig::default(), tinted),
+        (96, 72, true, false, true, half, Exposure::default()),
     ];
-    for (seed, (width, height, with_depth, with_mask, config, exposure)) in cases.into_iter().enumerate() {
-        let case = random_case(&mut rng(seed as u64), width, height, with_depth, with_mask);
-        let what = format!("{width}x{height}, depth {with_depth}, mask {with_mask}, {config:?}, {exposure:?}");
+    for (seed, (width, height, with_depth, with_mask, with_unknown, config, exposure)) in cases.into_iter().enumerate()
+    {
+        let mut case = random_case(&mut rng(seed as u64), width, height, with_depth, with_mask);
+        // A block hidden by another object, plus scattered pixels.
+        case.unknown = with_unknown.then(|| {
+            (0..width * height).map(|p| (p % width < width / 3 && p / width > height / 2) || p % 11 == 0).collect()
+        });
+        let what = format!(
+            "{width}x{height}, depth {with_depth}, mask {with_mask}, unknown {with_unknown}, {config:?}, {exposure:?}"
+        );
         let observed = gpu_loss_state.upload_observation(ctx, width, height, &case.observation()).expect("upload");
         let rendered = upload_rendered(ctx, &case.rendered);
         let gpu = gpu_loss(ctx, &mut gpu_loss_state, &rendered, &observed, &config, &exposure);
@@ -314,7 +335,7 @@ fn ssim_of_an_image_with_itself_is_one_with_zero_gradient() {
         *c = c.map(|v| v + r.random_range(-0.05..0.05));
     }
     let perturbed = loss
-        .upload_observation(ctx, width, height, &Observation { rgb: &noisy, depth: None, mask: None })
+        .upload_observation(ctx, width, height, &Observation { rgb: &noisy, depth: None, mask: None, unknown: None })
         .expect("upload");
     let (_, noisy_grads) = gpu_loss(ctx, &mut loss, &rendered, &perturbed, &config, &Exposure::default());
     let (at_minimum, away) = (max_abs(&flat(&grads.rgb)), max_abs(&flat(&noisy_grads.rgb)));
@@ -377,6 +398,13 @@ fn bad_inputs_are_typed_errors() {
     let err =
         loss.upload_observation(ctx, width, height, &Observation { mask: Some(short_mask), ..case.observation() });
     assert!(matches!(err, Err(LossError::SizeMismatch { field: "mask", len: 10, .. })), "{err:?}");
+    let err = loss.upload_observation(
+        ctx,
+        width,
+        height,
+        &Observation { unknown: Some(&[false; 62][..]), ..case.observation() },
+    );
+    assert!(matches!(err, Err(LossError::SizeMismatch { field: "unknown", len: 62, .. })), "{err:?}");
     let err = loss.upload_observation(
         ctx,
         width,
@@ -455,7 +483,7 @@ fn loss_of_a_gpu_render_matches_the_cpu_loss_of_its_images() {
     let observed_depth: Vec<f32> =
         (0..n).map(|p| if images.alpha[p] > 0.5 { images.depth[p] / images.alpha[p] + 0.01 } else { 0.0 }).collect();
     let mask: Vec<bool> = images.alpha.iter().map(|&a| a > 0.3).collect();
-    let case = Case { rendered, observed_rgb, observed_depth: Some(observed_depth), mask: Some(mask) };
+    let case = Case { rendered, observed_rgb, observed_depth: Some(observed_depth), mask: Some(mask), unknown: None };
     let config = LossConfig::default();
     let exposure = Exposure::global(1.1, -0.03);
 

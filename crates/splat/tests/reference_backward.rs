@@ -396,6 +396,7 @@ fn gradients_of_the_refiner_loss_match_finite_differences() {
             rgb: &obs_rgb,
             depth: Some(&obs_depth),
             mask: Some(&mask),
+            unknown: None,
         };
         let (terms, grads) = loss(img, &obs, &config).unwrap();
         (terms.total, grads)

@@ -3,7 +3,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use splat::reference::loss::{loss, ssim, LossConfig, LossError, Observation};
+use splat::reference::loss::{loss, masked_ssim, ssim, LossConfig, LossError, Observation};
 use splat::reference::RasterImages;
 
 fn random_image(rng: &mut ChaCha8Rng, n: usize) -> Vec<[f64; 3]> {
@@ -129,6 +129,7 @@ fn l1_terms_count_only_masked_and_valid_pixels() {
         rgb: &observed_rgb,
         depth: Some(&observed_depth),
         mask: Some(&mask),
+        unknown: None,
     };
     let config = LossConfig {
         min_rendered_alpha: Some(0.9),
@@ -157,6 +158,7 @@ fn l1_terms_count_only_masked_and_valid_pixels() {
         rgb: &observed_rgb,
         depth: Some(&[0.0; 4]),
         mask: Some(&[false; 4]),
+        unknown: None,
     };
     let (terms, _) = loss(&img, &nothing, &config).unwrap();
     assert_eq!((terms.l1, terms.depth_l1), (0.0, 0.0));
@@ -188,10 +190,13 @@ fn combined_loss_gradient_matches_finite_differences() {
         })
         .collect();
     let mask: Vec<bool> = (0..n).map(|p| p % 3 != 0).collect();
+    // Some unknown pixels, inside the mask and outside it.
+    let unknown: Vec<bool> = (0..n).map(|p| p % 7 == 0).collect();
     let observation = Observation {
         rgb: &observed_rgb,
         depth: Some(&observed_depth),
         mask: Some(&mask),
+        unknown: Some(&unknown),
     };
     let config = LossConfig {
         depth_weight: 0.1,
@@ -226,6 +231,86 @@ fn combined_loss_gradient_matches_finite_differences() {
 }
 
 #[test]
+fn unknown_pixels_count_in_no_term() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let (w, h) = (14u32, 10u32);
+    let n = (w * h) as usize;
+    let rgb = random_image(&mut rng, n);
+    let img = rendered(w, h, rgb.clone(), vec![1.0; n], vec![2.0; n]);
+    let observed_rgb: Vec<[f32; 3]> = random_image(&mut rng, n)
+        .iter()
+        .map(|c| c.map(|v| v as f32))
+        .collect();
+    let observed_depth = vec![2.5f32; n];
+    let mask = vec![true; n];
+    // The left half is hidden by something else.
+    let unknown: Vec<bool> = (0..n).map(|p| p % (w as usize) < 7).collect();
+    let observation = Observation {
+        rgb: &observed_rgb,
+        depth: Some(&observed_depth),
+        mask: Some(&mask),
+        unknown: Some(&unknown),
+    };
+    let config = LossConfig {
+        min_rendered_alpha: None,
+        ..LossConfig::default()
+    };
+    let (terms, grads) = loss(&img, &observation, &config).unwrap();
+    // The L1s average the known pixels only.
+    let known: Vec<usize> = (0..n).filter(|&p| !unknown[p]).collect();
+    let l1 = known
+        .iter()
+        .map(|&p| {
+            (0..3)
+                .map(|c| (rgb[p][c] - f64::from(observed_rgb[p][c])).abs())
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / (3 * known.len()) as f64;
+    assert!((terms.l1 - l1).abs() < 1e-12, "{} vs {l1}", terms.l1);
+    assert!((terms.depth_l1 - 0.5).abs() < 1e-6);
+    assert!(known.iter().all(|&p| grads.depth[p] != 0.0));
+    assert!((0..n)
+        .filter(|&p| unknown[p])
+        .all(|p| grads.depth[p] == 0.0));
+    // D-SSIM is the mean of the map over the known pixels, not all of them.
+    let observed64: Vec<[f64; 3]> = observed_rgb.iter().map(|c| c.map(f64::from)).collect();
+    let masked = masked_ssim(
+        &rgb,
+        &observed64,
+        w as usize,
+        h as usize,
+        &unknown.iter().map(|u| !u).collect::<Vec<_>>(),
+    )
+    .0;
+    assert!((terms.dssim - (1.0 - masked)).abs() < 1e-12);
+    assert!(
+        (masked - ssim(&rgb, &observed64, w as usize, h as usize).0).abs() > 1e-4,
+        "the test must tell the two apart"
+    );
+    // A pixel far inside the unknown region (beyond the SSIM window's
+    // reach of every known pixel) has no gradient at all.
+    let far = 5 * w as usize;
+    assert!(unknown[far] && grads.rgb[far] == [0.0; 3]);
+    // Nothing known: every term is 0.
+    let all = vec![true; n];
+    let (terms, grads) = loss(
+        &img,
+        &Observation {
+            unknown: Some(&all),
+            ..observation
+        },
+        &config,
+    )
+    .unwrap();
+    assert_eq!(
+        (terms.l1, terms.dssim, terms.depth_l1, terms.total),
+        (0.0, 0.0, 0.0, 0.0)
+    );
+    assert!(grads.rgb.iter().flatten().all(|&g| g == 0.0));
+}
+
+#[test]
 fn mismatched_sizes_are_an_error() {
     let img = rendered(2, 2, vec![[0.5; 3]; 4], vec![1.0; 4], vec![1.0; 4]);
     let short = [[0.0f32; 3]; 3];
@@ -233,6 +318,7 @@ fn mismatched_sizes_are_an_error() {
         rgb: &short,
         depth: None,
         mask: None,
+        unknown: None,
     };
     assert_eq!(
         loss(&img, &observation, &LossConfig::default()).unwrap_err(),

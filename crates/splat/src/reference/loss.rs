@@ -41,6 +41,11 @@ pub struct Observation<'a> {
     pub depth: Option<&'a [f32]>,
     /// The object's pixels; the colour and depth L1 count only these. `None`: all.
     pub mask: Option<&'a [bool]>,
+    /// Pixels whose observation says nothing about the object (another
+    /// object stands in front: the object may or may not lie behind it). No
+    /// term counts them: they are out of the L1s, and the SSIM mean is over
+    /// the other pixels' windows. `None`: none.
+    pub unknown: Option<&'a [bool]>,
 }
 
 /// The loss and its parts (unweighted).
@@ -49,7 +54,7 @@ pub struct LossTerms {
     pub total: f64,
     /// Mean |rendered − observed| over the counted pixels and the 3 channels.
     pub l1: f64,
-    /// `1 − SSIM` over the whole image.
+    /// `1 − SSIM`, the mean over every pixel but the unknown ones.
     pub dssim: f64,
     /// Mean |rendered depth − observed depth| over pixels with observed depth > 0.
     pub depth_l1: f64,
@@ -92,8 +97,12 @@ pub fn loss(
     if let Some(depth) = observed.depth {
         check("depth", depth.len())?;
     }
+    if let Some(unknown) = observed.unknown {
+        check("unknown", unknown.len())?;
+    }
 
-    let in_mask = |p: usize| observed.mask.is_none_or(|m| m[p]);
+    let known = |p: usize| observed.unknown.is_none_or(|u| !u[p]);
+    let in_mask = |p: usize| known(p) && observed.mask.is_none_or(|m| m[p]);
     let observed_rgb: Vec<[f64; 3]> = observed.rgb.iter().map(|c| c.map(f64::from)).collect();
     let mut grads = ImageGradients::zeros(rendered.width, rendered.height);
 
@@ -114,11 +123,13 @@ pub fn loss(
         grads.rgb.as_flattened_mut(),
     );
 
-    let (ssim_value, v_ssim) = ssim(
+    let ssim_counted: Vec<bool> = (0..n).map(known).collect();
+    let (ssim_value, v_ssim) = masked_ssim(
         &rendered.rgb,
         &observed_rgb,
         rendered.width as usize,
         rendered.height as usize,
+        &ssim_counted,
     );
     let dssim_weight = 1.0 - config.l1_weight;
     for (g, v) in grads.rgb.iter_mut().zip(&v_ssim) {
@@ -192,9 +203,25 @@ const WINDOW_SIGMA: f64 = 1.5;
 /// SSIM of `a` against `b` (3DGS's `ssim`, mean over pixels and channels) and
 /// its gradient with respect to `a`. Both images are `width × height`, row-major.
 pub fn ssim(a: &[[f64; 3]], b: &[[f64; 3]], width: usize, height: usize) -> (f64, Vec<[f64; 3]>) {
+    masked_ssim(a, b, width, height, &vec![true; width * height])
+}
+
+/// [`ssim`] with the map averaged over the `counted` pixels only (the
+/// windows still see every pixel); 1 with a zero gradient when none counts.
+pub fn masked_ssim(
+    a: &[[f64; 3]],
+    b: &[[f64; 3]],
+    width: usize,
+    height: usize,
+    counted: &[bool],
+) -> (f64, Vec<[f64; 3]>) {
     let blur = |plane: &[f64]| gaussian_blur(plane, width, height);
     let n = width * height;
-    let norm = 1.0 / (3 * n) as f64;
+    let counted_pixels = counted.iter().filter(|&&c| c).count();
+    if counted_pixels == 0 {
+        return (1.0, vec![[0.0; 3]; n]);
+    }
+    let norm = 1.0 / (3 * counted_pixels) as f64;
     let mut total = 0.0;
     let mut grad = vec![[0.0; 3]; n];
     for ch in 0..3 {
@@ -213,7 +240,7 @@ pub fn ssim(a: &[[f64; 3]], b: &[[f64; 3]], width: usize, height: usize) -> (f64
         let mut v_mu_x = vec![0.0; n];
         let mut v_e_xx = vec![0.0; n];
         let mut v_e_xy = vec![0.0; n];
-        for p in 0..n {
+        for p in (0..n).filter(|&p| counted[p]) {
             let (mx, my) = (mu_x[p], mu_y[p]);
             let var_x = e_xx[p] - mx * mx;
             let var_y = e_yy[p] - my * my;
