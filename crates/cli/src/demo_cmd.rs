@@ -61,6 +61,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             no_depth: false,
             icp_starts: pipeline::PipelineOptions::default().icp_starts,
             light_schedule: pipeline::LIGHT_SCHEDULE,
+            refine_occluders: false,
             vis: Some(args.out.join(format!("vis_{name}"))),
             log: Some(args.out.join(format!("{name}.jsonl"))),
             out: csv.clone(),

@@ -75,6 +75,11 @@ pub struct RunArgs {
     /// code's last 15 of 175 iterations, f_rest lr 0.001).
     #[arg(long, default_value_t = pipeline::LIGHT_SCHEDULE)]
     pub light_schedule: pipeline::LightSchedule,
+    /// Leave the other annotated objects' masks out of the refiner's loss too
+    /// (they are always left out of the silhouette fits): the object may extend
+    /// under them unpunished. Off by default (README: no gain on the demo).
+    #[arg(long)]
+    pub refine_occluders: bool,
     /// Write an overlay PNG per image here (start red, estimate green).
     #[arg(long)]
     pub vis: Option<PathBuf>,
@@ -121,6 +126,7 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
     }
     options.refine.max_crop_side = args.crop_side;
     options.icp_starts = args.icp_starts.clone();
+    options.refine_occluders = args.refine_occluders;
     options.refine = options.refine.with_light_schedule(args.light_schedule);
 
     let ctx = render::GpuContext::new()?;

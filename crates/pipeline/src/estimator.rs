@@ -103,6 +103,12 @@ pub struct PipelineOptions {
     /// to the depth inside the mask. `None`: no check, and with a single
     /// start the registration is taken as it is.
     pub max_icp_fit_loss: Option<f64>,
+    /// The refiner leaves `TargetImage::occluders` out of its loss too
+    /// (`refine::ObservedFrame::occluders`). Off by default: on the demo's 16
+    /// targets it changed ADD(-S) of the full pipeline 0.50 → 0.56 but R<5°
+    /// 0.50 → 0.38, and R<5° of the refiner from GT + 10°/10 mm 0.75 → 0.69;
+    /// on a half-hidden synthetic object it is what keeps the pose.
+    pub refine_occluders: bool,
 }
 
 /// The extra starts of GS-ICP (each a full registration, ≈ 70 ms at
@@ -209,6 +215,7 @@ impl PipelineOptions {
             refine,
             icp_starts: IcpStarts { turn_deg: Some(20.0), translation_first: true },
             max_icp_fit_loss: Some(0.02),
+            refine_occluders: false,
         }
     }
 }
@@ -280,7 +287,7 @@ impl Estimator {
                 rgb: image.rgb,
                 depth: image.depth_m,
                 mask: image.mask,
-                occluders: image.occluders,
+                occluders: image.occluders.filter(|_| options.refine_occluders),
                 camera: image.camera,
             };
             let refine_options = RefineOptions { stages: options.stages.refine, ..options.refine.clone() };
