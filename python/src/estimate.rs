@@ -72,6 +72,9 @@ impl PyEstimator {
     /// ``occluders``: (H, W) bool or uint8, the other objects' masks in the
     /// image: the object may be hidden behind them, so the silhouette fits
     /// (``align``, the choice between ICP starts) do not count them.
+    /// ``refine_occluders``: also leave the occluders' pixels out of the
+    /// refiner's loss (what ``gs2pose run --refine-occluders`` does). Off by
+    /// default: on the demo's 16 real targets it lowered R<5° (0.50 → 0.38).
     /// ``stages``: "none" or a comma list of ``align`` (fit the start's
     /// translation to the mask's silhouette), ``icp``, ``camera``,
     /// ``object``, ``light``, ``realign`` (``align`` after the refiner).
@@ -92,7 +95,7 @@ impl PyEstimator {
     /// or None; ``refine_seconds``, the refiner's wall time,
     /// None when it did not run; ``coarse``, None (see ``estimate``).
     /// ValueError for bad input. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, stages="icp,camera,object,light", iters=None, crop_side=128, obj_id=0))]
+    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, refine_occluders=false, stages="icp,camera,object,light", iters=None, crop_side=128, obj_id=0))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn refine<'py>(
         &mut self,
@@ -104,6 +107,7 @@ impl PyEstimator {
         init: &Bound<'py, PyAny>,
         depth: Option<&Bound<'py, PyAny>>,
         occluders: Option<&Bound<'py, PyAny>>,
+        refine_occluders: bool,
         stages: &str,
         iters: Option<u32>,
         crop_side: u32,
@@ -111,7 +115,7 @@ impl PyEstimator {
     ) -> PyResult<Bound<'py, PyDict>> {
         let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
         let init = pose_from_mm("init", init)?;
-        let options = pipeline_options(stages, iters, crop_side)?;
+        let options = pipeline_options(stages, iters, crop_side, refine_occluders)?;
         let model = model.get();
         let estimate = py
             .detach(|| self.run(model, obj_id, &target.image(), init, &options))
@@ -138,7 +142,7 @@ impl PyEstimator {
     /// ``ransac_iterations``. NoPoseError when the net's NOCS image yields
     /// no pose, ValueError for bad input or an object the net does not
     /// know. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, coarse, depth=None, *, obj_id, occluders=None, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128))]
+    #[pyo3(signature = (model, rgb, mask, K, coarse, depth=None, *, obj_id, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -151,12 +155,13 @@ impl PyEstimator {
         depth: Option<&Bound<'py, PyAny>>,
         obj_id: u32,
         occluders: Option<&Bound<'py, PyAny>>,
+        refine_occluders: bool,
         stages: &str,
         iters: Option<u32>,
         crop_side: u32,
     ) -> PyResult<Bound<'py, PyDict>> {
         let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
-        let options = pipeline_options(stages, iters, crop_side)?;
+        let options = pipeline_options(stages, iters, crop_side, refine_occluders)?;
         let frame = target.rgb8()?;
         let model = model.get();
         let mut net = coarse.try_borrow_mut()?;
@@ -323,12 +328,18 @@ fn depth_metres(value: &Bound<'_, PyAny>, shape: &[Dim]) -> PyResult<Vec<f32>> {
     Ok(depth_mm.into_iter().map(|d| d * m_per_mm).collect())
 }
 
-fn pipeline_options(stages: &str, iters: Option<u32>, crop_side: u32) -> PyResult<PipelineOptions> {
+fn pipeline_options(
+    stages: &str,
+    iters: Option<u32>,
+    crop_side: u32,
+    refine_occluders: bool,
+) -> PyResult<PipelineOptions> {
     let stages: Stages = stages
         .parse()
         .map_err(|e: String| PyValueError::new_err(format!("stages: {e}")))?;
     let mut options = PipelineOptions {
         stages,
+        refine_occluders,
         ..PipelineOptions::default()
     };
     if let Some(iters) = iters {

@@ -101,6 +101,36 @@ def test_refine_moves_towards_the_truth(estimator, ape, frame):
     assert result["coarse"] is None
 
 
+def test_refine_occluders_leaves_hidden_pixels_out_of_the_loss(estimator, ape, frame):
+    """A grey plate in front of the left half of the ape, the refiner
+    started at the truth: told of the plate (refine_occluders=True) it
+    stays nearer the truth than when it reads the hidden half as
+    background. The plate reaches the refiner's loss only when asked:
+    refine_occluders=False gives the pose of a call without occluders (no
+    align stage here reads them), up to the order of the GPU's float
+    atomics. Measured (30 iterations, 64 px crop, lavapipe): blind 1.08°
+    0.37 mm, told 0.54° 0.29 mm. From START, 5° / 10 mm off, both end near
+    1° / 0.9 mm: the plate pulls hardest once the pose is close."""
+    ys, xs = np.nonzero(frame["mask"])
+    middle = (xs.min() + xs.max()) // 2
+    plate = np.zeros_like(frame["mask"])
+    plate[ys.min() - 3 : ys.max() + 4, xs.min() - 3 : middle] = True
+    rgb = frame["rgb"].copy()
+    rgb[plate] = (0.5, 0.45, 0.4)
+    mask = frame["mask"] & ~plate
+    depth = np.where(plate, 0, frame["depth"]).astype(np.float32)
+    refine = lambda **kwargs: estimator.refine(
+        ape, rgb, mask, K, TRUTH, depth, stages="camera,object", iters=30, crop_side=64, obj_id=1, **kwargs
+    )["cam_from_obj"]  # fmt: skip
+    blind = refine(occluders=plate)
+    told = refine(occluders=plate, refine_occluders=True)
+    np.testing.assert_allclose(refine(), blind, rtol=0, atol=1e-3)
+    errors = {name: (rotation_error_deg(p, TRUTH), translation_error_mm(p, TRUTH)) for name, p in (("blind", blind), ("told", told))}  # fmt: skip
+    print({name: np.round(e, 2) for name, e in errors.items()})
+    assert errors["told"][0] < errors["blind"][0]
+    assert sum(errors["told"]) < 0.8 * sum(errors["blind"])
+
+
 def test_no_stage_returns_the_start(estimator, ape, frame):
     result = estimator.refine(ape, frame["rgb"], frame["mask"], K, START, frame["depth"], stages="none")
     np.testing.assert_allclose(result["cam_from_obj"], START, rtol=0, atol=1e-9)
