@@ -97,6 +97,7 @@ class Renderer:
         near: float = 0.01,
         sh_degree: Optional[int] = None,
         nocs_box: Optional[Tuple[_Vec3, _Vec3]] = None,
+        pixel_scale: Union[float, Tuple[float, float], None] = None,
     ) -> dict[str, _F32]:
         """Renders ``model`` seen by a pinhole camera.
 
@@ -112,6 +113,13 @@ class Renderer:
         ``sh_degree``: evaluate SH up to this degree (default: the model's).
         ``nocs_box``: (min, max) object-frame corners that NOCS colours are
         normalised to (default: the box of the model's means).
+        ``pixel_scale``: native pixels per rendered pixel, a number or (x, y),
+        each ≥ 1. Above 1 the render stands for an image of native pixels
+        averaged down (the low-pass shrinks to 0.3/s² px², a box filter is
+        added, opacities are scaled to keep each splat's integral), as when a
+        frame is compared at a lower resolution: with K and size scaled by
+        1/s, the result approximates the native render box-averaged, where the
+        default render's silhouettes grow.
 
         Returns float32 arrays: ``rgb`` (H, W, 3) = colour + transmittance ·
         background, ``alpha`` (H, W) accumulated opacity, ``depth`` (H, W) the
@@ -225,6 +233,7 @@ class Estimator:
         stages: str = "icp,camera,object,light",
         iters: Optional[int] = None,
         crop_side: int = 128,
+        filter_downscale: bool = False,
         obj_id: int = 0,
     ) -> EstimateResult:
         """Refines the pose of ``model`` in one image, starting from ``init``.
@@ -253,6 +262,9 @@ class Estimator:
         that are off do not run.
         ``crop_side``: the longer side in pixels of the crop the refiner
         renders (larger crops are downscaled).
+        ``filter_downscale``: render a downscaled crop as the frame's pixels
+        averaged down (``Renderer.render``'s ``pixel_scale``), as ``gs2pose run
+        --filter-downscale`` does; off by default.
         ``obj_id``: names the object in error messages.
 
         Raises ValueError for bad input (shapes, dtypes, an empty mask, a
@@ -274,6 +286,7 @@ class Estimator:
         stages: str = "align,icp,camera,object,light,realign",
         iters: Optional[int] = None,
         crop_side: int = 128,
+        filter_downscale: bool = False,
     ) -> EstimateResult:
         """Estimates the pose of object ``obj_id`` (its ``model``) in one
         image: the coarse pose from ``coarse`` (Pose-Unet on the crop around

@@ -1,6 +1,7 @@
 // Projection backward, first stage, per Gaussian: the colour (SH basis and the
-// clamp), opacity (sigmoid), NOCS colour, 2D mean, depth and conic, back to
-// camera-frame quantities (docs/renderer.md, projection steps 6, 8, 10–12).
+// clamp), opacity (sigmoid and the low-pass's scale), NOCS colour, 2D mean,
+// depth and conic, back to camera-frame quantities (docs/renderer.md,
+// projection steps 5, 6, 8, 10–12).
 // Inputs:  frame, wanted, projected[] (visibility, conic, opacity, the clamped
 //          colour), means[], sh[], v_projected[] (the rasterizer's output).
 // Outputs: v_sh[] (when wanted.sh; only the evaluated degrees),
@@ -68,6 +69,11 @@ fn sh_basis_gradient(d: vec3<f32>) -> array<vec3<f32>, 16> {
     );
 }
 
+// The inverse of a 2×2 matrix (WGSL has no built-in one).
+fn inverse2(m: mat2x2<f32>) -> mat2x2<f32> {
+    return mat2x2<f32>(vec2<f32>(m[1][1], -m[0][1]), vec2<f32>(-m[1][0], m[0][0])) * (1.0 / determinant(m));
+}
+
 fn v_component3(i: u32, first: u32) -> vec3<f32> {
     let at = V_STRIDE * i + first;
     return vec3<f32>(v_projected[at], v_projected[at + 1u], v_projected[at + 2u]);
@@ -108,8 +114,24 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     // Through dir = view/|view|.
     let v_view = (v_dir - dir * dot(dir, v_dir)) / distance;
 
+    // The rasterizer's opacity is sigmoid(logit)·scale; the scale depends on
+    // Σ2 only where the low-pass has a box filter (step 5).
+    let conic = mat2x2<f32>(vec2<f32>(p.conic_x, p.conic_y), vec2<f32>(p.conic_y, p.conic_z));
+    let v_opacity = v_projected[V_STRIDE * i + V_OPACITY];
+    var opacity_scale = 1.0;
+    var v_cov2_opacity = mat2x2<f32>(vec2<f32>(0.0), vec2<f32>(0.0));
+    if any(frame.low_pass_total != frame.low_pass_native) {
+        // Σ2 + total = conic⁻¹; scale = sqrt(det(Σ2 + native)/det(Σ2 + total))
+        // and d log det(M) = tr(M⁻¹·dM).
+        let cov_total = inverse2(conic);
+        let extra = frame.low_pass_total - frame.low_pass_native;
+        let cov_native = cov_total - mat2x2<f32>(vec2<f32>(extra.x, 0.0), vec2<f32>(0.0, extra.y));
+        opacity_scale = sqrt(determinant(cov_native) / determinant(cov_total));
+        v_cov2_opacity = (inverse2(cov_native) - conic) * (0.5 * v_opacity * p.opacity);
+    }
     if wanted.geometry != 0u {
-        v_opacity_logits[i] = v_projected[V_STRIDE * i + V_OPACITY] * p.opacity * (1.0 - p.opacity);
+        let sigmoid = p.opacity / opacity_scale;
+        v_opacity_logits[i] = v_opacity * opacity_scale * sigmoid * (1.0 - sigmoid);
     }
 
     // NOCS = (μ − lo)/(hi − lo), the box a constant; a flat axis maps to 0.5.
@@ -130,10 +152,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
 
     // conic = Σ2⁻¹: dL/dΣ2 = −conic·(dL/dconic)·conic, the off-diagonal
     // gradient of `power` split over both entries.
-    let conic = mat2x2<f32>(vec2<f32>(p.conic_x, p.conic_y), vec2<f32>(p.conic_y, p.conic_z));
     let vc = v_component3(i, V_CONIC);
     let v_conic = mat2x2<f32>(vec2<f32>(vc.x, 0.5 * vc.y), vec2<f32>(0.5 * vc.y, vc.z));
-    let v_cov2 = (conic * v_conic * conic) * -1.0;
+    let v_cov2 = (conic * v_conic * conic) * -1.0 + v_cov2_opacity;
 
     v_camera[i] = CameraGradient(
         vec4<f32>(v_p, 1.0),

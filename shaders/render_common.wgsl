@@ -34,6 +34,12 @@ struct Frame {
     sh_degree: u32,
     // Gaussians with camera z ≤ near are culled (model units).
     near: f32,
+    // Added to the 2D covariance's diagonal (render px², docs/renderer.md
+    // step 5): 0.3 native px² in render pixels, and the total with the box
+    // filter of a downscaled render. Equal at native resolution; where they
+    // differ, opacity is scaled by sqrt(det(Σ2 + native)/det(Σ2 + total)).
+    low_pass_native: vec2<f32>,
+    low_pass_total: vec2<f32>,
 }
 
 // One Gaussian after projection (all scalars: stride 72 bytes, no padding).

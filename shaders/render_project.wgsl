@@ -121,12 +121,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let j0 = vec3<f32>(fx / p.z, 0.0, -fx * tx / (p.z * p.z));
     let j1 = vec3<f32>(0.0, fy / p.z, -fy * ty / (p.z * p.z));
 
-    // Step 5: Σ2 = J·Σc·Jᵀ (Σc symmetric) plus the 0.3 px low-pass.
+    // Step 5: Σ2 = J·Σc·Jᵀ (Σc symmetric) plus the low-pass.
     let sj0 = sigma_cam * j0;
     let sj1 = sigma_cam * j1;
-    let a = dot(j0, sj0) + 0.3;
+    let a_plain = dot(j0, sj0);
     let b = dot(j0, sj1);
-    let c = dot(j1, sj1) + 0.3;
+    let c_plain = dot(j1, sj1);
+    let a = a_plain + frame.low_pass_total.x;
+    let c = c_plain + frame.low_pass_total.y;
 
     // Step 6.
     let det = a * c - b * b;
@@ -155,7 +157,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
 
     // Steps 10–12.
     let rgb = sh_colour(i, normalize(mu - frame.cam_center_obj.xyz));
-    let opacity = 1.0 / (1.0 + exp(-opacity_logits[i]));
+    var opacity = 1.0 / (1.0 + exp(-opacity_logits[i]));
+    if any(frame.low_pass_total != frame.low_pass_native) {
+        let native = frame.low_pass_native;
+        opacity *= sqrt(((a_plain + native.x) * (c_plain + native.y) - b * b) / det);
+    }
     // A flat axis of the NOCS box maps to its middle.
     let lo = frame.nocs_min.xyz;
     let hi = frame.nocs_max.xyz;

@@ -83,6 +83,9 @@ impl PyEstimator {
     /// that are off do not run.
     /// ``crop_side``: the longer side in pixels of the crop the refiner
     /// renders (larger crops are downscaled).
+    /// ``filter_downscale``: render a downscaled crop as the frame's pixels
+    /// averaged down (``Renderer.render``'s ``pixel_scale``), as ``gs2pose
+    /// run --filter-downscale`` does; off by default.
     /// ``obj_id``: names the object in error messages.
     ///
     /// Returns a dict: ``cam_from_obj`` (4, 4) float64, t in mm; ``score``,
@@ -95,7 +98,7 @@ impl PyEstimator {
     /// or None; ``refine_seconds``, the refiner's wall time,
     /// None when it did not run; ``coarse``, None (see ``estimate``).
     /// ValueError for bad input. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, refine_occluders=false, stages="icp,camera,object,light", iters=None, crop_side=128, obj_id=0))]
+    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, refine_occluders=false, stages="icp,camera,object,light", iters=None, crop_side=128, filter_downscale=false, obj_id=0))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn refine<'py>(
         &mut self,
@@ -111,11 +114,13 @@ impl PyEstimator {
         stages: &str,
         iters: Option<u32>,
         crop_side: u32,
+        filter_downscale: bool,
         obj_id: u32,
     ) -> PyResult<Bound<'py, PyDict>> {
         let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
         let init = pose_from_mm("init", init)?;
-        let options = pipeline_options(stages, iters, crop_side, refine_occluders)?;
+        let options =
+            pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale)?;
         let model = model.get();
         let estimate = py
             .detach(|| self.run(model, obj_id, &target.image(), init, &options))
@@ -142,7 +147,7 @@ impl PyEstimator {
     /// ``ransac_iterations``. NoPoseError when the net's NOCS image yields
     /// no pose, ValueError for bad input or an object the net does not
     /// know. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, coarse, depth=None, *, obj_id, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128))]
+    #[pyo3(signature = (model, rgb, mask, K, coarse, depth=None, *, obj_id, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=false))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -159,9 +164,11 @@ impl PyEstimator {
         stages: &str,
         iters: Option<u32>,
         crop_side: u32,
+        filter_downscale: bool,
     ) -> PyResult<Bound<'py, PyDict>> {
         let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
-        let options = pipeline_options(stages, iters, crop_side, refine_occluders)?;
+        let options =
+            pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale)?;
         let frame = target.rgb8()?;
         let model = model.get();
         let mut net = coarse.try_borrow_mut()?;
@@ -333,6 +340,7 @@ fn pipeline_options(
     iters: Option<u32>,
     crop_side: u32,
     refine_occluders: bool,
+    filter_downscale: bool,
 ) -> PyResult<PipelineOptions> {
     let stages: Stages = stages
         .parse()
@@ -351,6 +359,7 @@ fn pipeline_options(
         options.refine = options.refine.with_total_iterations(iters);
     }
     options.refine.max_crop_side = crop_side;
+    options.refine.filter_downscaled = filter_downscale;
     Ok(options)
 }
 

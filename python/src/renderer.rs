@@ -2,6 +2,7 @@
 //! finds (lavapipe on a machine without one).
 
 use lie::{Camera, Intrinsics, Matrix3, Matrix4, Se3};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use render::{GpuContext, GpuModel};
@@ -59,13 +60,20 @@ impl PyRenderer {
     /// ``sh_degree``: evaluate SH up to this degree (default: the model's).
     /// ``nocs_box``: (min, max) object-frame corners that NOCS colours are
     /// normalised to (default: the box of the model's means).
+    /// ``pixel_scale``: native pixels per rendered pixel, a number or
+    /// (x, y), each ≥ 1. Above 1 the render stands for an image of native
+    /// pixels averaged down (the low-pass shrinks to 0.3/s² px², a box
+    /// filter is added, opacities are scaled to keep each splat's
+    /// integral), as when a frame is compared at a lower resolution: with
+    /// K and size scaled by 1/s, the result approximates the native render
+    /// box-averaged, where the default render's silhouettes grow.
     ///
     /// Returns float32 arrays: ``rgb`` (H, W, 3) = colour + transmittance ·
     /// background, ``alpha`` (H, W) accumulated opacity, ``depth`` (H, W)
     /// the expected camera z of the visible surface in model units
     /// (Σ wᵢ·zᵢ / alpha where alpha > 0, 0 where alpha == 0),
     /// ``nocs`` (H, W, 3) the alpha-weighted NOCS colour, no background.
-    #[pyo3(signature = (model, K, cam_from_obj, size, *, crop=None, background=[0.0; 3], near=0.01, sh_degree=None, nocs_box=None))]
+    #[pyo3(signature = (model, K, cam_from_obj, size, *, crop=None, background=[0.0; 3], near=0.01, sh_degree=None, nocs_box=None, pixel_scale=None))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn render<'py>(
         &mut self,
@@ -79,7 +87,20 @@ impl PyRenderer {
         near: f64,
         sh_degree: Option<u32>,
         nocs_box: Option<([f32; 3], [f32; 3])>,
+        pixel_scale: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyDict>> {
+        let pixel_scale = match pixel_scale {
+            None => [1.0; 2],
+            Some(value) => match value.extract::<f64>() {
+                Ok(s) => [s; 2],
+                Err(_) => value
+                    .extract::<(f64, f64)>()
+                    .map(|(x, y)| [x, y])
+                    .map_err(|_| {
+                        PyValueError::new_err("pixel_scale must be a number or an (x, y) pair")
+                    })?,
+            },
+        };
         let k: Matrix3<f64> = f64_matrix("K", K)?;
         let intrinsics = Intrinsics::from_matrix(&k).map_err(|e| argument_error("K", &e))?;
         let pose: Matrix4<f64> = f64_matrix("cam_from_obj", cam_from_obj)?;
@@ -97,6 +118,7 @@ impl PyRenderer {
             near,
             nocs_box,
             sh_degree,
+            pixel_scale,
         };
         let model = model.get();
         let output = py

@@ -62,6 +62,9 @@ def tiny():
         (dict(crop=(0, 0, 0, 5)), r"crop: .*zero size"),
         (dict(near=0.0), r"near must be finite and > 0"),
         (dict(nocs_box=((0.0, 0, 0), (-1.0, 1, 1))), r"nocs_box must be finite with max ≥ min"),
+        (dict(pixel_scale=0.5), r"pixel_scale must be finite and ≥ 1"),
+        (dict(pixel_scale=(2.0, float("nan"))), r"pixel_scale must be finite and ≥ 1"),
+        (dict(pixel_scale="2"), r"pixel_scale must be a number or an \(x, y\) pair"),
     ],
 )
 def test_render_arguments_are_checked(renderer, tiny, kwargs, message):

@@ -131,6 +131,21 @@ def test_refine_occluders_leaves_hidden_pixels_out_of_the_loss(estimator, ape, f
     assert sum(errors["told"]) < 0.8 * sum(errors["blind"])
 
 
+def test_filter_downscale_keeps_a_downscaled_crop_at_the_truth(estimator, ape, frame):
+    """RGB only, from the truth, the crop rendered at about a third of its
+    window: rendered as the frame's pixels averaged down
+    (filter_downscale=True) the ape stays nearer the truth than rendered as
+    if its pixels were native, where its splats grow and it backs away.
+    Measured (lavapipe): plain 28.5° 12.5 mm, filtered 2.3° 6.7 mm."""
+    errors = {}
+    for filtered in (False, True):
+        result = estimator.refine(ape, frame["rgb"], frame["mask"], K, TRUTH, stages="camera,object", iters=30, crop_side=32, obj_id=1, filter_downscale=filtered)  # fmt: skip
+        errors[filtered] = rotation_error_deg(result["cam_from_obj"], TRUTH), translation_error_mm(result["cam_from_obj"], TRUTH)  # fmt: skip
+    print({("filtered" if k else "plain"): np.round(v, 2) for k, v in errors.items()})
+    assert errors[True][0] < 0.5 * errors[False][0]
+    assert errors[True][1] < 0.6 * errors[False][1]
+
+
 def test_no_stage_returns_the_start(estimator, ape, frame):
     result = estimator.refine(ape, frame["rgb"], frame["mask"], K, START, frame["depth"], stages="none")
     np.testing.assert_allclose(result["cam_from_obj"], START, rtol=0, atol=1e-9)

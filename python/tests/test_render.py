@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import gs2pose
-from conftest import PLANE_PLY
+from conftest import PLANE_PLY, REPO
 from png_reader import read_png
 
 SH_C0 = 0.28209479177387814  # INRIA's degree-0 SH constant
@@ -154,3 +154,24 @@ def test_switching_models_renders_each_one(renderer):
     np.testing.assert_allclose(first[24, 32], (0.5, 0.0, 0.0), rtol=1e-5)
     np.testing.assert_allclose(other[24, 32], (0.0, 0.0, 0.9), rtol=1e-5)
     np.testing.assert_array_equal(first, again)
+
+
+def test_pixel_scale_renders_the_native_image_averaged_down(renderer):
+    """The shipped ape (mm) at a third of a 240×180 view: with
+    pixel_scale=3 its alpha is the native render's averaged over 3×3
+    blocks; the plain render at that size is fatter."""
+    ape = gs2pose.GaussianModel.load(REPO / "assets" / "models" / "lmo" / "obj_000001.ply")
+    K = np.array([[572.4, 0, 119.5], [0, 573.6, 89.5], [0, 0, 1]])
+    s = 3
+    K_low = np.array([[K[0, 0] / s, 0, (K[0, 2] + 0.5) / s - 0.5], [0, K[1, 1] / s, (K[1, 2] + 0.5) / s - 0.5], [0, 0, 1]])  # fmt: skip
+    truth = pose(np.array([[1, 0, 0], [0, -1, 0], [0, 0, -1.0]]), (0.0, 0.0, 700.0))
+    native = renderer.render(ape, K, truth, (240, 180))["alpha"]
+    averaged = native.reshape(60, 3, 80, 3).mean(axis=(1, 3))
+    plain = renderer.render(ape, K_low, truth, (80, 60))["alpha"]
+    filtered = renderer.render(ape, K_low, truth, (80, 60), pixel_scale=3)["alpha"]
+    np.testing.assert_array_equal(renderer.render(ape, K_low, truth, (80, 60), pixel_scale=(3, 3))["alpha"], filtered)
+    coverage = {name: image.sum() / averaged.sum() for name, image in (("plain", plain), ("filtered", filtered))}
+    print(coverage)
+    assert coverage["plain"] > 1.1
+    assert abs(coverage["filtered"] - 1) < 0.25 * (coverage["plain"] - 1)
+    assert np.abs(filtered - averaged).mean() < 0.5 * np.abs(plain - averaged).mean()

@@ -57,6 +57,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             stages: None,
             iters: Some(args.iters),
             crop_side: args.crop_side,
+            filter_downscale: false,
             translation_lr_scale: pipeline::TRANSLATION_LR_SCALE,
             no_depth: false,
             icp_starts: pipeline::PipelineOptions::default().icp_starts,

@@ -61,6 +61,12 @@ pub struct RunArgs {
     /// Longer side of the refiner's crop in render pixels.
     #[arg(long, default_value_t = 128)]
     pub crop_side: u32,
+    /// Render a downscaled refiner crop as the frame's pixels averaged down
+    /// (`RenderSettings::pixel_scale`, and the masked colour averaged into
+    /// it), not as if its pixels were native, where the splats grow
+    /// (`refine::RefineOptions::filter_downscaled`). Off by default.
+    #[arg(long)]
+    pub filter_downscale: bool,
     /// Ignore depth images (RGB-only: no GS-ICP, no depth loss).
     #[arg(long)]
     pub no_depth: bool,
@@ -125,6 +131,7 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
         options.refine = options.refine.with_total_iterations(iters);
     }
     options.refine.max_crop_side = args.crop_side;
+    options.refine.filter_downscaled = args.filter_downscale;
     options.icp_starts = args.icp_starts.clone();
     options.refine_occluders = args.refine_occluders;
     options.refine = options.refine.with_light_schedule(args.light_schedule);

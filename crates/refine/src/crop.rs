@@ -92,6 +92,13 @@ impl CropWindow {
         Ok(Self { x0: cx0, y0: cy0, width, height, camera: Camera::new(intrinsics, render_width, render_height) })
     }
 
+    /// Window pixels per render pixel along x and y (1 when not downscaled):
+    /// the `RenderSettings::pixel_scale` that renders what [`Self::resample`]
+    /// makes of the frame.
+    pub fn pixel_scale(&self) -> [f64; 2] {
+        [f64::from(self.width) / f64::from(self.camera.width), f64::from(self.height) / f64::from(self.camera.height)]
+    }
+
     /// The render pixel that image pixel (x, y) of the window falls into.
     fn render_index(&self, x: i64, y: i64) -> usize {
         let (rw, rh) = (self.camera.width, self.camera.height);
@@ -100,13 +107,19 @@ impl CropWindow {
         (row.min(rh - 1) * rw + col.min(rw - 1)) as usize
     }
 
-    /// The observation inside the window at render resolution. Colour
-    /// outside the mask is set to the render background (black), as the
-    /// reference masks its target image; depth is averaged over valid pixels
-    /// on the render pixel's side of the mask, so silhouettes do not blend
-    /// the object's depth with the background's. A render pixel outside the
-    /// mask is unknown when most of its pixels are occluders.
-    pub(crate) fn resample(&self, observed: &ObservedFrame) -> CroppedObservation {
+    /// The observation inside the window at render resolution. The colour
+    /// is the frame's masked by the object's mask (black, the render
+    /// background, outside), as the reference masks its target image. With
+    /// `masked_average` it is the average of that masked colour over the
+    /// render pixel's frame pixels, so a pixel on the silhouette is
+    /// partly dark, as a render of it downscaled is; without, a render
+    /// pixel is either the mean of all its frame pixels (when most are in
+    /// the mask) or black, which makes a downscaled silhouette look
+    /// smaller. Depth is averaged over valid pixels on the render pixel's
+    /// side of the mask, so silhouettes do not blend the object's depth
+    /// with the background's. A render pixel outside the mask is unknown
+    /// when most of its pixels are occluders.
+    pub(crate) fn resample(&self, observed: &ObservedFrame, masked_average: bool) -> CroppedObservation {
         let n = (self.camera.width * self.camera.height) as usize;
         let mut rgb_sum = vec![[0.0f64; 3]; n];
         let mut count = vec![0u32; n];
@@ -117,8 +130,10 @@ impl CropWindow {
         for y in self.y0..self.y0 + i64::from(self.height) {
             for x in self.x0..self.x0 + i64::from(self.width) {
                 let (r, s) = (self.render_index(x, y), index(x, y));
-                for (sum, &c) in rgb_sum[r].iter_mut().zip(&observed.rgb[s]) {
-                    *sum += f64::from(c);
+                if observed.mask[s] || !masked_average {
+                    for (sum, &c) in rgb_sum[r].iter_mut().zip(&observed.rgb[s]) {
+                        *sum += f64::from(c);
+                    }
                 }
                 count[r] += 1;
                 masked[r] += u32::from(observed.mask[s]);
@@ -128,7 +143,7 @@ impl CropWindow {
         let mask: Vec<bool> = (0..n).map(|r| 2 * masked[r] > count[r]).collect();
         let unknown = (0..n).map(|r| !mask[r] && 2 * hidden[r] > count[r]).collect();
         let rgb = (0..n)
-            .map(|r| match (mask[r], count[r]) {
+            .map(|r| match (mask[r] || masked_average, count[r]) {
                 (true, c) if c > 0 => rgb_sum[r].map(|v| (v / f64::from(c)) as f32),
                 _ => [0.0; 3],
             })
@@ -226,7 +241,7 @@ mod tests {
         let mask: Vec<bool> = (0..16).map(|i| i % 4 < 2).collect();
         let depth: Vec<f32> = (0..16).map(|i| if i == 0 { 0.0 } else { 1.0 }).collect();
         let observed = ObservedFrame { rgb: &rgb, depth: Some(&depth), mask: &mask, occluders: None, camera: cam };
-        let out = window.resample(&observed);
+        let out = window.resample(&observed, true);
         assert_eq!(out.mask, vec![true, false, true, false]);
         // Top-left block: pixels 0, 1, 4, 5.
         assert!((out.rgb[0][0] - 10.0 / 64.0).abs() < 1e-6);
@@ -238,8 +253,20 @@ mod tests {
         // the mask wins where they overlap, and a render pixel is unknown
         // where most of its pixels are hidden.
         let occluders: Vec<bool> = (0..16).map(|i| i == 0 || (i < 8 && i % 4 >= 2) || i == 14).collect();
-        let out = window.resample(&ObservedFrame { occluders: Some(&occluders), ..observed });
+        let out = window.resample(&ObservedFrame { occluders: Some(&occluders), ..observed }, true);
         assert_eq!(out.mask, vec![true, false, true, false]);
         assert_eq!(out.unknown, vec![false, true, false, false]);
+
+        // A mask of column 0 only: half of each left block, not a majority.
+        // The masked average darkens the edge by that half; without it the
+        // block is black.
+        let mask: Vec<bool> = (0..16).map(|i| i % 4 == 0).collect();
+        let observed = ObservedFrame { mask: &mask, ..observed };
+        let (averaged, blanked) = (window.resample(&observed, true), window.resample(&observed, false));
+        assert_eq!(averaged.mask, vec![false; 4]);
+        assert!((averaged.rgb[0][0] - 4.0 / 64.0).abs() < 1e-6, "{:?}", averaged.rgb[0]);
+        assert!((averaged.rgb[2][0] - 20.0 / 64.0).abs() < 1e-6, "{:?}", averaged.rgb[2]);
+        assert_eq!(averaged.rgb[1], [0.0; 3]);
+        assert_eq!(blanked.rgb, vec![[0.0; 3]; 4]);
     }
 }

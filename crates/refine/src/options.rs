@@ -180,6 +180,17 @@ pub struct RefineOptions {
     /// The longer crop side in render pixels; larger crops are rendered
     /// with a downscaled camera.
     pub max_crop_side: u32,
+    /// Make a downscaled crop's render and observation both stand for the
+    /// frame's pixels averaged down: the render with
+    /// `RenderSettings::pixel_scale` (else the splats, the 0.3 px² low-pass
+    /// a larger share of each pixel, grow), the observation as the masked
+    /// colour averaged (else a silhouette pixel is all or nothing, and the
+    /// observed silhouette shrinks). Both pull the pose away from the
+    /// camera otherwise (`tests/self_consistency.rs`: from the truth at a
+    /// 2.4–3.7× downscale, 4 mm of drift with it, 13 mm without). Off by
+    /// default until it is measured on real frames: at 128 px crops few
+    /// LM-O windows are downscaled, and on the demo's two it was mixed.
+    pub filter_downscaled: bool,
     pub outliers: Option<OutlierRejection>,
     /// Iterations (global, from 0) whose render goes into the trace; the
     /// final pose is always added when this is not empty.
@@ -210,6 +221,7 @@ impl Default for RefineOptions {
             min_step: 1e-4,
             crop_margin: 0.15,
             max_crop_side: 128,
+            filter_downscaled: false,
             outliers: Some(OutlierRejection::default()),
             trace_iterations: Vec::new(),
         }

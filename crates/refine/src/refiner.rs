@@ -172,7 +172,7 @@ impl Refiner {
             options.max_crop_side,
             settings.near,
         )?;
-        let mut target = crop.resample(observed);
+        let mut target = crop.resample(observed, options.filter_downscaled);
         if !target.mask.iter().any(|&m| m) {
             return Err(RefineError::EmptyMask);
         }
@@ -344,7 +344,8 @@ impl Pipelines {
         observation: &GpuObservation,
         options: &RefineOptions,
     ) -> Result<LossValues> {
-        let settings = RenderSettings::default();
+        let pixel_scale = if options.filter_downscaled { crop.pixel_scale() } else { [1.0; 2] };
+        let settings = RenderSettings { pixel_scale, ..RenderSettings::default() };
         self.renderer.render_into(ctx, &mut self.frame, model, &at.cam_from_obj, &crop.camera, &settings)?;
         let rendered = RenderedPixels::of_frame(&self.frame)?;
         Ok(self.loss.evaluate(ctx, rendered, observation, &options.loss, &at.exposure)?)

@@ -8,6 +8,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use refine::ObservedFrame;
 use render::GpuModel;
+use std::path::PathBuf;
 
 #[test]
 fn recovers_a_perturbed_pose_of_a_rendered_model() {
@@ -41,4 +42,48 @@ fn recovers_a_perturbed_pose_of_a_rendered_model() {
     eprintln!("trace: {}", path.display());
     assert!(r < 1.0, "rotation error {r}°");
     assert!(t < 2e-3, "translation error {} mm", t * 1e3);
+}
+
+/// RGB only, from the truth, with the crop rendered 2–3× smaller than its
+/// window of the frame: the shipped ape model (many splats smaller than a
+/// render pixel) stays near it when the render stands for the frame's
+/// pixels averaged down (`filter_downscaled`), and drifts away from the
+/// camera when it is rendered as if its pixels were native (the default).
+/// Measured (30 iterations, lavapipe): at 3.7× 3.7 mm with, 13.0 mm
+/// without; at 2.4× 4.4 mm and 12.9 mm.
+#[test]
+fn a_downscaled_crop_keeps_the_true_pose() {
+    let mut gpu = gpu();
+    let shipped = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/lmo/obj_000001.ply");
+    let host = splat::GaussianModel::load_ply(&shipped).unwrap().rescaled(1e-3);
+    let model = GpuModel::upload(&gpu.ctx, &host).unwrap();
+    let camera = camera();
+    let truth = pose([2.0, 0.4, -0.3], [0.02, -0.01, 0.8]);
+    let target = render_target(&mut gpu, &model, &truth, &camera);
+    let observed = ObservedFrame { rgb: &target.rgb, depth: None, mask: &target.mask, occluders: None, camera };
+    for max_crop_side in [32, 48] {
+        let mut drift = |filter_downscaled: bool| {
+            let mut options = refine::RefineOptions { filter_downscaled, ..short_options(30, max_crop_side) };
+            // The pipeline's translation rates (`pipeline::TRANSLATION_LR_SCALE`).
+            options.phases.iter_mut().for_each(|phase| phase.lr_translation *= 0.1);
+            let Gpu { ctx, refiner, .. } = &mut *gpu;
+            let result = refiner.refine(ctx, &observed, &model, &host, truth, &options).unwrap();
+            let (r, t) = pose_error(&result.cam_from_obj, &truth);
+            let away = (result.cam_from_obj.translation - truth.translation).dot(&truth.translation.normalize());
+            (r, t, away, result.crop.pixel_scale())
+        };
+        let (filtered, plain) = (drift(true), drift(false));
+        eprintln!(
+            "crop {max_crop_side}, pixel scale {:.2?}: filtered {:.2}° {:.2} mm ({:+.2} mm away), plain {:.2}° {:.2} mm ({:+.2} mm away)",
+            filtered.3,
+            filtered.0,
+            filtered.1 * 1e3,
+            filtered.2 * 1e3,
+            plain.0,
+            plain.1 * 1e3,
+            plain.2 * 1e3
+        );
+        assert!(filtered.3[0] > 1.5, "the crop should be downscaled");
+        assert!(filtered.1 < 0.5 * plain.1 && plain.2 > 0.0, "filtered {filtered:?}, plain {plain:?}");
+    }
 }

@@ -75,6 +75,8 @@ struct FrameUniforms {
     sh_coeffs: u32,
     sh_degree: u32,
     near: f32,
+    low_pass_native: [f32; 2],
+    low_pass_total: [f32; 2],
 }
 
 /// `Chunk` in `shaders/render_rasterize.wgsl`.
@@ -482,6 +484,7 @@ fn frame_uniforms(model: &GpuModel, cam_from_obj: &Se3, camera: &Camera, setting
     if !settings.background.iter().all(|v| v.is_finite()) {
         return Err(RenderError::InvalidSettings(format!("background {:?} must be finite", settings.background)));
     }
+    let low_pass = splat::reference::low_pass(settings.pixel_scale).map_err(RenderError::InvalidSettings)?;
     // An empty model draws nothing; the unit box keeps the uniforms finite.
     let (nocs_min, nocs_max) = settings.nocs_box.or(model.bounds()).unwrap_or(([0.0; 3], [1.0; 3]));
     if !nocs_min.iter().chain(&nocs_max).all(|v| v.is_finite()) || (0..3).any(|a| nocs_max[a] < nocs_min[a]) {
@@ -513,5 +516,7 @@ fn frame_uniforms(model: &GpuModel, cam_from_obj: &Se3, camera: &Camera, setting
         sh_coeffs: splat::model::sh_coeffs_for_degree(model.sh_degree()) as u32,
         sh_degree,
         near: settings.near as f32,
+        low_pass_native: low_pass.native.map(|v| v as f32),
+        low_pass_total: low_pass.total.map(|v| v as f32),
     })
 }

@@ -127,7 +127,7 @@ fn cpu_gradients(model: &GaussianModel, pose: &Se3, camera: &Camera, settings: &
 const SCENES: [(u32, u32, usize, u32, u64); 4] =
     [(32, 32, 10, 0, 21), (64, 48, 300, 1, 22), (96, 80, 2_000, 3, 23), (48, 96, 1_000, 3, 24)];
 
-fn check_scenes(variant: BackwardVariant, scenes: &[(u32, u32, usize, u32, u64)]) {
+fn check_scenes(variant: BackwardVariant, scenes: &[(u32, u32, usize, u32, u64)], pixel_scale: [f64; 2]) {
     let mut guard = gpu();
     let (ctx, renderer) = &mut *guard;
     let backward = Backward::with_variant(ctx, variant).expect("backward kernels");
@@ -136,11 +136,11 @@ fn check_scenes(variant: BackwardVariant, scenes: &[(u32, u32, usize, u32, u64)]
         let model = random_model(&mut r, n, sh_degree);
         let pose = random_pose(&mut r, 0.6);
         let camera = camera_for(width, height, 0.6);
-        let settings = RenderSettings { background: [0.2, 0.5, 0.9], ..Default::default() };
+        let settings = RenderSettings { background: [0.2, 0.5, 0.9], pixel_scale, ..Default::default() };
         let v = random_linear_loss(&mut r, width, height);
         let cpu = cpu_gradients(&model, &pose, &camera, &settings, &v);
         let gpu = gpu_gradients(ctx, renderer, &backward, &model, &pose, &camera, &settings, &v, &BackwardOptions::ALL);
-        let what = format!("{variant:?}, {width}x{height}, {n} Gaussians, SH {sh_degree}");
+        let what = format!("{variant:?}, {width}x{height}, {n} Gaussians, SH {sh_degree}, pixel_scale {pixel_scale:?}");
         assert_gradients_close(&gpu, &cpu, &what, 0.003);
     }
 }
@@ -181,7 +181,7 @@ fn kernels_validate_in_every_variant() {
 fn random_scenes_match_the_reference_in_every_supported_variant() {
     let features = gpu().0.features();
     let fastest = BackwardVariant::for_features(features);
-    check_scenes(fastest, &SCENES);
+    check_scenes(fastest, &SCENES, [1.0; 2]);
     for variant in ALL_VARIANTS {
         let supported =
             (variant.atomics == FloatAtomics::CompareExchange || features.float32_atomics) && (!variant.subgroups || features.subgroups);
@@ -192,8 +192,19 @@ fn random_scenes_match_the_reference_in_every_supported_variant() {
             eprintln!("skipped {variant:?}: this adapter lacks its features");
             continue;
         }
-        check_scenes(variant, &SCENES[1..3]);
+        check_scenes(variant, &SCENES[1..3], [1.0; 2]);
     }
+}
+
+/// A downscaled render's box-filtered low-pass makes opacity depend on the
+/// 2D covariance: that gradient path against the reference. (Not on the
+/// 10-Gaussian scene, which allows no outlier: f32 puts one of its 2D mean
+/// gradients at 1.04e-3 relative error, while all its model gradients
+/// agree to 3e-5.)
+#[test]
+fn downscaled_renders_match_the_reference() {
+    let variant = BackwardVariant::for_features(gpu().0.features());
+    check_scenes(variant, &SCENES[1..], [2.5, 1.7]);
 }
 
 /// lavapipe stops shader loops after 65,535 iterations: the backward walk of a

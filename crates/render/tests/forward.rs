@@ -23,18 +23,27 @@ fn check_against_reference(model: &GaussianModel, pose: &Se3, camera: &Camera, s
     assert_matches_reference(&gpu, &reference, what);
 }
 
+/// Random scenes, one also rendered downscaled (`pixel_scale` > 1: the
+/// box-filtered low-pass and its opacity scale), anisotropic as a crop's can be.
 #[test]
 fn random_scenes_match_the_reference() {
-    // (width, height, Gaussians, SH degree, seed)
-    for (width, height, n, sh_degree, seed) in
-        [(64, 64, 1_000, 0, 1), (128, 96, 5_000, 3, 2), (96, 128, 20_000, 0, 3), (128, 128, 10_000, 3, 4)]
-    {
+    let native: &[[f64; 2]] = &[[1.0; 2]];
+    // (width, height, Gaussians, SH degree, seed, pixel scales)
+    for (width, height, n, sh_degree, seed, pixel_scales) in [
+        (64, 64, 1_000, 0, 1, native),
+        (128, 96, 5_000, 3, 2, &[[1.0; 2], [2.0, 2.0], [3.1, 2.7]]),
+        (96, 128, 20_000, 0, 3, native),
+        (128, 128, 10_000, 3, 4, native),
+    ] {
         let mut r = rng(seed);
         let model = random_model(&mut r, n, sh_degree);
         let pose = random_pose(&mut r, 0.6);
         let camera = camera_for(width, height, 0.6);
-        let settings = RenderSettings { background: [0.1, 0.3, 0.9], ..Default::default() };
-        check_against_reference(&model, &pose, &camera, &settings, &format!("{width}x{height}, {n} Gaussians, SH {sh_degree}"));
+        for &pixel_scale in pixel_scales {
+            let settings = RenderSettings { background: [0.1, 0.3, 0.9], pixel_scale, ..Default::default() };
+            let what = format!("{width}x{height}, {n} Gaussians, SH {sh_degree}, pixel_scale {pixel_scale:?}");
+            check_against_reference(&model, &pose, &camera, &settings, &what);
+        }
     }
 }
 

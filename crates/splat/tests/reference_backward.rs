@@ -472,3 +472,21 @@ fn gradients_2d_match_finite_differences_of_the_rasterizer() {
     }
     check.assert_ok("2D gradients");
 }
+
+/// With `pixel_scale` above 1 the opacity depends on the 2D covariance
+/// (the low-pass's opacity scale): that path too.
+#[test]
+fn gradients_with_the_box_filtered_low_pass_match_finite_differences() {
+    let mut setup = Setup::new(random_scene(71, 10, 1));
+    setup.settings.pixel_scale = [2.5, 1.6];
+    let frame = render_frame(&setup.model, &setup.pose, &setup.camera, &setup.settings).unwrap();
+    assert!(
+        frame
+            .projections
+            .iter()
+            .filter_map(Projection::visible)
+            .all(|g| g.opacity_scale < 0.999),
+        "every splat should be dimmed by the box filter"
+    );
+    check_everything(&setup, &linear_objective(9, 32, 32));
+}

@@ -571,3 +571,84 @@ fn real_donut_renders_a_nonempty_image() {
         .count();
     assert!(visible > model.len() / 2);
 }
+
+/// A render whose pixels each span 3 × 3 native pixels (`pixel_scale`)
+/// against the native render averaged over those pixels, for an object of
+/// splats smaller than a render pixel: with the box-filtered low-pass it
+/// keeps their coverage; the plain one (as if the render were native)
+/// inflates every splat to 0.3 of its own, 9 times larger, pixels.
+#[test]
+fn a_downscaled_render_matches_the_native_render_averaged_down() {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let blobs: Vec<Blob> = (0..600)
+        .map(|_| {
+            let mean = std::array::from_fn(|_| rng.random_range(-0.25f32..0.25));
+            let rgb = std::array::from_fn(|_| rng.random_range(0.2f32..0.9));
+            Blob::iso(
+                mean,
+                rng.random_range(0.002..0.006),
+                rng.random_range(0.3..0.9),
+                rgb,
+            )
+        })
+        .collect();
+    let model = model_of(&blobs);
+    let pose = tilted_pose(2.0);
+    let (native_cam, low_cam) = (camera(96, 96, 240.0), camera(32, 32, 80.0));
+    let native = images(&model, &pose, &native_cam, &RenderSettings::default());
+    let averaged: Vec<f64> = (0..32 * 32)
+        .map(|p| {
+            let (x, y) = (p % 32, p / 32);
+            let block = (0..9).map(|k| native.alpha[(3 * y + k / 3) * 96 + 3 * x + k % 3]);
+            block.sum::<f64>() / 9.0
+        })
+        .collect();
+    let error = |pixel_scale: [f64; 2]| {
+        let settings = RenderSettings {
+            pixel_scale,
+            ..RenderSettings::default()
+        };
+        let low = images(&model, &pose, &low_cam, &settings);
+        let coverage = low.alpha.iter().sum::<f64>() / averaged.iter().sum::<f64>() - 1.0;
+        let mean_abs = low
+            .alpha
+            .iter()
+            .zip(&averaged)
+            .map(|(a, b)| (a - b).abs())
+            .sum::<f64>()
+            / averaged.len() as f64;
+        (coverage, mean_abs)
+    };
+    let (plain, filtered) = (error([1.0; 2]), error([3.0; 2]));
+    eprintln!("coverage error, mean |Δalpha|: plain {plain:.4?}, box-filtered {filtered:.4?}");
+    assert!(
+        plain.0 > 0.15,
+        "the plain low-pass should inflate the splats: {plain:?}"
+    );
+    assert!(
+        filtered.0.abs() < 0.2 * plain.0,
+        "{filtered:?} vs {plain:?}"
+    );
+    assert!(filtered.1 < 0.5 * plain.1, "{filtered:?} vs {plain:?}");
+}
+
+#[test]
+fn pixel_scale_below_one_is_refused() {
+    let settings = RenderSettings {
+        pixel_scale: [1.0, 0.5],
+        ..RenderSettings::default()
+    };
+    let err = render(
+        &random_scene(1, 3, 0),
+        &tilted_pose(3.0),
+        &camera(16, 16, 20.0),
+        &settings,
+    )
+    .unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("pixel_scale must be finite and ≥ 1"),
+        "{err}"
+    );
+}

@@ -15,7 +15,7 @@ use lie::{Se3, Vector6};
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector3};
 use rayon::prelude::*;
 
-use super::project::ProjectedGaussian;
+use super::project::{low_pass, LowPass, ProjectedGaussian};
 use super::raster::{splat_at, tile_pixels, MAX_ALPHA};
 use super::{Frame, RenderError};
 use crate::model::{sh_coeffs_for_degree, GaussianModel};
@@ -282,13 +282,14 @@ pub fn backward_3d(
             expected: model.sh_degree as usize,
         });
     }
+    let low_pass = low_pass(frame.settings.pixel_scale).map_err(RenderError::InvalidSettings)?;
     let k_sh = model.sh_coeffs_per_gaussian();
     let per_gaussian: Vec<Option<(GaussianGradient, PoseMatrixGradient)>> = (0..n)
         .into_par_iter()
         .map(|i| {
             frame.projections[i]
                 .visible()
-                .map(|g| gaussian_backward(model, frame, i, g, &v_2d[i]))
+                .map(|g| gaussian_backward(model, frame, &low_pass, i, g, &v_2d[i]))
         })
         .collect();
 
@@ -337,6 +338,7 @@ fn pose_twist_gradients(cam_from_obj: &Se3, pose: &PoseMatrixGradient) -> (Vecto
 fn gaussian_backward(
     model: &GaussianModel,
     frame: &Frame,
+    low_pass: &LowPass,
     i: usize,
     g: &ProjectedGaussian,
     v2: &Gradients2d,
@@ -391,7 +393,20 @@ fn gaussian_backward(
     let v_b = (2.0 * b * c * vx - (a * c + b * b) * vy + 2.0 * a * b * vz) / det2;
     let v_c = (-b * b * vx + a * b * vy - a * a * vz) / det2;
     // As a symmetric matrix: b sits in both off-diagonal entries.
-    let v_cov2 = Matrix2::new(v_a, 0.5 * v_b, 0.5 * v_b, v_c);
+    let mut v_cov2 = Matrix2::new(v_a, 0.5 * v_b, 0.5 * v_b, v_c);
+    let sigmoid_opacity = g.opacity / g.opacity_scale;
+    if low_pass.filters() {
+        // opacity = σ·sqrt(det(Σ2 + native)/det(Σ2 + total)), and
+        // d log det(M) = tr(M⁻¹·dM).
+        let extra = [0, 1].map(|axis| low_pass.total[axis] - low_pass.native[axis]);
+        let native = Matrix2::new(a - extra[0], b, b, c - extra[1]);
+        let total = Matrix2::new(a, b, b, c);
+        let (Some(native_inv), Some(total_inv)) = (native.try_inverse(), total.try_inverse())
+        else {
+            unreachable!("both covariances are positive definite: the projection culled det ≤ 0")
+        };
+        v_cov2 += (native_inv - total_inv) * (0.5 * v2.opacity * g.opacity);
+    }
 
     // Σ2 = J·Σc·Jᵀ.
     let jac = g.jacobian;
@@ -437,7 +452,7 @@ fn gaussian_backward(
         mean: v_mean,
         log_scale: v_scale.component_mul(&g.scales),
         rotation: std::array::from_fn(|a| (v_unit_q[a] - q[a] * q_dot_v) / raw_norm),
-        opacity_logit: v2.opacity * g.opacity * (1.0 - g.opacity),
+        opacity_logit: v2.opacity * g.opacity_scale * sigmoid_opacity * (1.0 - sigmoid_opacity),
         sh: v_sh,
     };
     (gradient, pose)

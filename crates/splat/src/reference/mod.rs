@@ -17,7 +17,7 @@ mod raster;
 pub use backward::{
     backward, backward_2d, backward_3d, Gradients, Gradients2d, ImageGradients, ModelGradients,
 };
-pub use project::{project, CullReason, ProjectedGaussian, Projection, TileRect};
+pub use project::{low_pass, project, CullReason, LowPass, ProjectedGaussian, Projection, TileRect};
 pub use raster::{rasterize, tile_lists, RasterImages, TileLists, TILE_SIZE};
 
 use lie::{Camera, Se3};
@@ -37,6 +37,13 @@ pub struct RenderSettings {
     pub nocs_box: Option<([f32; 3], [f32; 3])>,
     /// Evaluate SH up to this degree at most; `None`: the model's degree.
     pub sh_degree: Option<u32>,
+    /// Native image pixels per render pixel along x and y (≥ 1). At 1 (the
+    /// default) a plain render. Above 1 the render stands for the
+    /// native-resolution render box-averaged down, as a refiner's crop
+    /// averages the observed pixels: without this a downscaled render's
+    /// silhouette grows (the 0.3 px² low-pass is a larger share of each
+    /// pixel) and pulls the pose back from the camera. See [`low_pass`].
+    pub pixel_scale: [f64; 2],
 }
 
 impl Default for RenderSettings {
@@ -46,6 +53,7 @@ impl Default for RenderSettings {
             near: 0.01,
             nocs_box: None,
             sh_degree: None,
+            pixel_scale: [1.0; 2],
         }
     }
 }
@@ -212,6 +220,7 @@ pub(crate) fn validate(
             settings.near
         )));
     }
+    low_pass(settings.pixel_scale).map_err(RenderError::InvalidSettings)?;
     if settings.background.iter().any(|v| !v.is_finite()) {
         return Err(RenderError::InvalidSettings(format!(
             "background must be finite, got {:?}",

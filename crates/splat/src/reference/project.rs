@@ -9,8 +9,48 @@ use super::{effective_sh_degree, nocs_box, validate, RenderError, RenderSettings
 use crate::model::GaussianModel;
 use crate::sh;
 
-/// Low-pass dilation added to the 2D covariance's diagonal (pixels²), as INRIA.
+/// Low-pass dilation added to the 2D covariance's diagonal (native pixels²), as INRIA.
 pub(crate) const DILATION: f64 = 0.3;
+
+/// What the projection adds to each 2D covariance's diagonal, in render
+/// pixels² per axis (`docs/renderer.md`, step 5).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LowPass {
+    /// INRIA's 0.3 native px², in render pixels: `0.3/s²`.
+    pub native: [f64; 2],
+    /// What the conic uses: `native` plus the variance of averaging s × s
+    /// native samples into one render pixel, `(1 − 1/s²)/12`. Equal to
+    /// `native` at s = 1.
+    pub total: [f64; 2],
+}
+
+impl LowPass {
+    /// Whether a box filter is added, and with it the opacity scale.
+    pub fn filters(&self) -> bool {
+        self.total != self.native
+    }
+}
+
+/// The low-pass of a render whose pixel spans `pixel_scale` native pixels
+/// (each ≥ 1, else an error naming the value). Each Gaussian's opacity is
+/// then scaled by `sqrt(det(Σ2 + native)/det(Σ2 + total))` (Mip-Splatting's
+/// 2D filter), so that it keeps the integral it has in the native image: a
+/// splat smaller than a render pixel is spread over it and dimmed, not
+/// inflated.
+pub fn low_pass(pixel_scale: [f64; 2]) -> Result<LowPass, String> {
+    if !pixel_scale.iter().all(|s| s.is_finite() && *s >= 1.0) {
+        return Err(format!(
+            "pixel_scale must be finite and ≥ 1 (native pixels per render pixel), got {pixel_scale:?}"
+        ));
+    }
+    let native = pixel_scale.map(|s| DILATION / (s * s));
+    let total = std::array::from_fn(|a| {
+        let s = pixel_scale[a];
+        native[a] + (1.0 - 1.0 / (s * s)) / 12.0
+    });
+    Ok(LowPass { native, total })
+}
+
 /// The Jacobian's clamp lets a Gaussian's centre go this far (as a fraction
 /// of the half field of view) outside the image before J stops following it.
 const CLAMP_MARGIN: f64 = 0.3;
@@ -64,7 +104,8 @@ pub struct ProjectedGaussian {
     pub jacobian: Matrix2x3<f64>,
     /// Whether the x / y clamp of `J` was active (then `J` ignores p.x / p.y).
     pub jacobian_clamped: [bool; 2],
-    /// Dilated 2D covariance `(a, b, c)` = (Σ2₀₀ + 0.3, Σ2₀₁, Σ2₁₁ + 0.3), pixels².
+    /// Dilated 2D covariance `(a, b, c)` = (Σ2₀₀ + total₀, Σ2₀₁, Σ2₁₁ +
+    /// total₁), pixels² ([`LowPass::total`]; 0.3 at native resolution).
     pub cov2d: [f64; 3],
     /// Inverse of the dilated covariance, `(c, −b, a)/det`.
     pub conic: [f64; 3],
@@ -81,7 +122,11 @@ pub struct ProjectedGaussian {
     pub rgb: [f64; 3],
     /// Channels the clamp changed (their colour gradient is zero).
     pub rgb_clamped: [bool; 3],
+    /// `sigmoid(logit)·opacity_scale`: what the rasterizer composites.
     pub opacity: f64,
+    /// [`low_pass`]'s `sqrt(det(Σ2 + native)/det(Σ2 + total))`; exactly 1
+    /// without a box filter.
+    pub opacity_scale: f64,
     /// Camera-frame z (model units).
     pub depth: f64,
     pub nocs: [f64; 3],
@@ -116,6 +161,7 @@ pub fn project(
         model,
         cam_from_obj,
         camera,
+        low_pass: low_pass(settings.pixel_scale).map_err(RenderError::InvalidSettings)?,
         near: settings.near,
         sh_degree: effective_sh_degree(model, settings),
         nocs_box: nocs_box(model, settings)?,
@@ -131,6 +177,7 @@ struct Context<'a> {
     model: &'a GaussianModel,
     cam_from_obj: &'a Se3,
     camera: &'a Camera,
+    low_pass: LowPass,
     near: f64,
     sh_degree: u32,
     nocs_box: ([f64; 3], [f64; 3]),
@@ -160,10 +207,11 @@ impl Context<'_> {
 
         let (jacobian, jacobian_clamped) = projection_jacobian(self.camera, &p);
         let cov2 = jacobian * cov_cam * jacobian.transpose();
+        let filter = self.low_pass.total;
         let (a, b, c) = (
-            cov2[(0, 0)] + DILATION,
+            cov2[(0, 0)] + filter[0],
             cov2[(0, 1)],
-            cov2[(1, 1)] + DILATION,
+            cov2[(1, 1)] + filter[1],
         );
         let det = a * c - b * b;
         if !det.is_finite() {
@@ -178,8 +226,8 @@ impl Context<'_> {
         let conic = [c / det, -b / det, a / det];
         let mid = 0.5 * (a + c);
         let lambda = mid + (mid * mid - det).max(0.1).sqrt();
-        // The spec also culls radius 0, which cannot happen: the dilation
-        // keeps λ > 0.6, so the radius is at least 3.
+        // The spec also culls radius 0, which cannot happen: the low-pass
+        // keeps a and c above 1/12, so λ > 0.4 and the radius is at least 2.
         let radius_px = (3.0 * lambda.sqrt()).ceil();
         let mean2d = [k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy];
         if !(radius_px.is_finite() && mean2d.iter().all(|v| v.is_finite())) {
@@ -206,7 +254,15 @@ impl Context<'_> {
         let rgb_clamped = rgb_raw.map(|v| v < 0.0);
         let rgb = rgb_raw.map(|v| v.max(0.0));
 
-        let opacity = sigmoid(f64::from(model.opacity_logits[i]));
+        let opacity_scale = if self.low_pass.filters() {
+            let native = self.low_pass.native;
+            let det_native =
+                (cov2[(0, 0)] + native[0]) * (cov2[(1, 1)] + native[1]) - cov2[(0, 1)].powi(2);
+            (det_native / det).sqrt()
+        } else {
+            1.0
+        };
+        let opacity = sigmoid(f64::from(model.opacity_logits[i])) * opacity_scale;
         let (lo, hi) = self.nocs_box;
         let nocs = std::array::from_fn(|a| normalise_into(mean[a], lo[a], hi[a]));
 
@@ -230,6 +286,7 @@ impl Context<'_> {
             rgb,
             rgb_clamped,
             opacity,
+            opacity_scale,
             depth: p.z,
             nocs,
         })))
