@@ -398,13 +398,11 @@ fn gaussian_backward(
     if low_pass.filters() {
         // opacity = σ·sqrt(det(Σ2 + native)/det(Σ2 + total)), and
         // d log det(M) = tr(M⁻¹·dM).
+        // The projection kept (Σ2 + total)⁻¹ as the conic.
         let extra = [0, 1].map(|axis| low_pass.total[axis] - low_pass.native[axis]);
-        let native = Matrix2::new(a - extra[0], b, b, c - extra[1]);
-        let total = Matrix2::new(a, b, b, c);
-        let (Some(native_inv), Some(total_inv)) = (native.try_inverse(), total.try_inverse())
-        else {
-            unreachable!("both covariances are positive definite: the projection culled det ≤ 0")
-        };
+        let (an, cn) = (a - extra[0], c - extra[1]);
+        let native_inv = Matrix2::new(cn, -b, -b, an) / (an * cn - b * b);
+        let total_inv = Matrix2::new(g.conic[0], g.conic[1], g.conic[1], g.conic[2]);
         v_cov2 += (native_inv - total_inv) * (0.5 * v2.opacity * g.opacity);
     }
 
