@@ -165,6 +165,39 @@ class PoseNet:
         net's NOCS values of ``obj_id`` are normalised to; pass it as
         ``Renderer.render(..., nocs_box=...)`` to render what the net should
         predict. None for an object the net does not know."""
+    def predict(
+        self,
+        rgb: npt.ArrayLike,
+        mask: Union[npt.NDArray[np.bool_], npt.NDArray[np.uint8]],
+        *,
+        obj_id: int,
+        bbox: Optional[Tuple[int, int, int, int]] = None,
+    ) -> "NocsPrediction":
+        """The net's raw output on one frame: what ``Estimator.estimate`` turns
+        into a pose, for looking at or for a PnP of one's own.
+
+        ``rgb`` is the frame (H, W, 3), uint8 or float32 in [0, 1]; ``mask``
+        the object's (H, W) bool or uint8 (nonzero inside); ``bbox`` the
+        object's box ``(x, y, width, height)`` in frame pixels, by default the
+        mask's tight box as ``estimate`` uses. The net sees a square crop
+        centred on the box, its metadata's ``crop_scale`` times the box's
+        longer side, resampled to ``input_size``. ValueError for an unknown
+        ``obj_id``, an empty mask without a ``bbox``, a box of no area, or
+        arrays of the wrong shape."""
+
+class NocsPrediction(TypedDict):
+    """What ``PoseNet.predict`` returns; S is the net's ``input_size``."""
+
+    nocs: _F32
+    """(S, S, 3), each pixel's point in the object's ``nocs_box`` normalised
+    to [0, 1]³ (meaningless off the object)."""
+    confidence: Optional[_F32]
+    """(S, S) in [0, 1], or None when the export has no confidence output."""
+    mask: npt.NDArray[np.bool_]
+    """(S, S), the frame's mask resampled onto the crop (nearest pixel)."""
+    crop_to_frame: Tuple[float, float, float]
+    """(x0, y0, scale): crop pixel (i, j)'s centre is frame pixel
+    (x0 + scale·i, y0 + scale·j)."""
 
 class StageRecord(TypedDict):
     """What one stage of ``Estimator.refine`` or ``Estimator.estimate`` did."""

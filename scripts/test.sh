@@ -27,4 +27,9 @@ fi
 python3 -m maturin build --locked --strip --manifest-path python/Cargo.toml --interpreter python3 --out target/python/wheels
 python3 -m venv --system-site-packages target/python/venv
 target/python/venv/bin/python -m pip install -q --no-index --find-links target/python/wheels gs2pose
-target/python/venv/bin/python -m pytest -q python/tests
+# The Pose-Unet's training code (python/training) needs torch, in this venv
+# only: setup.sh leaves it out, so the demo never waits for it. PyPI's Linux
+# torch is the CUDA build (about 5 GiB installed with its nvidia-* wheels,
+# 2 minutes here); it runs on the CPU when there is no GPU.
+target/python/venv/bin/python -m pip install -q --no-cache-dir "torch==2.15.*" "torchvision==0.29.*" pillow
+target/python/venv/bin/python -m pytest -q python/tests python/training/tests

@@ -246,14 +246,7 @@ impl TargetArgs {
             .transpose()?;
         let k: Matrix3<f64> = f64_matrix("K", K)?;
         let intrinsics = Intrinsics::from_matrix(&k).map_err(|e| argument_error("K", &e))?;
-        let side = |n: usize| {
-            u32::try_from(n).map_err(|_| {
-                PyValueError::new_err(format!(
-                    "rgb has a side of {n} pixels, too long for a camera"
-                ))
-            })
-        };
-        let (width, height) = (side(width)?, side(height)?);
+        let (width, height) = (image_side(width)?, image_side(height)?);
         Ok(Self {
             rgb,
             mask: bop::Mask {
@@ -277,22 +270,37 @@ impl TargetArgs {
         }
     }
 
-    /// The colour as 8-bit sRGB, what the Pose-Unet reads (exactly the
-    /// caller's bytes when rgb was uint8).
     fn rgb8(&self) -> PyResult<RgbImage> {
-        let bytes = self
-            .rgb
-            .iter()
-            .flatten()
-            .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
-            .collect();
-        RgbImage::from_raw(self.camera.width, self.camera.height, bytes)
-            .ok_or_else(|| PyRuntimeError::new_err("internal: rgb buffer of the wrong size"))
+        rgb8(
+            &self.rgb,
+            self.camera.width as usize,
+            self.camera.height as usize,
+        )
     }
 }
 
+/// The colour as 8-bit sRGB, what the Pose-Unet reads (exactly the caller's
+/// bytes when rgb was uint8).
+pub(crate) fn rgb8(rgb: &[[f32; 3]], width: usize, height: usize) -> PyResult<RgbImage> {
+    let bytes = rgb
+        .iter()
+        .flatten()
+        .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
+        .collect();
+    RgbImage::from_raw(image_side(width)?, image_side(height)?, bytes)
+        .ok_or_else(|| PyRuntimeError::new_err("internal: rgb buffer of the wrong size"))
+}
+
+fn image_side(n: usize) -> PyResult<u32> {
+    u32::try_from(n).map_err(|_| {
+        PyValueError::new_err(format!(
+            "rgb has a side of {n} pixels, too long for a camera"
+        ))
+    })
+}
+
 /// The colour image as [0, 1] floats, with its height and width.
-fn rgb_image(value: &Bound<'_, PyAny>) -> PyResult<(Vec<[f32; 3]>, usize, usize)> {
+pub(crate) fn rgb_image(value: &Bound<'_, PyAny>) -> PyResult<(Vec<[f32; 3]>, usize, usize)> {
     let shape = [Dim::Any("H"), Dim::Any("W"), Dim::Is(3)];
     let dtypes = "uint8 or float32";
     let (flat, found) = if is_array_of::<u8>(value) {
@@ -312,7 +320,11 @@ fn rgb_image(value: &Bound<'_, PyAny>) -> PyResult<(Vec<[f32; 3]>, usize, usize)
 
 /// The mask as one bool per pixel: bool, or uint8 with nonzero inside (as
 /// BOP's mask PNGs read).
-fn mask_pixels(name: &str, value: &Bound<'_, PyAny>, shape: &[Dim]) -> PyResult<Vec<bool>> {
+pub(crate) fn mask_pixels(
+    name: &str,
+    value: &Bound<'_, PyAny>,
+    shape: &[Dim],
+) -> PyResult<Vec<bool>> {
     let dtypes = "bool or uint8";
     if is_array_of::<u8>(value) {
         let (bytes, _) = typed_array::<u8>(name, value, shape, dtypes)?;

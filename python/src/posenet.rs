@@ -5,10 +5,13 @@
 use std::path::PathBuf;
 
 use pipeline::CoarseInit;
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
-use crate::arrays::MM_PER_M;
+use crate::arrays::{to_numpy, Dim, MM_PER_M};
 use crate::errors::IntoPyResult;
+use crate::estimate::{mask_pixels, rgb8, rgb_image};
 
 type Corner = (f64, f64, f64);
 
@@ -73,6 +76,79 @@ impl PyPoseNet {
             .map(|b| (mm(&b.min_m), mm(&b.max_m)))
     }
 
+    /// The net's raw output on one frame: what ``Estimator.estimate`` turns
+    /// into a pose, for looking at or for a PnP of one's own.
+    ///
+    /// ``rgb`` is the frame (H, W, 3), uint8 or float32 in [0, 1]; ``mask``
+    /// the object's (H, W) bool or uint8 (nonzero inside); ``bbox`` the
+    /// object's box ``(x, y, width, height)`` in frame pixels, by default
+    /// the mask's tight box as ``estimate`` uses. The net sees a square
+    /// crop centred on the box, its metadata's ``crop_scale`` times the
+    /// box's longer side, resampled to ``input_size``.
+    ///
+    /// Returns a dict: ``nocs`` (S, S, 3) float32, each pixel's point in
+    /// the object's ``nocs_box`` normalised to [0, 1]³ (meaningless off the
+    /// object); ``confidence`` (S, S) float32 in [0, 1], or None when the
+    /// export has no confidence output; ``mask`` (S, S) bool, the mask
+    /// resampled onto the crop; ``crop_to_frame`` ``(x0, y0, scale)``: crop
+    /// pixel (i, j)'s centre is frame pixel ``(x0 + scale·i, y0 + scale·j)``.
+    /// ValueError for an unknown ``obj_id``, an empty mask without a
+    /// ``bbox``, a box of no area, or arrays of the wrong shape.
+    #[pyo3(signature = (rgb, mask, *, obj_id, bbox=None))]
+    fn predict<'py>(
+        &mut self,
+        py: Python<'py>,
+        rgb: &Bound<'py, PyAny>,
+        mask: &Bound<'py, PyAny>,
+        obj_id: u32,
+        bbox: Option<(i32, i32, i32, i32)>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (pixels, height, width) = rgb_image(rgb)?;
+        let inside = mask_pixels("mask", mask, &[Dim::Is(height), Dim::Is(width)])?;
+        let frame = rgb8(&pixels, width, height)?;
+        let mask = bop::Mask {
+            width: frame.width(),
+            height: frame.height(),
+            inside,
+        };
+        let bbox = match bbox {
+            Some((x, y, w, h)) if w > 0 && h > 0 => bop::BBox {
+                x,
+                y,
+                width: w,
+                height: h,
+            },
+            Some(b) => {
+                return Err(PyValueError::new_err(format!(
+                    "bbox {b:?} has no area (width and height must be positive)"
+                )))
+            }
+            None => pipeline::mask_bbox(&mask).ok_or_else(|| {
+                PyValueError::new_err(
+                    "the mask is empty: give a bbox, or a mask with the object in it",
+                )
+            })?,
+        };
+        let net = &mut self.coarse.net;
+        let prediction = py
+            .detach(|| net.predict(&frame, &mask, &bbox, obj_id))
+            .py()?;
+        let side = prediction.nocs.width as usize;
+        let nocs = prediction.nocs.nocs.iter().flatten().copied().collect();
+        let out = PyDict::new(py);
+        out.set_item("nocs", to_numpy(py, (side, side, 3), nocs)?)?;
+        match prediction.nocs.confidence {
+            Some(confidence) => {
+                out.set_item("confidence", to_numpy(py, (side, side), confidence)?)?
+            }
+            None => out.set_item("confidence", py.None())?,
+        }
+        out.set_item("mask", to_numpy(py, (side, side), prediction.mask.inside)?)?;
+        let window = prediction.nocs.window;
+        out.set_item("crop_to_frame", (window.x0, window.y0, window.scale))?;
+        Ok(out)
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "PoseNet({}, objects {:?}, {}×{} input)",
@@ -88,6 +164,12 @@ impl PyPoseNet {
 /// imports (a virtual environment's, say, where ``python3`` on ``PATH`` may
 /// be another Python); None when it has none.
 fn interpreter_runtime_library(py: Python<'_>) -> Option<PathBuf> {
-    let file: PathBuf = py.import("onnxruntime").ok()?.getattr("__file__").ok()?.extract().ok()?;
+    let file: PathBuf = py
+        .import("onnxruntime")
+        .ok()?
+        .getattr("__file__")
+        .ok()?
+        .extract()
+        .ok()?;
     coarse::runtime_library_in(file.parent()?).ok()
 }

@@ -249,6 +249,56 @@ def test_posenet_finds_onnxruntime_from_the_running_interpreter(tmp_path):
     assert done.stdout.strip() == str(LMO_OBJECTS)
 
 
+def test_posenet_predicts_the_nocs_rendered_at_the_truth(renderer, lmo_models, posenet, lmo_targets):
+    """The raw NOCS image of each real target of the demo's (held-out) frames
+    against the NOCS the model renders at the ground truth, in the crop the
+    net saw (`crop_to_frame` turned into the crop's camera)."""
+    size = posenet.input_size
+    errors, blind = [], []
+    for target in lmo_targets:
+        obj_id, mask = target["obj_id"], target["mask"]
+        if (mask > 0).sum() < 400:
+            continue  # a sliver: its crop says little
+        out = posenet.predict(target["rgb"], mask, obj_id=obj_id)
+        assert out["nocs"].shape == (size, size, 3) and out["nocs"].dtype == np.float32
+        assert out["confidence"].shape == (size, size) and out["mask"].dtype == np.bool_
+        x0, y0, scale = out["crop_to_frame"]
+        ys, xs = np.nonzero(mask)
+        box = (xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1)
+        # The default box is the mask's tight box; the window is centred on it.
+        np.testing.assert_array_equal(posenet.predict(target["rgb"], mask, obj_id=obj_id, bbox=box)["nocs"], out["nocs"])
+        assert x0 + scale * (size - 1) / 2 == pytest.approx(box[0] + box[2] / 2 - 0.5)
+        assert y0 + scale * (size - 1) / 2 == pytest.approx(box[1] + box[3] / 2 - 0.5)
+        assert scale * size > max(box[2], box[3])
+        K, (fx, fy, cx, cy) = target["K"], (target["K"][0, 0], target["K"][1, 1], target["K"][0, 2], target["K"][1, 2])
+        crop_K = np.array([[fx / scale, 0, (cx - x0) / scale], [0, fy / scale, (cy - y0) / scale], [0, 0, 1]])
+        truth = renderer.render(lmo_models[obj_id], crop_K, target["truth"], (size, size), nocs_box=posenet.nocs_box(obj_id))  # fmt: skip
+        on_object = out["mask"] & (truth["alpha"] > 0.5)
+        expected = truth["nocs"][on_object] / truth["alpha"][on_object][:, None]
+        errors.append(np.abs(out["nocs"][on_object] - expected).mean())
+        blind.append(np.abs(0.5 - expected).mean())
+    assert len(errors) >= 10
+    # Measured: median 0.067 over the 16 (one occluded ape 0.31); the box
+    # centre everywhere, 0.21. README's table: 0.056 over the 25 held-out frames.
+    assert np.median(errors) < 0.1 and np.median(errors) < 0.5 * np.median(blind), (errors, blind)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (dict(obj_id=2), r"object 2 is not one the model .* was trained on \(it knows \[1, 5, 6, 8, 9, 10, 11, 12\]\)"),
+        (dict(mask=np.zeros((480, 640), bool)), r"the mask is empty: give a bbox"),
+        (dict(bbox=(10, 10, 0, 5)), r"bbox \(10, 10, 0, 5\) has no area"),
+        (dict(mask=np.ones((480, 639), bool)), r"mask must be a bool or uint8 numpy array of shape \(480, 640\)"),
+    ],
+)  # fmt: skip
+def test_posenet_predict_bad_input(posenet, lmo_targets, change, message):
+    target = lmo_targets[0]
+    args = dict(rgb=target["rgb"], mask=target["mask"], obj_id=target["obj_id"]) | change
+    with pytest.raises(ValueError, match=message):
+        posenet.predict(**args)
+
+
 def test_missing_onnx_file_raises_file_not_found_naming_it(tmp_path):
     path = tmp_path / "no_such_posenet.onnx"
     with pytest.raises(FileNotFoundError, match=str(path)):

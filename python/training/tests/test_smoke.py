@@ -1,6 +1,7 @@
 """Smoke test: a few training steps on random tensors lower the loss, and the
-export carries the contract `crates/coarse` reads (run by onnxruntime here;
-`PoseNet::load` reads the same file).
+export carries the contract `crates/coarse` reads: onnxruntime runs it here,
+and where the `gs2pose` module is installed (as `scripts/test.sh` does), its
+`PoseNet`, i.e. `crates/coarse`, loads it and predicts what torch does.
 
 python3 -m pytest python/training/tests   (or: python3 python/training/tests/test_smoke.py)
 """
@@ -11,10 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import onnxruntime
+import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from gs2pose_training.dataset import network_input  # noqa: E402
 from gs2pose_training.export import export_onnx, metadata  # noqa: E402
 from gs2pose_training.model import PoseUnet, masked_l1  # noqa: E402
 from gs2pose_training.train import train_steps, training_set  # noqa: E402
@@ -98,6 +101,41 @@ def test_training_lowers_the_loss_and_the_export_runs():
             assert np.abs(onnx_nocs - torch_nocs.numpy()).max() < 1e-4
 
 
+def test_the_rust_posenet_predicts_what_torch_does():
+    """Crop, normalisation, channel order and head choice of `crates/coarse`
+    against the torch model the export came from: with `crop_scale` 1 and
+    the box the whole S×S frame, the crop is the frame itself."""
+    gs2pose = pytest.importorskip("gs2pose")
+    torch.manual_seed(1)
+    model = PoseUnet(num_objects=2, depth=18, width=16)
+    train_steps(model, random_batches(count=1), steps=3, lr=0.05)
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (SIZE, SIZE, 3), dtype=np.uint8)
+    mask = np.zeros((SIZE, SIZE), dtype=bool)
+    mask[8:50, 12:60] = True
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "pose_unet.onnx"
+        export_onnx(model, path, SIZE, metadata(SIZE, [1, 5], {1: ([-0.04] * 3, [0.04] * 3), 5: ([-0.1] * 3, [0.1] * 3)}, crop_scale=1.0))
+        net = gs2pose.PoseNet.load(path)
+        assert net.object_ids == [1, 5] and net.input_size == SIZE
+        image = network_input(torch.from_numpy(rgb).permute(2, 0, 1).float() / 255, torch.from_numpy(mask).float()[None])
+        predicted = []
+        for index, obj_id in enumerate([1, 5]):
+            got = net.predict(rgb, mask, obj_id=obj_id, bbox=(0, 0, SIZE, SIZE))
+            predicted.append(got["nocs"])
+            with torch.no_grad():
+                nocs, confidence = model.eval()(image[None], torch.tensor([index]))
+            assert got["crop_to_frame"] == (0.0, 0.0, 1.0)
+            np.testing.assert_array_equal(got["mask"], mask)
+            assert got["nocs"].shape == (SIZE, SIZE, 3) and got["nocs"].dtype == np.float32
+            np.testing.assert_allclose(got["nocs"], nocs[0].permute(1, 2, 0).numpy(), atol=1e-4)
+            np.testing.assert_allclose(got["confidence"], confidence[0, 0].numpy(), atol=1e-4)
+        # The heads answer differently, so matching torch means the right head was picked.
+        assert np.abs(predicted[0] - predicted[1]).max() > 1e-2
+        with pytest.raises(ValueError, match="2"):
+            net.predict(rgb, mask, obj_id=2)
+
+
 def test_masked_l1_ignores_pixels_outside_the_mask():
     nocs = torch.zeros(1, 3, 4, 4)
     target = torch.ones(1, 3, 4, 4)
@@ -110,5 +148,6 @@ def test_masked_l1_ignores_pixels_outside_the_mask():
 if __name__ == "__main__":
     test_folders_are_drawn_from_together_as_often_as_repeat_says()
     test_training_lowers_the_loss_and_the_export_runs()
+    test_the_rust_posenet_predicts_what_torch_does()
     test_masked_l1_ignores_pixels_outside_the_mask()
     print("ok")
