@@ -49,7 +49,7 @@ fn json_error(path: &Path, field: Option<String>, e: serde_json::Error) -> BopEr
 /// be. BOP stores R to 8 decimals, but some annotations are much further off:
 /// LM-O's ground truth reaches 9.4e-3. Such rotations are projected onto the
 /// nearest rotation here, at the file boundary.
-const ROTATION_TOLERANCE: f64 = 0.05;
+pub const ROTATION_TOLERANCE: f64 = 0.05;
 
 /// A pose from BOP's row-major R and a translation in millimetres; the
 /// result's translation is in metres. `key` names the entry for errors.

@@ -35,7 +35,7 @@ mod scene;
 pub use dataset::{read_targets, Dataset, DatasetCamera, Split, Target};
 pub use error::{BopError, Result};
 pub use images::{sample_rgb_bilinear, unit_rgb, DepthMap, Mask};
-pub use json::read_json;
+pub use json::{read_json, ROTATION_TOLERANCE};
 pub use mesh::Mesh;
 pub use models_info::{read_models_info, ContinuousSymmetry, ModelInfo};
 pub use results::{read_results, write_results, ResultRow, ResultsWriter};

@@ -1,7 +1,7 @@
 //! Parsers for the numbers users type on the command line.
 
 use anyhow::{bail, Context, Result};
-use lie::{Intrinsics, Matrix3, Se3, Vector3};
+use lie::{Intrinsics, Matrix3, Se3, So3, Vector3};
 
 /// `N` numbers separated by spaces and/or commas.
 pub fn numbers<const N: usize>(text: &str, what: &str) -> Result<[f64; N]> {
@@ -34,12 +34,15 @@ pub fn size(text: &str) -> Result<(u32, u32)> {
 }
 
 /// "r11 r12 r13 r21 r22 r23 r31 r32 r33 t1 t2 t3": R row-major, as BOP's
-/// `cam_R_m2c`, then t, in the model's units.
+/// `cam_R_m2c`, then t, in the model's units. R is taken as the files'
+/// reader takes it: BOP's annotations are only near orthonormal, so within
+/// [`bop::ROTATION_TOLERANCE`] it is projected onto the nearest rotation.
 pub fn cam_from_obj(text: &str) -> Result<Se3> {
     let v = numbers::<12>(text, "--cam-from-obj")?;
-    let r = Matrix3::from_row_slice(&v[..9]);
+    let r = So3::from_matrix_with_tolerance(&Matrix3::from_row_slice(&v[..9]), bop::ROTATION_TOLERANCE)
+        .context("--cam-from-obj")?;
     let t = Vector3::new(v[9], v[10], v[11]);
-    Se3::from_rt(&r, &t).context("--cam-from-obj")
+    Se3::from_rt(r.matrix(), &t).context("--cam-from-obj")
 }
 
 /// "x0,y0,w,h": a window of the camera's image, which may extend past it.
@@ -61,6 +64,11 @@ mod tests {
         let pose = cam_from_obj("0 -1 0 1 0 0 0 0 1 10 20 300").unwrap();
         let p = pose.transform(&Vector3::new(1.0, 0.0, 0.0));
         assert!((p - Vector3::new(10.0, 21.0, 300.0)).norm() < 1e-9);
+        // As LM-O's scene_gt.json writes it: 2.9e-4 from orthonormal.
+        let lmo = "0.89556014 0.43540977 0.09319581 0.43772791 -0.82255369 -0.36341162 -0.08157829 0.36621224 \
+                   -0.92709042 -24.87779034 -15.64017889 1097.18626032";
+        let r = *cam_from_obj(lmo).unwrap().rotation.matrix();
+        assert!((r.transpose() * r - Matrix3::identity()).abs().max() < 1e-12 && (r[(0, 0)] - 0.89556014).abs() < 1e-3);
     }
 
     #[test]

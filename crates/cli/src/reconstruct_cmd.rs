@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use recon::{FrameViewOptions, MeshViewOptions, ReconOptions};
+use recon::{FrameViewOptions, MeshViewOptions, ReconOptions, ViewSampling};
 
 #[derive(clap::Args)]
 pub struct ReconstructArgs {
@@ -49,9 +49,13 @@ pub struct ReconstructArgs {
     /// Mesh views: number of viewpoints on the sphere.
     #[arg(long, default_value_t = 100)]
     views: usize,
-    /// Mesh views: square crop size in pixels.
-    #[arg(long, default_value_t = 128)]
-    crop: u32,
+    /// Mesh views: "auto" samples the object as finely as the frames of
+    /// --split do (the median focal length over distance of its GT poses),
+    /// the crop as large as that needs; N: square crops of N pixels. A model
+    /// trained on coarser pixels than it is fitted to has shrunken
+    /// silhouettes there (and on finer ones, grown).
+    #[arg(long, default_value = "auto", value_parser = parse_crop)]
+    crop: Crop,
     /// Gaussians sampled on the mesh surface to start from.
     #[arg(long, default_value_t = 5000)]
     init_gaussians: usize,
@@ -62,11 +66,36 @@ pub struct ReconstructArgs {
     seed: u64,
 }
 
+#[derive(Clone, Copy)]
+enum Crop {
+    Auto,
+    Pixels(u32),
+}
+
+fn parse_crop(text: &str) -> Result<Crop, String> {
+    match text {
+        "auto" => Ok(Crop::Auto),
+        _ => match text.parse::<u32>() {
+            Ok(n) if n >= 8 => Ok(Crop::Pixels(n)),
+            _ => Err(format!("expected \"auto\" or a crop size of at least 8 pixels, got {text:?}")),
+        },
+    }
+}
+
 pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
     let dataset = bop::Dataset::open(&args.dataset)?;
     let mesh = dataset.model(args.obj_id)?;
     let (train, held_out) = if args.from_mesh {
-        let options = MeshViewOptions { views: args.views, crop: args.crop, seed: args.seed, ..Default::default() };
+        let sampling = match args.crop {
+            Crop::Pixels(n) => ViewSampling::Crop(n),
+            Crop::Auto => {
+                let s = recon::frame_sampling(&dataset, args.obj_id, &args.split)
+                    .context("--crop auto measures the sampling of the object's frames; give --crop N instead")?;
+                eprintln!("--crop auto: the frames of split {} sample object {} at {:.3} px/mm", args.split, args.obj_id, s / 1000.0);
+                ViewSampling::PixelsPerMetre(s)
+            }
+        };
+        let options = MeshViewOptions { views: args.views, sampling, seed: args.seed, ..Default::default() };
         let source = dataset.root().join("models");
         recon::split_held_out(recon::mesh_views(&mesh, &source, &options)?, args.held_out)
     } else {
@@ -111,7 +140,17 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
     model.clone().rescaled(1000.0).save_ply(&args.out).with_context(|| format!("writing {}", args.out.display()))?;
     let (evaluation, renders) = recon::evaluate(&ctx, &model, &held_out)?;
     recon::write_grid(&args.out.with_extension("held_out.png"), &held_out, &renders)?;
-    let summary = serde_json::json!({ "training": report, "held_out": evaluation });
+    let mut summary = serde_json::json!({ "training": report, "held_out": evaluation });
+    if args.from_mesh {
+        // How finely the views sampled the object: the pixel its edges are tuned to.
+        let camera = &train.first().context("no training views")?.camera;
+        let distance_mm = 1000.0 * MeshViewOptions::default().distance_m;
+        summary["mesh_views"] = serde_json::json!({
+            "crop_px": camera.width,
+            "focal_px": camera.intrinsics.fx,
+            "pixels_per_mm": camera.intrinsics.fx / distance_mm,
+        });
+    }
     recon::write_json(&args.out.with_extension("json"), &summary)?;
     eprintln!(
         "{} Gaussians; held out: masked PSNR {:.2} dB, SSIM {:.3}, IoU {:.3}; {:.1} s ({:.2} it/s)",

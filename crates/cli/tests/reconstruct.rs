@@ -1,6 +1,7 @@
-//! `gs2pose reconstruct` from the real-frame path, on a small synthetic BOP
+//! `gs2pose reconstruct` on a small synthetic BOP
 //! dataset: named held-out frames are scored and reported by frame id and
-//! never trained on; a held-out frame that gives no view is refused by name.
+//! never trained on; a held-out frame that gives no view is refused by name;
+//! mesh views sample the object as its frames do (`--crop auto`).
 
 mod common;
 
@@ -32,4 +33,34 @@ fn named_held_out_frames_are_reported_by_id_and_not_trained_on() {
     let stderr = String::from_utf8_lossy(&failed.stderr);
     assert!(!failed.status.success(), "a held-out frame that does not exist was accepted");
     assert!(stderr.contains("image 7") && stderr.contains("held_out.json"), "{stderr}");
+}
+
+#[test]
+fn mesh_views_sample_the_object_as_its_frames_do_unless_told_a_crop() {
+    let dir = fresh_dir("reconstruct_mesh_sampling");
+    let (models, dataset) = (lmo_model_subset(&dir, &[1]), dir.join("synthetic"));
+    gs2pose([
+        "synth", "--models", path_arg(&models), "--out", path_arg(&dataset), "--objects", "1", "--scenes", "1", "--frames", "3",
+        "--seed", "5", "--width", "160", "--height", "120", "--distance-mm", "350,450", "--clutter", "0",
+    ]);
+    let mesh_views = |crop: &str| {
+        let out = dir.join(format!("crop_{crop}.ply"));
+        let log = gs2pose([
+            "reconstruct", "--dataset", path_arg(&dataset), "--obj-id", "1", "--from-mesh", "--views", "4", "--held-out", "4",
+            "--iters", "2", "--init-gaussians", "200", "--crop", crop, "--out", path_arg(&out),
+        ]);
+        let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.with_extension("json")).unwrap()).unwrap();
+        (log, report["mesh_views"].clone())
+    };
+    // The LM-O camera at 160 px: fx 143 px, so 0.32–0.41 px/mm at 350–450 mm.
+    let (log, auto) = mesh_views("auto");
+    let s = auto["pixels_per_mm"].as_f64().unwrap();
+    assert!((0.30..0.43).contains(&s) && log.contains("--crop auto"), "{auto} {log}");
+    // 0.9 of the crop holds the ape's bounding sphere, a little wider than its 102 mm diameter.
+    let crop = auto["crop_px"].as_f64().unwrap();
+    assert!((1.0..1.3).contains(&(0.9 * crop / (s * 102.1))), "{auto}");
+    let (_, fixed) = mesh_views("24");
+    assert_eq!(fixed["crop_px"], 24, "{fixed}");
+    let bad = gs2pose_output(["reconstruct", "--dataset", path_arg(&dataset), "--obj-id", "1", "--from-mesh", "--crop", "big", "--out", "x.ply"]);
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("\"auto\""), "{bad:?}");
 }

@@ -14,6 +14,8 @@ pub enum ReconError {
     NonFinitePose { view: usize },
     #[error("view {view}: `{field}` is not finite at pixel {pixel}")]
     NonFinite { view: usize, field: &'static str, pixel: usize },
+    #[error("split {split} has no ground-truth instance of object {obj_id} in front of its camera")]
+    NoInstances { obj_id: u32, split: String },
     #[error("the initial model is empty")]
     EmptyModel,
     #[error("option `{field}`: {problem}")]

@@ -135,6 +135,33 @@ pub fn frame_views(dataset: &Dataset, obj_id: u32, options: &FrameViewOptions) -
     Ok(views)
 }
 
+/// How finely the frames of `split` sample object `obj_id`, in pixels per
+/// metre at the object: the median over its ground-truth instances of
+/// `fx / z` of its bounding-sphere centre. Mesh views made at this sampling
+/// ([`crate::ViewSampling::PixelsPerMetre`]) train a model for the pixels
+/// it will be fitted to.
+pub fn frame_sampling(dataset: &Dataset, obj_id: u32, split: &str) -> Result<f64> {
+    let models_dir = dataset.root().join("models");
+    let (centre, _) = synth::Model::load(&synth::model_path(&models_dir, obj_id))?.bounding_sphere();
+    let split_data = dataset.split(split)?;
+    let mut samples = Vec::new();
+    for scene in split_data.scenes() {
+        for frame in scene?.frames() {
+            for gt in frame.gt.iter().filter(|g| g.obj_id == obj_id) {
+                let z = gt.cam_from_obj.transform(&centre).z;
+                if z > 0.0 {
+                    samples.push(frame.camera()?.intrinsics.fx / z);
+                }
+            }
+        }
+    }
+    if samples.is_empty() {
+        return Err(ReconError::NoInstances { obj_id, split: split.into() });
+    }
+    samples.sort_by(f64::total_cmp);
+    Ok(samples[samples.len() / 2])
+}
+
 /// Training and held-out views when the held-out frames are named: the
 /// views of `held_out` (each must exist, show `obj_id` and meet
 /// `visib_min`, whatever `every` and `frames` say) and the views of

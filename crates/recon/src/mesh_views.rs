@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use splat::{GaussianModel, InitOptions};
 
-use crate::error::Result;
+use crate::error::{ReconError, Result};
 use crate::view::View;
 
 /// How the views of a mesh are taken.
@@ -18,8 +18,7 @@ pub struct MeshViewOptions {
     pub views: usize,
     /// Camera distance from the centre, metres (LM-O objects sit at ~0.6–1.2 m).
     pub distance_m: f64,
-    /// Square crop size in pixels.
-    pub crop: u32,
+    pub sampling: ViewSampling,
     /// The object's bounding sphere spans this fraction of the crop width.
     pub fill: f64,
     /// `synth::Light::random` variation per view (0: the default light).
@@ -31,8 +30,56 @@ pub struct MeshViewOptions {
 
 impl Default for MeshViewOptions {
     fn default() -> Self {
-        Self { views: 100, distance_m: 0.9, crop: 128, fill: 0.9, light_variation: 0.3, with_depth: true, seed: 0 }
+        Self {
+            views: 100,
+            distance_m: 0.9,
+            sampling: ViewSampling::Crop(128),
+            fill: 0.9,
+            light_variation: 0.3,
+            with_depth: true,
+            seed: 0,
+        }
     }
+}
+
+/// How finely the views sample the object. It matters beyond detail: the
+/// renderer's 0.3 px² low-pass is fixed in pixels, so a model's edges are
+/// tuned to the pixel it was trained at. Rendered on finer pixels its
+/// silhouette shrinks, on coarser ones it grows: the LM-O models trained at
+/// 96 px crops covered 3.6 % less than the mesh for the driller (trained at
+/// 0.33 px/mm, seen at 0.59 px/mm in the frames) and 1.3 % more for the ape
+/// (0.85 → 0.64 px/mm), in the order of that ratio for all eight.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ViewSampling {
+    /// Square crops of this many pixels, whatever the object's size.
+    Crop(u32),
+    /// The sampling of a camera with this focal length over distance
+    /// (pixels per metre at the object, as [`crate::frame_sampling`]
+    /// measures in real frames); the crop is as large as `fill` needs.
+    PixelsPerMetre(f64),
+}
+
+impl ViewSampling {
+    /// The crop size and focal length (pixels) for a bounding sphere of
+    /// `radius_m` seen from `options.distance_m`.
+    fn camera(&self, radius_m: f64, options: &MeshViewOptions) -> Result<(u32, f64)> {
+        let diameter = 2.0 * radius_m.max(1e-6);
+        match *self {
+            Self::Crop(crop) => Ok((crop, options.fill * f64::from(crop) * options.distance_m / diameter)),
+            Self::PixelsPerMetre(s) if s.is_finite() && s > 0.0 => {
+                let crop = (s * diameter / options.fill).ceil().max(8.0);
+                if crop > 4096.0 {
+                    return Err(bad_sampling(format!("{s} px/m gives a {crop} px crop (at most 4096)")));
+                }
+                Ok((crop as u32, s * options.distance_m))
+            }
+            Self::PixelsPerMetre(s) => Err(bad_sampling(format!("must be finite and > 0, got {s} px/m"))),
+        }
+    }
+}
+
+fn bad_sampling(problem: String) -> ReconError {
+    ReconError::InvalidOption { field: "sampling", problem }
 }
 
 /// `n` unit directions spread evenly over the sphere (Fibonacci lattice).
@@ -66,9 +113,9 @@ pub fn look_at(centre: &Vector3<f64>, direction: &Vector3<f64>, distance: f64) -
 pub fn mesh_views(mesh: &bop::Mesh, source: &Path, options: &MeshViewOptions) -> Result<Vec<View>> {
     let model = synth::Model::from_mesh(mesh, source)?;
     let (centre, radius) = model.bounding_sphere();
-    let focal = options.fill * f64::from(options.crop) * options.distance_m / (2.0 * radius.max(1e-6));
-    let c = 0.5 * f64::from(options.crop) - 0.5;
-    let camera = Camera::new(Intrinsics::new(focal, focal, c, c)?, options.crop, options.crop);
+    let (crop, focal) = options.sampling.camera(radius, options)?;
+    let c = 0.5 * f64::from(crop) - 0.5;
+    let camera = Camera::new(Intrinsics::new(focal, focal, c, c)?, crop, crop);
     let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
     fibonacci_sphere(options.views)
         .iter()
@@ -115,6 +162,20 @@ mod tests {
             let pose = look_at(&centre, &d, 0.9).expect("pose");
             let p = pose.transform(&centre);
             assert!(p.x.abs() < 1e-9 && p.y.abs() < 1e-9 && (p.z - 0.9).abs() < 1e-9, "{p:?}");
+        }
+    }
+
+    #[test]
+    fn a_sampling_in_pixels_per_metre_sizes_the_crop_to_the_object() {
+        let options = MeshViewOptions { fill: 0.8, distance_m: 0.5, ..Default::default() };
+        // A 0.1 m sphere at 600 px/m spans 60 px: a 75 px crop at fill 0.8.
+        let (crop, focal) = ViewSampling::PixelsPerMetre(600.0).camera(0.05, &options).expect("camera");
+        assert_eq!((crop, focal), (75, 300.0));
+        // The same sphere in a fixed 96 px crop: 0.8 × 96 px across.
+        let (crop, focal) = ViewSampling::Crop(96).camera(0.05, &options).expect("camera");
+        assert!(crop == 96 && (focal * 0.1 / 0.5 - 0.8 * 96.0).abs() < 1e-9, "{focal}");
+        for bad in [0.0, -1.0, f64::NAN, 1e9] {
+            assert!(ViewSampling::PixelsPerMetre(bad).camera(0.05, &options).is_err(), "{bad}");
         }
     }
 

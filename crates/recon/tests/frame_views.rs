@@ -144,6 +144,21 @@ fn frame_views_follow_visibility_every_and_the_frame_list() {
         check_crop(view, source, &centre);
     }
 
+    // The sampling mesh views should copy: the median fx / z of the ape's
+    // instances, within what the 0.35–0.6 m poses allow.
+    let sampling = recon::frame_sampling(&dataset, APE, "test").expect("sampling");
+    let per_instance: Vec<f64> = all
+        .iter()
+        .map(|c| c.frame.camera().expect("camera").intrinsics.fx / c.cam_from_obj.transform(&centre).z)
+        .collect();
+    let fx = per_instance[0] * all[0].cam_from_obj.transform(&centre).z;
+    assert!(fx / 0.62 < sampling && sampling < fx / 0.33, "{sampling} px/m for fx {fx}");
+    let finer = per_instance.iter().filter(|&&s| s > sampling).count();
+    let coarser = per_instance.iter().filter(|&&s| s < sampling).count();
+    assert!(finer.abs_diff(coarser) <= 1, "the median: {finer} finer, {coarser} coarser of {per_instance:?}");
+    let none = recon::frame_sampling(&dataset, CAT, "test");
+    assert!(matches!(&none, Err(ReconError::NoInstances { obj_id: CAT, .. })), "{:?}", none.as_ref().err());
+
     let every_2 = recon::frame_views(&dataset, APE, &FrameViewOptions { every: 2, ..options.clone() }).expect("views");
     let expected: Vec<FrameId> = qualifying.iter().step_by(2).map(|c| c.id).collect();
     assert_eq!(ids(&sources(&every_2, &all)), expected, "every 2nd qualifying frame");

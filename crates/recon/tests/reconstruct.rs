@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use lie::{Camera, Intrinsics, Se3};
-use recon::{MeshViewOptions, ReconError, ReconOptions, View};
+use recon::{MeshViewOptions, ReconError, ReconOptions, View, ViewSampling};
 
 /// A 6 cm cube whose faces have six different colours (vertices repeated
 /// per face so the colours do not blend across edges), centred at the origin.
@@ -98,7 +98,7 @@ fn kernels_pass_naga_validation() {
 #[test]
 fn reconstructs_a_coloured_cube_from_mesh_views() {
     let mesh = coloured_cube();
-    let options = MeshViewOptions { views: 30, crop: 48, seed: 3, ..Default::default() };
+    let options = MeshViewOptions { views: 30, sampling: ViewSampling::Crop(48), seed: 3, ..Default::default() };
     let views = recon::mesh_views(&mesh, Path::new("coloured cube"), &options).expect("views");
     let (train, held_out) = recon::split_held_out(views, 5);
     assert_eq!((train.len(), held_out.len()), (24, 6));
