@@ -47,8 +47,8 @@ impl Default for MeshViewOptions {
 /// tuned to the pixel it was trained at. Rendered on finer pixels its
 /// silhouette shrinks, on coarser ones it grows: the LM-O models trained at
 /// 96 px crops covered 3.6 % less than the mesh for the driller (trained at
-/// 0.33 px/mm, seen at 0.59 px/mm in the frames) and 1.3 % more for the ape
-/// (0.85 → 0.64 px/mm), in the order of that ratio for all eight.
+/// 0.30 px/mm, seen at 0.59 px/mm in the frames) and 1.4 % more for the ape
+/// (0.72 → 0.64 px/mm), in the order of that ratio for all eight.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ViewSampling {
     /// Square crops of this many pixels, whatever the object's size.
