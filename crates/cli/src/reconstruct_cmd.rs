@@ -85,7 +85,7 @@ fn parse_crop(text: &str) -> Result<Crop, String> {
 pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
     let dataset = bop::Dataset::open(&args.dataset)?;
     let mesh = dataset.model(args.obj_id)?;
-    let (train, held_out) = if args.from_mesh {
+    let (train, held_out, mesh_views) = if args.from_mesh {
         let sampling = match args.crop {
             Crop::Pixels(n) => ViewSampling::Crop(n),
             Crop::Auto => {
@@ -97,7 +97,16 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         };
         let options = MeshViewOptions { views: args.views, sampling, seed: args.seed, ..Default::default() };
         let source = dataset.root().join("models");
-        recon::split_held_out(recon::mesh_views(&mesh, &source, &options)?, args.held_out)
+        let views = recon::mesh_views(&mesh, &source, &options)?;
+        // How finely the views sampled the object: the pixel its edges are tuned to.
+        let camera = &views.first().context("no mesh views (--views 0)")?.camera;
+        let record = serde_json::json!({
+            "crop_px": camera.width,
+            "focal_px": camera.intrinsics.fx,
+            "pixels_per_mm": camera.intrinsics.fx / (1000.0 * options.distance_m),
+        });
+        let (train, held_out) = recon::split_held_out(views, args.held_out);
+        (train, held_out, Some(record))
     } else {
         let frames = args.frames.as_deref().map(|path| recon::read_frame_list(path, args.obj_id)).transpose()?;
         let options = FrameViewOptions {
@@ -111,14 +120,15 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
             Some(path) => format!("the frames listed in {}", path.display()),
             None => format!("the frames of split {}", args.split),
         };
-        match &args.held_out_frames {
+        let (train, held_out) = match &args.held_out_frames {
             Some(path) => {
                 let held_out = recon::read_frame_list(path, args.obj_id)?;
                 recon::frame_views_holding_out(&dataset, args.obj_id, &options, &held_out)
                     .with_context(|| format!("{}, holding out those of {}", context(), path.display()))?
             }
             None => recon::split_held_out(recon::frame_views(&dataset, args.obj_id, &options).with_context(context)?, args.held_out),
-        }
+        };
+        (train, held_out, None)
     };
     eprintln!("{} training views, {} held out", train.len(), held_out.len());
     let init = recon::init_from_mesh(&mesh, args.init_gaussians, 3, args.seed)?;
@@ -141,15 +151,8 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
     let (evaluation, renders) = recon::evaluate(&ctx, &model, &held_out)?;
     recon::write_grid(&args.out.with_extension("held_out.png"), &held_out, &renders)?;
     let mut summary = serde_json::json!({ "training": report, "held_out": evaluation });
-    if args.from_mesh {
-        // How finely the views sampled the object: the pixel its edges are tuned to.
-        let camera = &train.first().context("no training views")?.camera;
-        let distance_mm = 1000.0 * MeshViewOptions::default().distance_m;
-        summary["mesh_views"] = serde_json::json!({
-            "crop_px": camera.width,
-            "focal_px": camera.intrinsics.fx,
-            "pixels_per_mm": camera.intrinsics.fx / distance_mm,
-        });
+    if let Some(record) = mesh_views {
+        summary["mesh_views"] = record;
     }
     recon::write_json(&args.out.with_extension("json"), &summary)?;
     eprintln!(
