@@ -40,7 +40,12 @@ fn dataset(dir: &Path) -> (bop::Dataset, PathBuf) {
 fn config(dataset: &bop::Dataset, out: &Path, log: &Path) -> RunConfig {
     let mut options = PipelineOptions { stages: "icp,camera,object".parse::<Stages>().unwrap(), ..Default::default() };
     options.refine = options.refine.with_total_iterations(24);
-    options.refine.max_crop_side = 64;
+    // The CLI's default crop. At 64² the can's crop is rendered at about a
+    // quarter of these frames' resolution (≈ 0.25 px/mm; its model was
+    // fitted at 0.61), where a model's splats outgrow the mesh they were
+    // fitted to (README, "The pixel a model is trained at"), and the object
+    // refiner wandered to 2.9–4.6° on three of the four instances.
+    options.refine.max_crop_side = 128;
     RunConfig {
         split: "test".into(),
         targets: dataset.targets_bop19().unwrap(),
@@ -101,8 +106,8 @@ fn run_improves_starts_writes_each_target_once_and_resumes() {
     assert_eq!(bop::read_results(&out).unwrap().len(), instances);
 
     // The log: one line per instance, the start exactly 8° / 20 mm off.
-    // Measured (lavapipe, 24 refiner iterations): GS-ICP 0.5–1.1° and
-    // 1.9–3.1 mm, final 0.5–1.2° and 1.3–3.3 mm.
+    // Measured (lavapipe, 24 refiner iterations at 128²): GS-ICP 0.5–1.0°
+    // and 2.5–2.8 mm, final 0.6–1.8° and 0.7–3.7 mm.
     let records = log_lines(&log);
     assert_eq!(records.len(), instances);
     let mut after = Vec::new();
