@@ -44,13 +44,18 @@ fn recovers_a_perturbed_pose_of_a_rendered_model() {
     assert!(t < 2e-3, "translation error {} mm", t * 1e3);
 }
 
-/// RGB only, from the truth, with the crop rendered 2–3× smaller than its
+/// RGB only, from the truth, with the crop rendered 2–4× smaller than its
 /// window of the frame: the shipped ape model (many splats smaller than a
-/// render pixel) stays near it when the render stands for the frame's
+/// render pixel) stays nearer it when the render stands for the frame's
 /// pixels averaged down (`filter_downscaled`), and drifts away from the
 /// camera when it is rendered as if its pixels were native (the default).
-/// Measured (30 iterations, lavapipe): at 3.7× 3.7 mm with, 13.0 mm
-/// without; at 2.4× 4.4 mm and 12.9 mm.
+/// The error is ADD (mean displacement of the model's Gaussian centres),
+/// since the plain run's error goes into rotation as well as translation.
+/// Measured with the session-13 ape (30 iterations, lavapipe): at 3.6×
+/// 2.45° / 6.5 mm (ADD 6.8 mm) with, 22.9° / 8.7 mm (ADD 15.7 mm)
+/// without; at 2.4× 1.42° / 5.1 mm (ADD 5.1 mm) with, 5.24° / 17.5 mm
+/// (ADD 18.3 mm) without. (The session-12 ape: 3.7 and 4.4 mm
+/// with, 13.0 and 12.9 mm without.)
 #[test]
 fn a_downscaled_crop_keeps_the_true_pose() {
     let mut gpu = gpu();
@@ -61,6 +66,13 @@ fn a_downscaled_crop_keeps_the_true_pose() {
     let truth = pose([2.0, 0.4, -0.3], [0.02, -0.01, 0.8]);
     let target = render_target(&mut gpu, &model, &truth, &camera);
     let observed = ObservedFrame { rgb: &target.rgb, depth: None, mask: &target.mask, occluders: None, camera };
+    let add = |estimate: &lie::Se3| {
+        let moved = |p: &[f32; 3]| {
+            let p = lie::Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+            (estimate.transform(&p) - truth.transform(&p)).norm()
+        };
+        host.means.iter().map(moved).sum::<f64>() / host.means.len() as f64
+    };
     for max_crop_side in [32, 48] {
         let mut drift = |filter_downscaled: bool| {
             let mut options = refine::RefineOptions { filter_downscaled, ..short_options(30, max_crop_side) };
@@ -70,20 +82,22 @@ fn a_downscaled_crop_keeps_the_true_pose() {
             let result = refiner.refine(ctx, &observed, &model, &host, truth, &options).unwrap();
             let (r, t) = pose_error(&result.cam_from_obj, &truth);
             let away = (result.cam_from_obj.translation - truth.translation).dot(&truth.translation.normalize());
-            (r, t, away, result.crop.pixel_scale())
+            (r, t, away, result.crop.pixel_scale(), add(&result.cam_from_obj))
         };
         let (filtered, plain) = (drift(true), drift(false));
         eprintln!(
-            "crop {max_crop_side}, pixel scale {:.2?}: filtered {:.2}° {:.2} mm ({:+.2} mm away), plain {:.2}° {:.2} mm ({:+.2} mm away)",
+            "crop {max_crop_side}, pixel scale {:.2?}: filtered {:.2}° {:.2} mm ({:+.2} mm away, ADD {:.2} mm), plain {:.2}° {:.2} mm ({:+.2} mm away, ADD {:.2} mm)",
             filtered.3,
             filtered.0,
             filtered.1 * 1e3,
             filtered.2 * 1e3,
+            filtered.4 * 1e3,
             plain.0,
             plain.1 * 1e3,
-            plain.2 * 1e3
+            plain.2 * 1e3,
+            plain.4 * 1e3
         );
         assert!(filtered.3[0] > 1.5, "the crop should be downscaled");
-        assert!(filtered.1 < 0.5 * plain.1 && plain.2 > 0.0, "filtered {filtered:?}, plain {plain:?}");
+        assert!(filtered.4 < 0.5 * plain.4 && plain.2 > 0.0, "filtered {filtered:?}, plain {plain:?}");
     }
 }
