@@ -1,0 +1,162 @@
+#!/usr/bin/env python3
+"""The README's per-object accuracy tables from a `gs2pose run` CSV and log.
+
+Scores only the images that are in the CSV (a run carried across sessions is
+scored as far as it has got), optionally only those in a frames file (e.g.
+the Pose-Unet's held-out frames) or only those not in it (`--exclude`). The
+recalls come from `gs2pose eval` itself, so they are bop_toolkit's; this
+script adds what eval does not print: the median rotation / translation error
+per object from the log's `final` entry and the by-stage medians. A log
+written by a run that was stopped mid-image may hold an instance twice: the
+last line wins.
+
+    python3 scripts/bop_table.py --dataset ../shared/data/lmo \
+        --results docs/results/lmo_coarse_all/gs2pose_lmo-test.csv \
+        --log docs/results/lmo_coarse_all/log.jsonl \
+        --frames python/training/lmo_heldout_frames.json
+"""
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+
+# The paper's LM-O ADD(-S) per object (Table 2), for the last column.
+PAPER_LMO = {1: 70.8, 5: 83.9, 6: 57.4, 8: 78.0, 9: 60.0, 10: 75.8, 11: 74.8, 12: 79.5}
+PAPER_LMO_MEAN = 72.4
+NAMES = {1: "ape", 5: "can", 6: "cat", 8: "driller", 9: "duck", 10: "eggbox", 11: "glue", 12: "holepuncher"}
+SYMMETRIC = {10, 11}
+COLUMNS = ["ad", "re5", "re5_te1cm", "mssd", "mspd", "ar_mssd", "ar_mspd"]
+
+
+def read_csv_images(path):
+    images = set()
+    with open(path) as f:
+        next(f)
+        for line in f:
+            if line.strip():
+                s, i = line.split(",")[:2]
+                images.add((int(s), int(i)))
+    return images
+
+
+def read_log(path, images):
+    """Last log line per (scene, image, object, instance) among `images`."""
+    last = {}
+    with open(path) as f:
+        for line in f:
+            if not line.strip():
+                continue
+            d = json.loads(line)
+            if (d["scene_id"], d["im_id"]) in images:
+                last[(d["scene_id"], d["im_id"], d["obj_id"], d["instance"])] = d
+    return last
+
+
+def read_gt(dataset, images):
+    """(scene, image, object) -> GT translation (mm) and visib_fract."""
+    gt, visib = {}, {}
+    for scene in {s for s, _ in images}:
+        folder = os.path.join(dataset, "test", f"{scene:06d}")
+        scene_gt = json.load(open(os.path.join(folder, "scene_gt.json")))
+        info = json.load(open(os.path.join(folder, "scene_gt_info.json")))
+        for (s, i) in images:
+            if s != scene:
+                continue
+            for g, inf in zip(scene_gt[str(i)], info[str(i)]):
+                gt[(s, i, g["obj_id"])] = g["cam_t_m2c"]
+                visib[(s, i, g["obj_id"])] = inf["visib_fract"]
+    return gt, visib
+
+
+def ray_split(t, truth):
+    """|Δt| along the unit ray to the ground truth and across it (mm)."""
+    norm = sum(x * x for x in truth) ** 0.5
+    u = [x / norm for x in truth]
+    delta = [a - b for a, b in zip(t, truth)]
+    along = sum(a * b for a, b in zip(delta, u))
+    across = sum((d - along * x) ** 2 for d, x in zip(delta, u)) ** 0.5
+    return abs(along), across
+
+
+def median(xs):
+    return statistics.median(xs) if xs else float("nan")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dataset", required=True)
+    ap.add_argument("--results", required=True)
+    ap.add_argument("--log", required=True)
+    ap.add_argument("--frames", help="JSON list of {scene_id, im_id}: score only these images")
+    ap.add_argument("--exclude", action="store_true", help="score only the images NOT in --frames")
+    ap.add_argument("--gs2pose", default="target/release/gs2pose")
+    args = ap.parse_args()
+
+    images = read_csv_images(args.results)
+    if args.frames:
+        chosen = {(d["scene_id"], d["im_id"]) for d in json.load(open(args.frames))}
+        images = images - chosen if args.exclude else images & chosen
+    if not images:
+        sys.exit("no images to score")
+    all_targets = json.load(open(os.path.join(args.dataset, "test_targets_bop19.json")))
+    targets = [t for t in all_targets if (t["scene_id"], t["im_id"]) in images]
+
+    with tempfile.TemporaryDirectory() as tmp:
+        tpath, jpath = os.path.join(tmp, "targets.json"), os.path.join(tmp, "scores.json")
+        json.dump(targets, open(tpath, "w"))
+        subprocess.run([args.gs2pose, "eval", "--dataset", args.dataset, "--results", args.results,
+                        "--targets", tpath, "--metrics", "ad,rete,mssd,mspd", "--json", jpath],
+                       check=True, stdout=subprocess.DEVNULL)
+        scores = json.load(open(jpath))
+
+    log = read_log(args.log, images)
+    n_targets = sum(t["inst_count"] for t in targets)
+    failed = [k for k, d in log.items() if "final" not in d]
+    print(f"{len(images)} images, {n_targets} targets, {len(log)} in the log, {len(failed)} without a final pose")
+
+    def row(label, s, entries, paper):
+        finals = [d["final"] for d in entries if "final" in d]
+        r, t = median([f["re_deg"] for f in finals]), median([f["te_mm"] for f in finals])
+        cells = " | ".join(f"{s[c]:.3f}" for c in COLUMNS)
+        return f"| {label} | {s['n']} | {cells} | {r:.1f}° / {t:.0f} mm | {paper} |"
+
+    print("| object | n | ADD(-S) | R<5° | R<5° & t<1 cm | MSSD | MSPD | AR_MSSD | AR_MSPD | median R / t | paper ADD(-S) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for obj in sorted(int(o) for o in scores["objects"]):
+        label = NAMES.get(obj, str(obj)) + ("*" if obj in SYMMETRIC else "")
+        entries = [d for k, d in log.items() if k[2] == obj]
+        paper = f"{PAPER_LMO[obj]} %" if obj in PAPER_LMO else ""
+        print(row(label, scores["objects"][str(obj)], entries, paper))
+    print(row("**all**", scores["overall"], list(log.values()), f"{PAPER_LMO_MEAN} %"))
+
+    # By stage: the pose after each stage that ran, as the log records it,
+    # and its translation error split along the ground truth's viewing ray
+    # (depth) and across it. LM-O has one instance per object and image, so
+    # the ground truth is the image's entry of that object.
+    gt, visib = read_gt(args.dataset, images)
+    by_stage = {}
+    for k, d in log.items():
+        truth = gt.get((k[0], k[1], k[2]))
+        for st in d.get("stages", []):
+            if (st.get("note") or "").startswith("skipped"):
+                continue
+            along, across = ray_split(st["t_mm"], truth) if truth else (float("nan"),) * 2
+            by_stage.setdefault(st["stage"], []).append((st["re_deg"], st["te_mm"], along, across))
+    print("by stage: median R / t, |along the ray| / |across it|")
+    for name, rows in by_stage.items():
+        r, t, z, xy = (median([x[i] for x in rows]) for i in range(4))
+        print(f"  {name:8} {r:5.1f}° / {t:3.0f} mm   {z:3.0f} / {xy:4.1f} mm  (n {len(rows)})")
+    buckets = [(0.9, 1.01, "visib_fract >= 0.9"), (0.7, 0.9, "0.7-0.9"), (0.0, 0.7, "< 0.7")]
+    for lo, hi, label in buckets:
+        zs = [ray_split(d["final"]["t_mm"], gt[k[:3]])[0] for k, d in log.items()
+              if "final" in d and k[:3] in gt and lo <= visib[k[:3]] < hi]
+        print(f"  final |along the ray| at {label}: median {median(zs):.0f} mm over {len(zs)}")
+    secs = [d["seconds"] for d in log.values() if "seconds" in d]
+    print(f"seconds per target: median {median(secs):.1f}")
+
+
+if __name__ == "__main__":
+    main()
