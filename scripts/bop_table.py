@@ -81,6 +81,23 @@ def ray_split(t, truth):
     return abs(along), across
 
 
+def pose_after(entry, stage):
+    """The log's pose after `stage` (the final one if None), or None."""
+    if stage is None:
+        return entry.get("final")
+    return next((st for st in entry.get("stages", []) if st["stage"] == stage), None)
+
+
+def write_stage_csv(path, log, stage):
+    with open(path, "w") as f:
+        f.write("scene_id,im_id,obj_id,score,R,t,time\n")
+        for (scene, image, obj, _), d in sorted(log.items()):
+            pose = pose_after(d, stage)
+            if pose:
+                rot, t = " ".join(map(str, pose["R"])), " ".join(map(str, pose["t_mm"]))
+                f.write(f"{scene},{image},{obj},{d.get('score', 1.0)},{rot},{t},-1\n")
+
+
 def median(xs):
     return statistics.median(xs) if xs else float("nan")
 
@@ -92,6 +109,7 @@ def main():
     ap.add_argument("--log", required=True)
     ap.add_argument("--frames", help="JSON list of {scene_id, im_id}: score only these images")
     ap.add_argument("--exclude", action="store_true", help="score only the images NOT in --frames")
+    ap.add_argument("--stage", help="score the pose after this stage of the log (e.g. init, align) instead of the CSV's")
     ap.add_argument("--gs2pose", default="target/release/gs2pose")
     args = ap.parse_args()
 
@@ -104,21 +122,26 @@ def main():
     all_targets = json.load(open(os.path.join(args.dataset, "test_targets_bop19.json")))
     targets = [t for t in all_targets if (t["scene_id"], t["im_id"]) in images]
 
+    log = read_log(args.log, images)
     with tempfile.TemporaryDirectory() as tmp:
         tpath, jpath = os.path.join(tmp, "targets.json"), os.path.join(tmp, "scores.json")
         json.dump(targets, open(tpath, "w"))
-        subprocess.run([args.gs2pose, "eval", "--dataset", args.dataset, "--results", args.results,
+        results = args.results
+        if args.stage:
+            results = os.path.join(tmp, "stage_lmo-test.csv")
+            write_stage_csv(results, log, args.stage)
+        subprocess.run([args.gs2pose, "eval", "--dataset", args.dataset, "--results", results,
                         "--targets", tpath, "--metrics", "ad,rete,mssd,mspd", "--json", jpath],
                        check=True, stdout=subprocess.DEVNULL)
         scores = json.load(open(jpath))
 
-    log = read_log(args.log, images)
     n_targets = sum(t["inst_count"] for t in targets)
     failed = [k for k, d in log.items() if "final" not in d]
     print(f"{len(images)} images, {n_targets} targets, {len(log)} in the log, {len(failed)} without a final pose")
 
     def row(label, s, entries, paper):
-        finals = [d["final"] for d in entries if "final" in d]
+        finals = [pose_after(d, args.stage) for d in entries]
+        finals = [f for f in finals if f]
         r, t = median([f["re_deg"] for f in finals]), median([f["te_mm"] for f in finals])
         cells = " | ".join(f"{s[c]:.3f}" for c in COLUMNS)
         return f"| {label} | {s['n']} | {cells} | {r:.1f}° / {t:.0f} mm | {paper} |"
