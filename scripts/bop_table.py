@@ -31,27 +31,50 @@ SYMMETRIC = {10, 11}
 COLUMNS = ["ad", "re5", "re5_te1cm", "mssd", "mspd", "ar_mssd", "ar_mspd"]
 
 
+def fail(path, reason):
+    sys.exit(f"bop_table: {path}: {reason}")
+
+
+def load_json(path):
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, ValueError) as e:
+        fail(path, e)
+
+
 def read_csv_images(path):
     images = set()
-    with open(path) as f:
-        next(f)
-        for line in f:
-            if line.strip():
-                s, i = line.split(",")[:2]
-                images.add((int(s), int(i)))
+    try:
+        with open(path) as f:
+            next(f, None)
+            for n, line in enumerate(f, 2):
+                if line.strip():
+                    s, i = line.split(",")[:2]
+                    images.add((int(s), int(i)))
+    except OSError as e:
+        fail(path, e)
+    except ValueError:
+        fail(path, f"line {n} does not start with scene_id,im_id")
     return images
 
 
 def read_log(path, images):
     """Last log line per (scene, image, object, instance) among `images`."""
     last = {}
-    with open(path) as f:
-        for line in f:
-            if not line.strip():
-                continue
+    try:
+        lines = open(path).read().splitlines()
+    except OSError as e:
+        fail(path, e)
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
             d = json.loads(line)
-            if (d["scene_id"], d["im_id"]) in images:
-                last[(d["scene_id"], d["im_id"], d["obj_id"], d["instance"])] = d
+        except ValueError as e:
+            fail(path, f"line {n}: {e}")
+        if (d["scene_id"], d["im_id"]) in images:
+            last[(d["scene_id"], d["im_id"], d["obj_id"], d["instance"])] = d
     return last
 
 
@@ -60,8 +83,8 @@ def read_gt(dataset, images):
     gt, visib = {}, {}
     for scene in {s for s, _ in images}:
         folder = os.path.join(dataset, "test", f"{scene:06d}")
-        scene_gt = json.load(open(os.path.join(folder, "scene_gt.json")))
-        info = json.load(open(os.path.join(folder, "scene_gt_info.json")))
+        scene_gt = load_json(os.path.join(folder, "scene_gt.json"))
+        info = load_json(os.path.join(folder, "scene_gt_info.json"))
         for (s, i) in images:
             if s != scene:
                 continue
@@ -115,25 +138,29 @@ def main():
 
     images = read_csv_images(args.results)
     if args.frames:
-        chosen = {(d["scene_id"], d["im_id"]) for d in json.load(open(args.frames))}
+        chosen = {(d["scene_id"], d["im_id"]) for d in load_json(args.frames)}
         images = images - chosen if args.exclude else images & chosen
     if not images:
         sys.exit("no images to score")
-    all_targets = json.load(open(os.path.join(args.dataset, "test_targets_bop19.json")))
+    all_targets = load_json(os.path.join(args.dataset, "test_targets_bop19.json"))
     targets = [t for t in all_targets if (t["scene_id"], t["im_id"]) in images]
 
     log = read_log(args.log, images)
     with tempfile.TemporaryDirectory() as tmp:
         tpath, jpath = os.path.join(tmp, "targets.json"), os.path.join(tmp, "scores.json")
-        json.dump(targets, open(tpath, "w"))
+        with open(tpath, "w") as f:
+            json.dump(targets, f)
         results = args.results
         if args.stage:
             results = os.path.join(tmp, "stage_lmo-test.csv")
             write_stage_csv(results, log, args.stage)
-        subprocess.run([args.gs2pose, "eval", "--dataset", args.dataset, "--results", results,
-                        "--targets", tpath, "--metrics", "ad,rete,mssd,mspd", "--json", jpath],
-                       check=True, stdout=subprocess.DEVNULL)
-        scores = json.load(open(jpath))
+        try:
+            subprocess.run([args.gs2pose, "eval", "--dataset", args.dataset, "--results", results,
+                            "--targets", tpath, "--metrics", "ad,rete,mssd,mspd", "--json", jpath],
+                           check=True, stdout=subprocess.DEVNULL)
+        except (OSError, subprocess.CalledProcessError) as e:
+            fail(args.gs2pose, f"eval did not run ({e}); its message, if any, is above")
+        scores = load_json(jpath)
 
     n_targets = sum(t["inst_count"] for t in targets)
     failed = [k for k, d in log.items() if "final" not in d]
