@@ -366,7 +366,8 @@ impl Estimator {
     /// occluded mask is smaller; occluders the image does not name still
     /// push the object back. Kept only if the silhouette overlaps the mask
     /// better than the start's; as `Stage::Realign` (after the refiner),
-    /// only if the [`Estimator::fit_score`] with depth does.
+    /// only if the [`Estimator::fit_score`] with depth does, and the depth
+    /// moves by at most [`REALIGN_MAX_DEPTH_CHANGE`].
     fn align_stage(&mut self, model: &ObjectModel, image: &TargetImage, init: Se3, stage: Stage) -> Result<StageRecord> {
         let started = Instant::now();
         let mut record = StageRecord { stage, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None };
@@ -406,6 +407,16 @@ impl Estimator {
             t.y += (mask_centroid.1 - sv / area) * t.z / intrinsics.fy;
             pose = Se3::new(pose.rotation, t);
             record.iterations += 1;
+        }
+        let depth_change = pose.translation.z / init.translation.z - 1.0;
+        if stage == Stage::Realign && depth_change.abs() > REALIGN_MAX_DEPTH_CHANGE {
+            record.note = Some(format!(
+                "rejected: moves the depth by {:+.0} % (more than {:.0} %)",
+                100.0 * depth_change,
+                100.0 * REALIGN_MAX_DEPTH_CHANGE
+            ));
+            record.seconds = Some(started.elapsed().as_secs_f64());
+            return Ok(record);
         }
         let (before, after) = (before.expect("the loop ran"), self.fit_score(model, &judged, &window, &pose)?);
         record.loss = Some(1.0 - after.max(before));
@@ -453,6 +464,15 @@ fn overlap(image: &TargetImage, window: &FitWindow, rendered: &RenderOutput) -> 
 
 /// Updates of [`Estimator::align_stage`]; each costs one render of the fit window.
 const ALIGN_STEPS: usize = 4;
+
+/// The largest change of depth (as a fraction of the start's) that
+/// `Stage::Realign` may make. After the refiner has fitted the silhouette,
+/// realignments of real LM-O targets move the depth by at most 20 %; a
+/// larger move is a mask too small to pin the depth, such as a few columns
+/// of an object that is almost out of the frame, which a small model far
+/// away fits as well as the right one near by (an eggbox 1.6 % visible at
+/// the image's edge went from 1.2 m to 3.3 m, the truth being at 1.0 m).
+const REALIGN_MAX_DEPTH_CHANGE: f64 = 0.25;
 
 /// GS-ICP from every start of [`icp_starts`] against one target cloud: the
 /// registrations that passed the inlier test, the Gauss-Newton steps of all
@@ -743,6 +763,30 @@ mod tests {
         let realign = estimator.align_stage(&model, &image, pose, Stage::Realign).unwrap();
         assert_eq!(moved_mm(&realign), 0.0, "{realign:?}");
         assert!(realign.note.as_deref().is_some_and(|n| n.starts_with("rejected")), "{realign:?}");
+    }
+
+    #[test]
+    fn the_realignment_does_not_move_the_depth_by_more_than_a_quarter() {
+        let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
+        let (model, camera, pose, _) = plate_scene(&mut estimator);
+        let rgb = vec![[0.0; 3]; (camera.width * camera.height) as usize];
+        // RGB only: the mask alone says where the plate is, 10 % or 40 % farther;
+        // the silhouette's size takes it 9 % or 38 % back.
+        for (farther, accepted) in [(0.05, true), (0.2, false)] {
+            let truth = Se3::new(pose.rotation, pose.translation + Vector3::new(0.0, 0.0, farther));
+            let mask: Vec<bool> = render_alpha(&mut estimator, &model, &truth, &camera).iter().map(|&a| a >= 0.5).collect();
+            let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, occluders: None, camera };
+            let moved_mm = |record: &StageRecord| 1e3 * (record.cam_from_obj.translation - pose.translation).norm();
+            let align = estimator.align_stage(&model, &image, pose, Stage::Align).unwrap();
+            assert!((moved_mm(&align) - 1e3 * farther).abs() < 0.2e3 * farther, "{align:?}");
+            let realign = estimator.align_stage(&model, &image, pose, Stage::Realign).unwrap();
+            if accepted {
+                assert_eq!(realign.cam_from_obj, align.cam_from_obj, "{realign:?}");
+            } else {
+                assert_eq!(moved_mm(&realign), 0.0, "{realign:?}");
+                assert!(realign.note.as_deref().is_some_and(|n| n.starts_with("rejected: moves the depth by +3")), "{realign:?}");
+            }
+        }
     }
 
     fn render_alpha(estimator: &mut Estimator, model: &ObjectModel, pose: &Se3, camera: &Camera) -> Vec<f32> {
