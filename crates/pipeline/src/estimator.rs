@@ -195,7 +195,7 @@ pub const TRANSLATION_LR_SCALE: f64 = 0.1;
 /// The reference code's GS-light schedule. [`LightSchedule::ObjectPhases`]
 /// lowers the rotation error where the scene's light differs from the
 /// model's (synthetic frames), but on the real LM-O sample it traded R<5°
-/// (0.689 → 0.635) for the median rotation error and MSSD/MSPD (README,
+/// (0.689 → 0.635) for the median rotation error and MSSD/MSPD (`docs/results/studies.md`,
 /// "GS-light under a changed light"): it is `--light-schedule object`.
 pub const LIGHT_SCHEDULE: LightSchedule = LightSchedule::Reference;
 

@@ -43,7 +43,7 @@ fn config(dataset: &bop::Dataset, out: &Path, log: &Path) -> RunConfig {
     // The CLI's default crop. At 64² the can's crop is rendered at about a
     // quarter of these frames' resolution (≈ 0.25 px/mm; its model was
     // fitted at 0.61), where a model's splats outgrow the mesh they were
-    // fitted to (README, "The pixel a model is trained at"), and the object
+    // fitted to (docs/reconstruction.md, "The pixel a model is trained at"), and the object
     // refiner wandered to 2.9–4.6° on three of the four instances.
     options.refine.max_crop_side = 128;
     RunConfig {
