@@ -236,7 +236,9 @@ class EstimateResult(TypedDict):
     cam_from_obj: _F64
     """(4, 4) float64, the estimated pose, t in mm."""
     score: float
-    """1 / (1 + the refined loss); 1 without refinement."""
+    """The fit of the answer to the mask, 0 to 1: the IoU of its silhouette
+    (alpha > 0.5) with the mask, a pixel of both counting only where the
+    rendered depth is within 1 cm of the given depth (if any)."""
     stages: list[StageRecord]
     """The stages in order, the initial pose first."""
     refine_seconds: Optional[float]

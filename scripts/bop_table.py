@@ -32,7 +32,7 @@ COLUMNS = ["ad", "re5", "re5_te1cm", "mssd", "mspd", "ar_mssd", "ar_mspd"]
 
 
 def fail(path, reason):
-    sys.exit(f"bop_table: {path}: {reason}")
+    sys.exit(f"{os.path.basename(sys.argv[0])}: {path}: {reason}")
 
 
 def load_json(path):

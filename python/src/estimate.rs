@@ -89,7 +89,9 @@ impl PyEstimator {
     /// ``obj_id``: names the object in error messages.
     ///
     /// Returns a dict: ``cam_from_obj`` (4, 4) float64, t in mm; ``score``,
-    /// 1/(1 + the refined loss), 1 without refinement; ``stages``, one dict
+    /// the fit of the answer to the mask, 0 to 1 (the IoU of its silhouette
+    /// with the mask, a pixel of both counting only where the rendered depth
+    /// is within 1 cm of the given one, if given); ``stages``, one dict
     /// per stage, the initial pose first: ``stage`` (init, align, icp,
     /// camera, object, light, realign), ``cam_from_obj`` after it, ``loss`` (ICP: RMSE in
     /// mm; align, realign: 1 − the fit score; refiner: the lowest loss of the stage) or None, ``iterations``,

@@ -155,7 +155,13 @@ def test_no_stage_returns_the_start(estimator, ape, frame):
     result = estimator.refine(ape, frame["rgb"], frame["mask"], K, START, frame["depth"], stages="none")
     np.testing.assert_allclose(result["cam_from_obj"], START, rtol=0, atol=1e-9)
     assert [s["stage"] for s in result["stages"]] == ["init"]
-    assert result["score"] == 1.0 and result["refine_seconds"] is None
+    assert result["refine_seconds"] is None
+    # The score is the fit of the answer's silhouette (and depth) to the
+    # mask: all but perfect at the pose the frame was rendered from, less
+    # 5° and 10 mm away from it.
+    at_truth = estimator.refine(ape, frame["rgb"], frame["mask"], K, TRUTH, frame["depth"], stages="none")["score"]
+    print(f"score at the truth {at_truth:.3f}, at the start {result['score']:.3f}")
+    assert at_truth > 0.98 and result["score"] < at_truth - 0.05
 
 
 def test_uint8_rgb_without_depth_skips_icp(estimator, ape, frame):

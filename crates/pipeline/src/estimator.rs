@@ -236,13 +236,19 @@ pub struct Estimate {
     /// The refiner's full result, when it ran.
     pub refine: Option<RefineResult>,
     pub refine_seconds: Option<f64>,
+    /// The [`Estimator::fit_score`] of `cam_from_obj`, with depth where the
+    /// image has depth: the IoU of the model's silhouette with the mask,
+    /// 0 to 1.
+    pub fit: f64,
 }
 
 impl Estimate {
-    /// A confidence for BOP's `score` column (higher is better): `1/(1+loss)`
-    /// of the refined pose, 1 when nothing was scored.
+    /// A confidence for BOP's `score` column (higher is better): [`Self::fit`].
+    /// On 338 real LM-O targets of the full pipeline (RGB only) it tells a
+    /// pose within ADD(-S) < 0.1·d from one outside with an AUC of 0.84; the
+    /// refined photometric loss, 1/(1 + loss), did so with 0.70.
     pub fn score(&self) -> f64 {
-        self.refine.as_ref().map_or(1.0, |r| 1.0 / (1.0 + r.loss.max(0.0)))
+        self.fit
     }
 }
 
@@ -302,7 +308,12 @@ impl Estimator {
             pose = record.cam_from_obj;
             stages.push(record);
         }
-        Ok(Estimate { cam_from_obj: pose, stages, refine, refine_seconds })
+        // The realignment scored its result with the same fit already.
+        let fit = match stages.last() {
+            Some(StageRecord { stage: Stage::Realign, loss: Some(loss), .. }) => 1.0 - loss,
+            _ => self.fit_score(model, image, &FitWindow::around_mask(image)?, &pose)?,
+        };
+        Ok(Estimate { cam_from_obj: pose, stages, refine, refine_seconds, fit })
     }
 
     /// GS-ICP from `init` and from [`PipelineOptions::icp_starts`]; the
@@ -408,8 +419,10 @@ impl Estimator {
             pose = Se3::new(pose.rotation, t);
             record.iterations += 1;
         }
+        let before = before.expect("the loop ran");
         let depth_change = pose.translation.z / init.translation.z - 1.0;
         if stage == Stage::Realign && depth_change.abs() > REALIGN_MAX_DEPTH_CHANGE {
+            record.loss = Some(1.0 - before);
             record.note = Some(format!(
                 "rejected: moves the depth by {:+.0} % (more than {:.0} %)",
                 100.0 * depth_change,
@@ -418,7 +431,7 @@ impl Estimator {
             record.seconds = Some(started.elapsed().as_secs_f64());
             return Ok(record);
         }
-        let (before, after) = (before.expect("the loop ran"), self.fit_score(model, &judged, &window, &pose)?);
+        let after = self.fit_score(model, &judged, &window, &pose)?;
         record.loss = Some(1.0 - after.max(before));
         if after > before {
             record.cam_from_obj = pose;
@@ -787,6 +800,30 @@ mod tests {
                 assert!(realign.note.as_deref().is_some_and(|n| n.starts_with("rejected: moves the depth by +3")), "{realign:?}");
             }
         }
+    }
+
+    #[test]
+    fn the_score_is_the_fit_of_the_answer() {
+        let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
+        let (model, camera, pose, images) = plate_scene(&mut estimator);
+        let mask: Vec<bool> = images.alpha.iter().map(|&a| a >= 0.5).collect();
+        let rgb = vec![[0.0; 3]; mask.len()];
+        let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, occluders: None, camera };
+        let window = FitWindow::around_mask(&image).unwrap();
+        let none = PipelineOptions { stages: Stages::none(), ..PipelineOptions::default() };
+        let realign_only = PipelineOptions { stages: Stages { realign: true, ..Stages::none() }, ..PipelineOptions::default() };
+        // In place, and a quarter of the plate's width to the side.
+        for start in [pose, Se3::new(pose.rotation, pose.translation + Vector3::new(0.025, 0.0, 0.0))] {
+            let plain = estimator.estimate(&model, &image, start, &none).unwrap();
+            assert_eq!(plain.score(), estimator.fit_score(&model, &image, &window, &start).unwrap());
+            // Realigned, the score is its answer's fit, which it computed itself.
+            let realigned = estimator.estimate(&model, &image, start, &realign_only).unwrap();
+            let fit = estimator.fit_score(&model, &image, &window, &realigned.cam_from_obj).unwrap();
+            assert!((realigned.score() - fit).abs() < 1e-12, "{} vs {fit}", realigned.score());
+        }
+        let in_place = estimator.estimate(&model, &image, pose, &none).unwrap().score();
+        let aside = estimator.estimate(&model, &image, Se3::new(pose.rotation, pose.translation + Vector3::new(0.025, 0.0, 0.0)), &none).unwrap().score();
+        assert!(in_place > 0.999 && (aside - 0.6).abs() < 0.05, "{in_place} {aside}");
     }
 
     fn render_alpha(estimator: &mut Estimator, model: &ObjectModel, pose: &Se3, camera: &Camera) -> Vec<f32> {
