@@ -43,12 +43,15 @@ def load_json(path):
         fail(path, e)
 
 
-def read_csv_images(path):
+def read_csv_images(path, max_rows=None):
+    """The (scene, image) pairs of the CSV's rows (of its first `max_rows`)."""
     images = set()
     try:
         with open(path) as f:
             next(f, None)
             for n, line in enumerate(f, 2):
+                if max_rows is not None and n > max_rows + 1:
+                    break
                 if line.strip():
                     s, i = line.split(",")[:2]
                     images.add((int(s), int(i)))

@@ -7,11 +7,13 @@ and glue, on the `models_eval` points), and the area under the ROC curve is
 printed for two confidences: the log's `score` (what the CSV's score column
 held when the run was made) and the silhouette fit of the final pose
 (1 − the `realign` stage's loss; since session 15 that is the score). An
-AUC of 1 ranks every right pose above every wrong one, 0.5 is chance.
+AUC of 1 ranks every right pose above every wrong one, 0.5 is chance. The
+first 338 rows of docs/results/lmo_coarse_all were made with the score
+before session 15 (1/(1 + the refiner's loss)), hence `--rows`:
 
     python3 scripts/score_auc.py --dataset ../shared/data/lmo \
         --results docs/results/lmo_coarse_all/gs2pose_lmo-test.csv \
-        --log docs/results/lmo_coarse_all/log.jsonl
+        --log docs/results/lmo_coarse_all/log.jsonl --rows 338
 """
 import argparse
 import os
@@ -75,9 +77,10 @@ def main():
     ap.add_argument("--dataset", required=True)
     ap.add_argument("--results", required=True)
     ap.add_argument("--log", required=True)
+    ap.add_argument("--rows", type=int, help="only the images of the CSV's first ROWS rows")
     args = ap.parse_args()
 
-    images = read_csv_images(args.results)
+    images = read_csv_images(args.results, args.rows)
     log = read_log(args.log, images)
     eval_dir = os.path.join(args.dataset, "models_eval")
     info = load_json(os.path.join(eval_dir, "models_info.json"))
