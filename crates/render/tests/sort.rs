@@ -5,98 +5,22 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use render::sort::{RadixSorter, SortError};
-use wgpu::util::DeviceExt;
 
-struct Gpu {
-    device: wgpu::Device,
-    queue: wgpu::Queue,
-}
+mod common;
+use common::raw_device::{raw_gpu, RawGpu};
 
-/// A device with the adapter's storage-buffer limits. `max_workgroups_per_dimension`
-/// lowers the dispatch limit so that small inputs take the 2D-grid path.
-fn gpu(max_workgroups_per_dimension: Option<u32>) -> Gpu {
-    let instance =
-        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-    let adapter =
-        pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default()))
-            .expect("no GPU adapter (on lavapipe set WGPU_BACKEND=vulkan)");
-    let supported = adapter.limits();
-    let defaults = wgpu::Limits::default();
-    let required_limits = wgpu::Limits {
-        max_storage_buffer_binding_size: supported.max_storage_buffer_binding_size,
-        max_buffer_size: supported.max_buffer_size,
-        max_compute_workgroups_per_dimension: max_workgroups_per_dimension
-            .unwrap_or(defaults.max_compute_workgroups_per_dimension),
-        ..defaults
-    };
-    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-        label: Some("sort test"),
-        required_limits,
-        ..Default::default()
-    }))
-    .expect("request_device");
-    Gpu { device, queue }
-}
-
-impl Gpu {
-    /// A storage buffer holding `data` followed by `tail` random words, which
-    /// the sort must leave alone.
-    fn buffer(&self, data: &[u32], tail: &[u32]) -> wgpu::Buffer {
-        let contents: Vec<u32> = data.iter().chain(tail).copied().collect();
-        self.device
-            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: None,
-                contents: bytemuck::cast_slice(&contents),
-                usage: wgpu::BufferUsages::STORAGE
-                    | wgpu::BufferUsages::COPY_DST
-                    | wgpu::BufferUsages::COPY_SRC,
-            })
-    }
-
-    fn read(&self, buffer: &wgpu::Buffer) -> Vec<u32> {
-        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
-            label: None,
-            size: buffer.size(),
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let mut encoder = self.device.create_command_encoder(&Default::default());
-        encoder.copy_buffer_to_buffer(buffer, 0, &staging, 0, buffer.size());
-        self.queue.submit([encoder.finish()]);
-        staging.map_async(wgpu::MapMode::Read, .., |result| result.expect("map"));
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .expect("poll");
-        let view = staging.get_mapped_range(..).expect("mapped range");
-        bytemuck::cast_slice(&view).to_vec()
-    }
-
-    /// Sorts (keys, original index) on the GPU; returns the whole key and
-    /// value buffers, tails included.
-    fn sort(
-        &self,
-        sorter: &mut RadixSorter,
-        keys: &[u32],
-        key_bits: u32,
-        tail: &[u32],
-    ) -> (Vec<u32>, Vec<u32>) {
-        let indices: Vec<u32> = (0..keys.len() as u32).collect();
-        let key_buffer = self.buffer(keys, tail);
-        let value_buffer = self.buffer(&indices, tail);
-        let mut encoder = self.device.create_command_encoder(&Default::default());
-        sorter
-            .record(
-                &self.device,
-                &mut encoder,
-                &key_buffer,
-                &value_buffer,
-                keys.len() as u32,
-                key_bits,
-            )
-            .expect("record sort");
-        self.queue.submit([encoder.finish()]);
-        (self.read(&key_buffer), self.read(&value_buffer))
-    }
+/// Sorts (keys, original index) on the GPU; returns the whole key and
+/// value buffers, tails included.
+fn gpu_sort(gpu: &RawGpu, sorter: &mut RadixSorter, keys: &[u32], key_bits: u32, tail: &[u32]) -> (Vec<u32>, Vec<u32>) {
+    let indices: Vec<u32> = (0..keys.len() as u32).collect();
+    let key_buffer = gpu.buffer(&[keys, tail].concat());
+    let value_buffer = gpu.buffer(&[&indices[..], tail].concat());
+    let mut encoder = gpu.device.create_command_encoder(&Default::default());
+    sorter
+        .record(&gpu.device, &mut encoder, &key_buffer, &value_buffer, keys.len() as u32, key_bits)
+        .expect("record sort");
+    gpu.queue.submit([encoder.finish()]);
+    (gpu.read(&key_buffer), gpu.read(&value_buffer))
 }
 
 /// The stable CPU sort: (keys, original indices) ordered by the low `key_bits`.
@@ -107,10 +31,10 @@ fn cpu_sort(keys: &[u32], key_bits: u32) -> (Vec<u32>, Vec<u32>) {
     pairs.into_iter().unzip()
 }
 
-fn assert_sorts_like_cpu(gpu: &Gpu, sorter: &mut RadixSorter, keys: &[u32], key_bits: u32) {
+fn assert_sorts_like_cpu(gpu: &RawGpu, sorter: &mut RadixSorter, keys: &[u32], key_bits: u32) {
     let mut rng = ChaCha8Rng::seed_from_u64(u64::from(key_bits) + keys.len() as u64);
     let tail: Vec<u32> = (0..64).map(|_| rng.random()).collect();
-    let (gpu_keys, gpu_values) = gpu.sort(sorter, keys, key_bits, &tail);
+    let (gpu_keys, gpu_values) = gpu_sort(gpu, sorter, keys, key_bits, &tail);
     let (cpu_keys, cpu_values) = cpu_sort(keys, key_bits);
     let n = keys.len();
     assert!(
@@ -140,7 +64,7 @@ fn pooled_keys(rng: &mut ChaCha8Rng, n: usize) -> Vec<u32> {
 
 #[test]
 fn random_keys_sort_stably_at_all_sizes() {
-    let gpu = gpu(None);
+    let gpu = raw_gpu("sort test", None);
     let mut sorter = RadixSorter::new(&gpu.device);
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     // Largest first: every later sort runs on scratch full of stale data.
@@ -153,7 +77,7 @@ fn random_keys_sort_stably_at_all_sizes() {
 
 #[test]
 fn narrow_keys_take_only_their_passes() {
-    let gpu = gpu(None);
+    let gpu = raw_gpu("sort test", None);
     let mut sorter = RadixSorter::new(&gpu.device);
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     // 13 bits: 4 passes, keys below 2^13 as tile ids are.
@@ -168,7 +92,7 @@ fn narrow_keys_take_only_their_passes() {
 
 #[test]
 fn equal_sorted_and_reversed_keys() {
-    let gpu = gpu(None);
+    let gpu = raw_gpu("sort test", None);
     let mut sorter = RadixSorter::new(&gpu.device);
     let n = 65_537u32;
     let equal = vec![0xdead_beef; n as usize];
@@ -181,7 +105,7 @@ fn equal_sorted_and_reversed_keys() {
 
 #[test]
 fn sixteen_million_keys_in_one_pass() {
-    let gpu = gpu(None);
+    let gpu = raw_gpu("sort test", None);
     let mut sorter = RadixSorter::new(&gpu.device);
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let keys: Vec<u32> = (0..16 << 20).map(|_| rng.random()).collect();
@@ -192,7 +116,7 @@ fn sixteen_million_keys_in_one_pass() {
 fn folded_2d_dispatch_sorts_correctly() {
     // 9 blocks on a device allowing 4 workgroups per dimension: a 4 x 3 grid
     // with three spare workgroups.
-    let gpu = gpu(Some(4));
+    let gpu = raw_gpu("sort test", Some(4));
     let mut sorter = RadixSorter::new(&gpu.device);
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     assert_sorts_like_cpu(&gpu, &mut sorter, &pooled_keys(&mut rng, 65_537), 32);
@@ -200,10 +124,10 @@ fn folded_2d_dispatch_sorts_correctly() {
 
 #[test]
 fn empty_input_and_bad_requests() {
-    let gpu = gpu(None);
+    let gpu = raw_gpu("sort test", None);
     let mut sorter = RadixSorter::new(&gpu.device);
-    let keys = gpu.buffer(&[5, 3, 1], &[]);
-    let values = gpu.buffer(&[0, 1, 2], &[]);
+    let keys = gpu.buffer(&[5, 3, 1]);
+    let values = gpu.buffer(&[0, 1, 2]);
     let mut encoder = gpu.device.create_command_encoder(&Default::default());
     let mut record =
         |n, key_bits| sorter.record(&gpu.device, &mut encoder, &keys, &values, n, key_bits);

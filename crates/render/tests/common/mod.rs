@@ -2,6 +2,8 @@
 //! binary, random object-like scenes, and the comparison with the CPU reference.
 #![allow(dead_code)] // each test binary uses a different subset
 
+pub mod raw_device;
+
 use std::sync::{Mutex, MutexGuard, OnceLock};
 
 use lie::{Camera, Intrinsics, Se3, So3, Vector3};
