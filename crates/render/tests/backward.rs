@@ -5,8 +5,8 @@
 
 mod common;
 
-use common::{camera_for, gpu, random_model, random_pose, rng};
-use lie::{Camera, Intrinsics, Se3, Vector3, Vector6};
+use common::{camera_for, gpu, random_model, random_pose, rng, scene_past_the_loop_cap};
+use lie::{Camera, Se3, Vector3, Vector6};
 use rand::Rng;
 use render::backward::{kernels, BackwardError};
 use render::{
@@ -212,20 +212,8 @@ fn downscaled_renders_match_the_reference() {
 /// that carry each pixel's state).
 #[test]
 fn a_tile_list_longer_than_the_loop_cap_is_walked_to_the_front() {
-    let n = 70_000;
     let mut r = rng(25);
-    let camera = Camera::new(Intrinsics::new(16.0, 16.0, 7.5, 7.5).expect("intrinsics"), 16, 16);
-    let mut model = GaussianModel::default();
-    for _ in 0..n {
-        let z: f32 = r.random_range(1.0..2.0);
-        let (u, v): (f32, f32) = (r.random_range(1.0..14.0), r.random_range(1.0..14.0));
-        model.means.push([(u - 7.5) * z / 16.0, (v - 7.5) * z / 16.0, z]);
-        model.log_scales.push([(0.15 * z / 16.0).ln(); 3]);
-        model.rotations.push([1.0, 0.0, 0.0, 0.0]);
-        // Alpha near 1/255 and below: pixels never stop early.
-        model.opacity_logits.push((0.006f32 / 0.994).ln());
-        model.sh.push(std::array::from_fn(|_| r.random_range(-1.0..1.0)));
-    }
+    let (model, camera) = scene_past_the_loop_cap(&mut r);
     let settings = RenderSettings::default();
     let pose = Se3::identity();
     let frame = splat::reference::render_frame(&model, &pose, &camera, &settings).expect("reference");

@@ -3,9 +3,8 @@
 
 mod common;
 
-use common::{assert_identical, assert_matches_reference, camera_for, gpu, random_model, random_pose, rng};
+use common::{assert_identical, assert_matches_reference, camera_for, gpu, random_model, random_pose, rng, scene_past_the_loop_cap};
 use lie::{Camera, Intrinsics, Se3, So3, Vector3};
-use rand::Rng;
 use render::{GpuFrame, GpuModel, RenderError};
 use splat::{GaussianModel, RenderOutput, RenderSettings};
 
@@ -131,21 +130,7 @@ fn projection_matches_the_reference() {
 /// longer must still be walked to the end (the rasterizer works in chunks).
 #[test]
 fn a_tile_list_longer_than_the_loop_cap_is_walked_to_the_end() {
-    let n = 70_000;
-    let mut r = rng(7);
-    let camera = Camera::new(Intrinsics::new(16.0, 16.0, 7.5, 7.5).expect("intrinsics"), 16, 16);
-    let mut model = GaussianModel::default();
-    for _ in 0..n {
-        let z: f32 = r.random_range(1.0..2.0);
-        let (u, v): (f32, f32) = (r.random_range(1.0..14.0), r.random_range(1.0..14.0));
-        model.means.push([(u - 7.5) * z / 16.0, (v - 7.5) * z / 16.0, z]);
-        // About 0.15 px: each Gaussian touches few pixels, and only just.
-        model.log_scales.push([(0.15 * z / 16.0).ln(); 3]);
-        model.rotations.push([1.0, 0.0, 0.0, 0.0]);
-        // Opacity 0.006: alpha near 1/255, so that pixels never terminate early.
-        model.opacity_logits.push((0.006f32 / 0.994).ln());
-        model.sh.push(std::array::from_fn(|_| r.random_range(-1.0..1.0)));
-    }
+    let (model, camera) = scene_past_the_loop_cap(&mut rng(7));
     let settings = RenderSettings::default();
     let reference = splat::reference::render_frame(&model, &Se3::identity(), &camera, &settings).expect("reference");
     let cpu = reference.images.to_render_output();

@@ -66,6 +66,26 @@ pub fn camera_for(width: u32, height: u32, distance: f64) -> Camera {
     Camera::new(k, width, height)
 }
 
+/// 70,000 faint, tiny Gaussians in front of a 16 x 16 camera at the identity
+/// pose: some tile lists outgrow lavapipe's cap of 65,535 shader-loop
+/// iterations, which the rasterizer and its backward walk must get past.
+pub fn scene_past_the_loop_cap(rng: &mut impl Rng) -> (GaussianModel, Camera) {
+    let camera = Camera::new(Intrinsics::new(16.0, 16.0, 7.5, 7.5).expect("intrinsics"), 16, 16);
+    let mut model = GaussianModel::default();
+    for _ in 0..70_000 {
+        let z: f32 = rng.random_range(1.0..2.0);
+        let (u, v): (f32, f32) = (rng.random_range(1.0..14.0), rng.random_range(1.0..14.0));
+        model.means.push([(u - 7.5) * z / 16.0, (v - 7.5) * z / 16.0, z]);
+        // About 0.15 px: each Gaussian touches few pixels, and only just.
+        model.log_scales.push([(0.15 * z / 16.0).ln(); 3]);
+        model.rotations.push([1.0, 0.0, 0.0, 0.0]);
+        // Opacity 0.006: alpha near 1/255, so that pixels never terminate early.
+        model.opacity_logits.push((0.006f32 / 0.994).ln());
+        model.sh.push(std::array::from_fn(|_| rng.random_range(-1.0..1.0)));
+    }
+    (model, camera)
+}
+
 /// Asserts the tolerances of the renderer's contract against the reference
 /// frame: rgb, alpha and NOCS within 1e-4, depth within 1e-4 of the depth
 /// range, the same last contributor. Pixels where f32 cannot reproduce the f64
