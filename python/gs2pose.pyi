@@ -232,6 +232,16 @@ class CoarseRecord(TypedDict):
     ransac_iterations: int
     """Hypotheses RANSAC drew."""
 
+class StartRecord(TypedDict):
+    """One of the coarse hypotheses of ``Estimator.estimate(starts=N)``."""
+
+    init: _F64
+    """(4, 4) float64, the PnP hypothesis, t in mm."""
+    aligned: _F64
+    """(4, 4) float64, after the align stage (``init`` without one)."""
+    fit: float
+    """The silhouette IoU of ``aligned`` with the mask; the best goes on."""
+
 class EstimateResult(TypedDict):
     cam_from_obj: _F64
     """(4, 4) float64, the estimated pose, t in mm."""
@@ -245,6 +255,9 @@ class EstimateResult(TypedDict):
     """The refiner's wall time; None when it did not run."""
     coarse: Optional[CoarseRecord]
     """``estimate``: how the coarse pose was found; ``refine``: None."""
+    starts: list[StartRecord]
+    """``estimate`` with ``starts`` > 1: every hypothesis, best PnP first;
+    otherwise empty."""
 
 class Estimator:
     """The GPU context and the refiner's kernels, made once; reuse one
@@ -322,6 +335,7 @@ class Estimator:
         iters: Optional[int] = None,
         crop_side: int = 128,
         filter_downscale: bool = False,
+        starts: int = 1,
     ) -> EstimateResult:
         """Estimates the pose of object ``obj_id`` (its ``model``) in one
         image: the coarse pose from ``coarse`` (Pose-Unet on the crop around
@@ -332,10 +346,14 @@ class Estimator:
         arguments are those of ``refine``; ``obj_id`` also picks the net's
         head. By default the coarse translation is first fitted to the mask's
         silhouette (``align``), and again after the refiner (``realign``);
-        ``stages="none"`` returns the coarse pose.
+        ``stages="none"`` returns the coarse pose. ``starts`` > 1 (at most
+        16): up to that many distinct PnP hypotheses (10° or 2 cm apart) are
+        each aligned and scored by their silhouette fit to ``mask``; the
+        other stages run from the best one.
 
-        Returns the dict of ``refine``, the coarse pose being the ``init``
-        stage, with ``coarse`` filled. Raises NoPoseError when the net's NOCS
+        Returns the dict of ``refine``, the chosen coarse pose being the
+        ``init`` stage, with ``coarse`` and, for ``starts`` > 1, ``starts``
+        filled. Raises NoPoseError when the net's NOCS
         image yields no pose, ValueError for bad input or an object the net
         does not know. The GIL is released while it runs.
         """

@@ -98,7 +98,8 @@ impl PyEstimator {
     /// ``seconds`` (wall time; a refiner stage's is the sum of its
     /// iterations) or None, ``note`` (why a stage was skipped or rejected)
     /// or None; ``refine_seconds``, the refiner's wall time,
-    /// None when it did not run; ``coarse``, None (see ``estimate``).
+    /// None when it did not run; ``coarse``, None, and ``starts``, [] (see
+    /// ``estimate``).
     /// ValueError for bad input. The GIL is released while it runs.
     #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, refine_occluders=false, stages="icp,camera,object,light", iters=None, crop_side=128, filter_downscale=false, obj_id=0))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
@@ -125,7 +126,7 @@ impl PyEstimator {
             pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale)?;
         let model = model.get();
         let estimate = py
-            .detach(|| self.run(model, obj_id, &target.image(), init, &options))
+            .detach(|| self.run(model, obj_id, &target.image(), &[init], &options))
             .py()?;
         estimate_dict(py, &estimate, None)
     }
@@ -140,16 +141,21 @@ impl PyEstimator {
     /// head. By default the coarse translation is first fitted to the
     /// mask's silhouette (``align``), and again after the refiner
     /// (``realign``); ``stages="none"`` returns the coarse
-    /// pose.
+    /// pose. ``starts`` > 1 (at most 16): up to that many distinct PnP
+    /// hypotheses are each aligned and scored by their silhouette fit to
+    /// ``mask``; the other stages run from the best one, which is then the
+    /// ``init`` stage.
     ///
     /// Returns the dict of ``refine``, the coarse pose being the ``init``
     /// stage, with ``coarse``: ``inliers`` (RANSAC inliers of the pose),
     /// ``inlier_ratio``, ``reprojection_rms_px`` (over the inliers),
     /// ``correspondences`` (NOCS pixels that passed the filters),
-    /// ``ransac_iterations``. NoPoseError when the net's NOCS image yields
+    /// ``ransac_iterations``; and ``starts``, with more than one: per
+    /// hypothesis ``init`` and ``aligned`` (4x4, mm) and ``fit``.
+    /// NoPoseError when the net's NOCS image yields
     /// no pose, ValueError for bad input or an object the net does not
     /// know. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, coarse, depth=None, *, obj_id, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=false))]
+    #[pyo3(signature = (model, rgb, mask, K, coarse, depth=None, *, obj_id, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=false, starts=1))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -167,20 +173,28 @@ impl PyEstimator {
         iters: Option<u32>,
         crop_side: u32,
         filter_downscale: bool,
+        starts: usize,
     ) -> PyResult<Bound<'py, PyDict>> {
         let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
         let options =
             pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale)?;
+        if !(1..=16).contains(&starts) {
+            return Err(PyValueError::new_err(format!("starts must be 1 to 16, got {starts}")));
+        }
         let frame = target.rgb8()?;
         let model = model.get();
         let mut net = coarse.try_borrow_mut()?;
         let net = &mut net.coarse;
+        net.options.ransac.num_hypotheses = starts;
         let (coarse_pose, estimate) = py
             .detach(|| {
                 let coarse_pose =
                     net.estimate(&frame, &target.mask, &target.camera.intrinsics, obj_id)?;
-                let init = coarse_pose.best.cam_from_obj;
-                let estimate = self.run(model, obj_id, &target.image(), init, &options)?;
+                let starts: Vec<Se3> = std::iter::once(&coarse_pose.best)
+                    .chain(&coarse_pose.alternatives)
+                    .map(|h| h.cam_from_obj)
+                    .collect();
+                let estimate = self.run(model, obj_id, &target.image(), &starts, &options)?;
                 Ok::<_, pipeline::PipelineError>((coarse_pose, estimate))
             })
             .py()?;
@@ -198,7 +212,7 @@ impl PyEstimator {
         model: &PyGaussianModel,
         obj_id: u32,
         image: &TargetImage,
-        init: Se3,
+        starts: &[Se3],
         options: &PipelineOptions,
     ) -> pipeline::Result<Estimate> {
         let object = match self.loaded.take() {
@@ -212,7 +226,9 @@ impl PyEstimator {
                 model.model.clone().rescaled((1.0 / MM_PER_M) as f32),
             )?,
         };
-        let estimate = self.estimator.estimate(&object, image, init, options);
+        let estimate = self
+            .estimator
+            .estimate_from_starts(&object, image, starts, options);
         self.loaded = Some((model.id, obj_id, object));
         estimate
     }
@@ -421,6 +437,15 @@ fn estimate_dict<'py>(
     result.set_item("score", estimate.score())?;
     result.set_item("stages", stages)?;
     result.set_item("refine_seconds", estimate.refine_seconds)?;
+    let starts = PyList::empty(py);
+    for start in &estimate.starts {
+        let item = PyDict::new(py);
+        item.set_item("init", matrix_to_numpy(py, &matrix_mm(&start.init)))?;
+        item.set_item("aligned", matrix_to_numpy(py, &matrix_mm(&start.aligned)))?;
+        item.set_item("fit", start.fit)?;
+        starts.append(item)?;
+    }
+    result.set_item("starts", starts)?;
     let coarse = coarse.map(|pose| coarse_dict(py, pose)).transpose()?;
     result.set_item("coarse", coarse)?;
     Ok(result)

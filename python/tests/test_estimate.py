@@ -373,6 +373,34 @@ def test_estimate_refines_from_the_coarse_pose(estimator, lmo_models, posenet, l
     assert 0 < result["score"] < 1 and result["refine_seconds"] > 0
 
 
+def test_several_coarse_starts_go_on_from_the_best_fitting_one(estimator, lmo_models, posenet, lmo_targets):
+    """starts=4: the PnP hypotheses are aligned and the one whose silhouette
+    fits the mask best is the init stage. (The first is the hypothesis of
+    most inliers after each is refined, which need not be the one of
+    starts=1.)"""
+    several = 0
+    for target in lmo_targets[:6]:
+        single = coarse_outcome(estimator, lmo_models, posenet, target, target["mask"])
+        if isinstance(single, gs2pose.NoPoseError):
+            continue
+        assert single["starts"] == []
+        result = estimator.estimate(lmo_models[target["obj_id"]], target["rgb"], target["mask"], target["K"], posenet, obj_id=target["obj_id"], stages="align", starts=4)  # fmt: skip
+        starts = result["starts"]
+        if not starts:
+            continue
+        several += 1
+        assert 2 <= len(starts) <= 4
+        assert len({s["init"].tobytes() for s in starts}) == len(starts), "the hypotheses must be distinct"
+        fits = [s["fit"] for s in starts]
+        assert all(0 <= f <= 1 for f in fits)
+        best = int(np.argmax(fits))
+        init, align = result["stages"]
+        np.testing.assert_array_equal(init["cam_from_obj"], starts[best]["init"])
+        np.testing.assert_array_equal(align["cam_from_obj"], starts[best]["aligned"])
+        assert init["note"] == f"start {best + 1} of {len(starts)}: the best silhouette fit"
+    assert several >= 2, "the real targets should give several distinct PnP hypotheses"
+
+
 @pytest.mark.parametrize(
     "change, error, message",
     [
@@ -384,6 +412,7 @@ def test_estimate_refines_from_the_coarse_pose(estimator, lmo_models, posenet, l
         (dict(stages="icp,gravity"), ValueError, r"stages: unknown stage `gravity`"),
         (dict(occluders=np.zeros((480, 640), np.float32)), ValueError, r"occluders must be a bool or uint8 numpy array"),
         (dict(coarse=str(POSENET_ONNX)), TypeError, r"is not an instance of 'PoseNet'"),
+        (dict(starts=0), ValueError, r"starts must be 1 to 16, got 0"),
     ],
 )  # fmt: skip
 def test_estimate_bad_input(estimator, lmo_models, posenet, lmo_targets, change, error, message):

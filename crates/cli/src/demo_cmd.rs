@@ -52,6 +52,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             models: args.assets.join("models/lmo"),
             model_units: pipeline::ModelUnits::Millimetres,
             coarse_model: Some(posenet.clone()),
+            coarse_starts: 1,
             init: init.into(),
             masks: "mask_visib".into(),
             stages: None,

@@ -40,6 +40,11 @@ pub struct RunArgs {
     /// (ground truth turned and shifted by exactly these), or `csv:FILE` (a BOP results CSV).
     #[arg(long, default_value = "coarse")]
     pub init: String,
+    /// With --init coarse: up to this many distinct PnP hypotheses (rotations
+    /// 10° or translations 2 cm apart) are each aligned to the mask, and the
+    /// rest of the stages run from the one whose silhouette fits it best.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
+    pub coarse_starts: u32,
     /// Masks: `mask_visib` (the split's), `gt-render` (rendered from the ground
     /// truth and the meshes), or `detections:FILE` (BOP detection JSON with RLE).
     #[arg(long, default_value = "mask_visib")]
@@ -116,7 +121,12 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
     if targets.is_empty() {
         bail!("no target left to run (check --targets, --objects, --max-images)");
     }
-    let init = parse_init(&args.init, args.coarse_model.as_ref())?;
+    let mut init = parse_init(&args.init, args.coarse_model.as_ref())?;
+    match &mut init {
+        InitSource::Coarse(coarse) => coarse.options.ransac.num_hypotheses = args.coarse_starts as usize,
+        _ if args.coarse_starts > 1 => bail!("--coarse-starts is for --init coarse"),
+        _ => {}
+    }
     let masks = match args.masks.as_str() {
         "mask_visib" => MaskSource::MaskVisib,
         "gt-render" => MaskSource::GtRender,

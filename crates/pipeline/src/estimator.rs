@@ -240,6 +240,20 @@ pub struct Estimate {
     /// image has depth: the IoU of the model's silhouette with the mask,
     /// 0 to 1.
     pub fit: f64,
+    /// With several starts ([`Estimator::estimate_from_starts`]), each one
+    /// in the order given and how it fitted; empty with one start.
+    pub starts: Vec<ScoredStart>,
+}
+
+/// One of several starts and how well it fitted the mask before the rest of
+/// the stages: the one of best `fit` is the estimate's `Init` stage.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScoredStart {
+    pub init: Se3,
+    /// After the align stage (`init` when the stages do not align).
+    pub aligned: Se3,
+    /// The silhouette-only [`Estimator::fit_score`] of `aligned`.
+    pub fit: f64,
 }
 
 impl Estimate {
@@ -271,17 +285,49 @@ impl Estimator {
 
     /// Runs the stages of `options` on `image` from `init` (metres).
     pub fn estimate(&mut self, model: &ObjectModel, image: &TargetImage, init: Se3, options: &PipelineOptions) -> Result<Estimate> {
+        self.estimate_from_starts(model, image, &[init], options)
+    }
+
+    /// [`Self::estimate`] from the best of several starts (metres), such as
+    /// the coarse stage's distinct PnP hypotheses: each is aligned (when the
+    /// stages align) and scored by its silhouette fit to the mask; the
+    /// other stages run from the best one only. Silhouettes only, because a
+    /// coarse start's depth is too far off for the depth to judge it.
+    pub fn estimate_from_starts(&mut self, model: &ObjectModel, image: &TargetImage, starts: &[Se3], options: &PipelineOptions) -> Result<Estimate> {
         check_image(image)?;
-        if !init.matrix().iter().all(|v| v.is_finite()) {
+        if starts.is_empty() {
+            return Err(PipelineError::Invalid("no initial pose".into()));
+        }
+        if starts.iter().any(|init| !init.matrix().iter().all(|v| v.is_finite())) {
             return Err(PipelineError::Invalid("the initial pose has a non-finite entry".into()));
         }
-        let mut stages = vec![StageRecord { stage: Stage::Init, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None }];
-        let mut pose = init;
-        if options.stages.align {
-            let record = self.align_stage(model, image, pose, Stage::Align)?;
-            pose = record.cam_from_obj;
-            stages.push(record);
+        let window = FitWindow::around_mask(image)?;
+        let silhouette = TargetImage { depth_m: None, ..*image };
+        let mut scored = Vec::new();
+        let mut chosen: Option<(usize, Vec<StageRecord>)> = None;
+        for (k, &init) in starts.iter().enumerate() {
+            let mut stages = vec![StageRecord { stage: Stage::Init, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None }];
+            if options.stages.align {
+                stages.push(self.align_stage(model, image, init, Stage::Align)?);
+            }
+            if starts.len() > 1 {
+                let aligned = stages.last().expect("init is there").cam_from_obj;
+                let fit = match stages.last() {
+                    Some(StageRecord { stage: Stage::Align, loss: Some(loss), .. }) => 1.0 - loss,
+                    _ => self.fit_score(model, &silhouette, &window, &aligned)?,
+                };
+                scored.push(ScoredStart { init, aligned, fit });
+                if chosen.as_ref().is_some_and(|(best, _)| scored[*best].fit >= fit) {
+                    continue;
+                }
+            }
+            chosen = Some((k, stages));
         }
+        let (k, mut stages) = chosen.expect("at least one start");
+        if !scored.is_empty() {
+            stages[0].note = Some(format!("start {} of {}: the best silhouette fit", k + 1, scored.len()));
+        }
+        let mut pose = stages.last().expect("init is there").cam_from_obj;
         if options.stages.icp {
             let record = self.icp_stage(model, image, pose, options)?;
             pose = record.cam_from_obj;
@@ -311,9 +357,9 @@ impl Estimator {
         // The realignment scored its result with the same fit already.
         let fit = match stages.last() {
             Some(StageRecord { stage: Stage::Realign, loss: Some(loss), .. }) => 1.0 - loss,
-            _ => self.fit_score(model, image, &FitWindow::around_mask(image)?, &pose)?,
+            _ => self.fit_score(model, image, &window, &pose)?,
         };
-        Ok(Estimate { cam_from_obj: pose, stages, refine, refine_seconds, fit })
+        Ok(Estimate { cam_from_obj: pose, stages, refine, refine_seconds, fit, starts: scored })
     }
 
     /// GS-ICP from `init` and from [`PipelineOptions::icp_starts`]; the
@@ -824,6 +870,37 @@ mod tests {
         let in_place = estimator.estimate(&model, &image, pose, &none).unwrap().score();
         let aside = estimator.estimate(&model, &image, Se3::new(pose.rotation, pose.translation + Vector3::new(0.025, 0.0, 0.0)), &none).unwrap().score();
         assert!(in_place > 0.999 && (aside - 0.6).abs() < 0.05, "{in_place} {aside}");
+    }
+
+    #[test]
+    fn of_several_starts_the_best_fitting_one_goes_on() {
+        let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
+        let (model, camera, pose, images) = plate_scene(&mut estimator);
+        let mask: Vec<bool> = images.alpha.iter().map(|&a| a >= 0.5).collect();
+        let rgb = vec![[0.0; 3]; mask.len()];
+        let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, occluders: None, camera };
+        let options = PipelineOptions { stages: Stages { align: true, ..Stages::none() }, ..PipelineOptions::default() };
+        // Turned about the vertical axis: at 70° the plate is seen nearly edge-on,
+        // which no shift or depth makes fit; at 5° it is nearly right. Both a
+        // centimetre off, for the alignment to fix.
+        let turned = |deg: f64| {
+            let rotation = So3::exp(&Vector3::new(0.0, deg.to_radians(), 0.0)) * pose.rotation;
+            Se3::new(rotation, pose.translation + Vector3::new(0.01, 0.0, 0.0))
+        };
+        let starts = [turned(70.0), turned(5.0), turned(-60.0)];
+        let estimate = estimator.estimate_from_starts(&model, &image, &starts, &options).unwrap();
+        assert_eq!(estimate.stages[0].cam_from_obj, starts[1], "{:?}", estimate.stages[0]);
+        assert_eq!(estimate.stages[0].note.as_deref(), Some("start 2 of 3: the best silhouette fit"));
+        let fits: Vec<f64> = estimate.starts.iter().map(|s| s.fit).collect();
+        assert!(fits[1] > 0.95 && fits[0] < 0.6 && fits[2] < 0.7, "{fits:?}");
+        // The chosen start went on from its alignment, which fixed the shift.
+        assert_eq!(estimate.cam_from_obj, estimate.starts[1].aligned);
+        assert!((estimate.cam_from_obj.translation - pose.translation).norm() < 2e-3, "{:?}", estimate.cam_from_obj);
+        // One start is `estimate`, with nothing to choose; none is an error.
+        let single = estimator.estimate_from_starts(&model, &image, &starts[..1], &options).unwrap();
+        assert!(single.starts.is_empty() && single.stages[0].note.is_none());
+        assert_eq!(single.cam_from_obj, estimator.estimate(&model, &image, starts[0], &options).unwrap().cam_from_obj);
+        assert!(matches!(estimator.estimate_from_starts(&model, &image, &[], &options), Err(PipelineError::Invalid(_))));
     }
 
     fn render_alpha(estimator: &mut Estimator, model: &ObjectModel, pose: &Se3, camera: &Camera) -> Vec<f32> {

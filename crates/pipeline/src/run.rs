@@ -21,7 +21,7 @@ use lie::Se3;
 use serde_json::{json, Value};
 
 use crate::error::{PipelineError, Result};
-use crate::estimator::{Estimate, Estimator, PipelineOptions, StageRecord, TargetImage};
+use crate::estimator::{Estimate, Estimator, PipelineOptions, ScoredStart, StageRecord, TargetImage};
 use crate::init::{CoarseInit, CsvPoses, GtNoise, InstanceKey};
 use crate::masks::{nearest_to_pose, CandidateMask, Detections};
 use crate::models::ModelLibrary;
@@ -90,11 +90,12 @@ pub struct RunSummary {
     pub seconds: f64,
 }
 
-/// One instance to estimate: its start, its mask and the ground truth it
-/// is paired with, if any.
+/// One instance to estimate: its starts (the first the primary one, e.g.
+/// the best PnP hypothesis), its mask and the ground truth it is paired
+/// with, if any.
 struct Job {
     key: InstanceKey,
-    init: Se3,
+    starts: Vec<Se3>,
     mask: CandidateMask,
     truth: Option<Se3>,
 }
@@ -205,9 +206,9 @@ pub fn run_dataset(
                         occluders: occluders.as_deref(),
                         camera,
                     };
-                    let estimate = estimator.estimate(model, &image, job.init, &config.options)?;
+                    let estimate = estimator.estimate_from_starts(model, &image, &job.starts, &config.options)?;
                     if let (Some(overlay), Some(canvas)) = (overlay.as_mut(), canvas.as_mut()) {
-                        overlay.draw(estimator.ctx(), canvas, &camera, model, &job.init, Stroke::INIT)?;
+                        overlay.draw(estimator.ctx(), canvas, &camera, model, &estimate.stages[0].cam_from_obj, Stroke::INIT)?;
                         overlay.draw(estimator.ctx(), canvas, &camera, model, &estimate.cam_from_obj, Stroke::ESTIMATE)?;
                     }
                     Ok(estimate)
@@ -356,7 +357,7 @@ fn make_jobs(
             for (n, &i) in gt_of_obj.iter().take(wanted).enumerate() {
                 let truth = frame.gt[i].cam_from_obj;
                 let init = noise.perturb(&truth, key(n));
-                jobs.push(Job { key: key(n), init, mask: pick_mask(&truth, Some(i))?, truth: Some(truth) });
+                jobs.push(Job { key: key(n), starts: vec![init], mask: pick_mask(&truth, Some(i))?, truth: Some(truth) });
             }
         }
         InitSource::Csv(poses) => {
@@ -366,15 +367,15 @@ fn make_jobs(
             }
             for (n, row) in rows.iter().take(wanted).enumerate() {
                 let init = row.cam_from_obj;
-                jobs.push(Job { key: key(n), init, mask: pick_mask(&init, None)?, truth: truth_near(&init) });
+                jobs.push(Job { key: key(n), starts: vec![init], mask: pick_mask(&init, None)?, truth: truth_near(&init) });
             }
         }
         InitSource::Coarse(coarse) => {
             for (n, mask) in candidates.iter().take(wanted).enumerate() {
                 let pose = coarse.estimate(&loaded.rgb8, &mask.mask, &camera.intrinsics, obj_id)?;
-                let init = pose.best.cam_from_obj;
-                let truth = mask.gt_index.map(|i| frame.gt[i].cam_from_obj).or_else(|| truth_near(&init));
-                jobs.push(Job { key: key(n), init, mask: mask.clone(), truth });
+                let starts: Vec<Se3> = std::iter::once(&pose.best).chain(&pose.alternatives).map(|h| h.cam_from_obj).collect();
+                let truth = mask.gt_index.map(|i| frame.gt[i].cam_from_obj).or_else(|| truth_near(&starts[0]));
+                jobs.push(Job { key: key(n), starts, mask: mask.clone(), truth });
             }
         }
     }
@@ -444,5 +445,11 @@ fn ok_record(job: &Job, init: &str, estimate: &Estimate, seconds: f64) -> Value 
     record["score"] = json!(estimate.score());
     record["final"] = pose_fields(&estimate.cam_from_obj, job.truth.as_ref());
     record["stages"] = Value::Array(estimate.stages.iter().map(|s| stage_record(s, job.truth.as_ref())).collect());
+    if !estimate.starts.is_empty() {
+        let start = |s: &ScoredStart| {
+            json!({"init": pose_fields(&s.init, job.truth.as_ref()), "aligned": pose_fields(&s.aligned, job.truth.as_ref()), "fit": s.fit})
+        };
+        record["starts"] = Value::Array(estimate.starts.iter().map(start).collect());
+    }
     record
 }
