@@ -1,6 +1,7 @@
 //! `gs2pose demo`: the README's main command. Runs the pipeline on the real
-//! LM-O frames, 3DGS models and Pose-Unet shipped in `assets/`, prints the
-//! BOP scores and says where the overlays are.
+//! LM-O frames and 3DGS models shipped in `assets/` (the coarse pose from
+//! the models' template banks, no trained net), prints the BOP scores and
+//! says where the overlays are.
 
 use std::path::PathBuf;
 
@@ -13,7 +14,8 @@ use crate::run_cmd::RunArgs;
 
 #[derive(Args)]
 pub struct DemoArgs {
-    /// The shipped data: lmo/ (a BOP dataset), models/lmo/ (3DGS, mm), models/posenet_lmo.onnx.
+    /// The shipped data: lmo/ (a BOP dataset), models/lmo/ (3DGS, mm; their
+    /// template banks are built there at the first run).
     #[arg(long, default_value = "assets")]
     assets: PathBuf,
     /// Results, logs and overlays go here (replaced).
@@ -30,16 +32,13 @@ pub struct DemoArgs {
 
 pub fn run(args: &DemoArgs) -> Result<()> {
     let dataset = args.assets.join("lmo");
-    let posenet = args.assets.join("models/posenet_lmo.onnx");
     if args.out.exists() {
         std::fs::remove_dir_all(&args.out).with_context(|| format!("clearing {}", args.out.display()))?;
     }
-    let mut passes = vec![("refiner from GT + 10°/10 mm", "gt-noise:10,10,0", "refine_gt_noise")];
-    if posenet.is_file() {
-        passes.insert(0, ("full pipeline from the Pose-Unet", "coarse", "pipeline_coarse"));
-    } else {
-        eprintln!("demo: no {} — only the refiner study runs", posenet.display());
-    }
+    let passes = [
+        ("full pipeline from the template hypotheses", "coarse", "pipeline_coarse"),
+        ("refiner from GT + 10°/10 mm", "gt-noise:10,10,0", "refine_gt_noise"),
+    ];
     for (title, init, name) in passes {
         eprintln!("\n== {title} (--init {init}) ==");
         let csv = args.out.join(format!("gs2pose-{name}_lmo-test.csv"));
@@ -51,8 +50,11 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             max_images: None,
             models: args.assets.join("models/lmo"),
             model_units: pipeline::ModelUnits::Millimetres,
-            coarse_model: Some(posenet.clone()),
-            coarse_starts: 1,
+            coarse_model: None,
+            coarse: pipeline::CoarseSource::Templates,
+            coarse_starts: 8,
+            template_views: pipeline::TemplateOptions::default().views,
+            template_turns: pipeline::TemplateOptions::default().in_plane_turns,
             init: init.into(),
             masks: "mask_visib".into(),
             stages: None,

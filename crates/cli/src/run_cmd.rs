@@ -7,8 +7,8 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use pipeline::{
-    CoarseInit, CsvPoses, Detections, Estimator, GtNoise, IcpStarts, InitSource, MaskSource, ModelLibrary, ModelUnits, PipelineOptions,
-    RunConfig, RunSummary, Stages,
+    CoarseInit, CoarseSource, CoarseStage, CsvPoses, Detections, Estimator, GtNoise, IcpStarts, InitSource, MaskSource, ModelLibrary, ModelUnits, PipelineOptions,
+    RunConfig, RunSummary, Stages, TemplateInit, MatchOptions, TemplateOptions,
 };
 
 #[derive(Args)]
@@ -33,18 +33,28 @@ pub struct RunArgs {
     /// Length unit of the model files: mm (BOP, `gs2pose reconstruct`) or m.
     #[arg(long, default_value = "mm")]
     pub model_units: ModelUnits,
-    /// The Pose-Unet ONNX file, for `--init coarse`.
+    /// The Pose-Unet ONNX file, for `--coarse posenet` or `both`.
     #[arg(long)]
     pub coarse_model: Option<PathBuf>,
-    /// Initial poses: `coarse` (Pose-Unet + PnP), `gt-noise:ROT_DEG,TRANS_MM[,SEED]`
+    /// Initial poses: `coarse` (see --coarse), `gt-noise:ROT_DEG,TRANS_MM[,SEED]`
     /// (ground truth turned and shifted by exactly these), or `csv:FILE` (a BOP results CSV).
     #[arg(long, default_value = "coarse")]
     pub init: String,
-    /// With --init coarse: up to this many distinct PnP hypotheses (rotations
-    /// 10° or translations 2 cm apart) are each aligned to the mask, and the
-    /// rest of the stages run from the one whose silhouette fits it best.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
+    /// With --init coarse, where the hypotheses come from: `templates` (views
+    /// rendered from the 3DGS model, cached beside it as obj_NNNNNN.templates;
+    /// no trained net needed), `posenet` (the --coarse-model net + PnP), or `both`.
+    #[arg(long, default_value = "templates")]
+    pub coarse: CoarseSource,
+    /// With --init coarse: each source gives up to this many distinct
+    /// hypotheses; each is aligned to the mask, and the rest of the stages
+    /// run from the one whose silhouette fits it best.
+    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=64))]
     pub coarse_starts: u32,
+    /// Viewpoints of a template bank (each turned in-plane --template-turns times).
+    #[arg(long, default_value_t = TemplateOptions::default().views)]
+    pub template_views: usize,
+    #[arg(long, default_value_t = TemplateOptions::default().in_plane_turns)]
+    pub template_turns: usize,
     /// Masks: `mask_visib` (the split's), `gt-render` (rendered from the ground
     /// truth and the meshes), or `detections:FILE` (BOP detection JSON with RLE).
     #[arg(long, default_value = "mask_visib")]
@@ -121,12 +131,7 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
     if targets.is_empty() {
         bail!("no target left to run (check --targets, --objects, --max-images)");
     }
-    let mut init = parse_init(&args.init, args.coarse_model.as_ref())?;
-    match &mut init {
-        InitSource::Coarse(coarse) => coarse.options.ransac.num_hypotheses = args.coarse_starts as usize,
-        _ if args.coarse_starts > 1 => bail!("--coarse-starts is for --init coarse"),
-        _ => {}
-    }
+    let init = parse_init(args)?;
     let masks = match args.masks.as_str() {
         "mask_visib" => MaskSource::MaskVisib,
         "gt-render" => MaskSource::GtRender,
@@ -166,6 +171,14 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
         bar.set_style(style);
     }
     let summary = pipeline::run_dataset(&dataset, &mut models, &mut estimator, &mut config, |p| {
+        if let Some(note) = &p.note {
+            // A hidden bar (stderr not a terminal) drops what it is asked to print.
+            if bar.is_hidden() {
+                eprintln!("{note}");
+            } else {
+                bar.println(note);
+            }
+        }
         bar.set_length(p.images_total as u64);
         bar.set_position(p.images_done as u64);
         bar.set_message(format!("{} ok, {} failed", p.instances_ok, p.instances_failed));
@@ -185,10 +198,10 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
     Ok(summary)
 }
 
-fn parse_init(text: &str, coarse_model: Option<&PathBuf>) -> Result<InitSource> {
+fn parse_init(args: &RunArgs) -> Result<InitSource> {
+    let text = args.init.as_str();
     if text == "coarse" {
-        let path = coarse_model.context("--init coarse needs --coarse-model FILE.onnx")?;
-        return Ok(InitSource::Coarse(Box::new(CoarseInit::load(path)?)));
+        return Ok(InitSource::Coarse(Box::new(coarse_stage(args)?)));
     }
     if let Some(noise) = text.strip_prefix("gt-noise:") {
         return Ok(InitSource::GtNoise(noise.parse::<GtNoise>().map_err(anyhow::Error::msg).context("--init gt-noise")?));
@@ -197,4 +210,19 @@ fn parse_init(text: &str, coarse_model: Option<&PathBuf>) -> Result<InitSource> 
         return Ok(InitSource::Csv(CsvPoses::read(path.as_ref())?));
     }
     bail!("--init must be coarse, gt-noise:ROT_DEG,TRANS_MM[,SEED] or csv:FILE, got `{text}`")
+}
+
+/// The coarse stage `--coarse`, `--coarse-model`, `--coarse-starts` and
+/// `--template-*` ask for.
+pub fn coarse_stage(args: &RunArgs) -> Result<CoarseStage> {
+    let posenet = match (args.coarse, &args.coarse_model) {
+        (CoarseSource::Templates, _) => None,
+        (_, Some(path)) => Some(CoarseInit::load(path)?),
+        (_, None) => bail!("--coarse {} needs --coarse-model FILE.onnx", if args.coarse == CoarseSource::Both { "both" } else { "posenet" }),
+    };
+    let templates = (args.coarse != CoarseSource::Posenet).then(|| {
+        let options = TemplateOptions { views: args.template_views, in_plane_turns: args.template_turns, ..TemplateOptions::default() };
+        TemplateInit::new(options, MatchOptions::default())
+    });
+    Ok(CoarseStage { posenet, templates, starts: args.coarse_starts as usize })
 }

@@ -29,6 +29,8 @@ pub enum CoarseError {
     RuntimeMissing { searched: String },
     #[error("ONNX Runtime could not be started from {path}: {reason}")]
     RuntimeLoad { path: PathBuf, reason: String },
+    #[error("template bank {path}: {reason}")]
+    TemplateFile { path: PathBuf, reason: String },
     #[error("inference with {path} failed: {reason}")]
     Inference { path: PathBuf, reason: String },
 }

@@ -8,17 +8,23 @@
 //! ```text
 //! PoseNet::predict(frame, mask, bbox, obj_id) ──▶ NocsPrediction { nocs, mask }
 //! estimate_coarse(&nocs, &mask, &intrinsics, &model_box, &options) ──▶ CoarsePose
+//! TemplateBank::hypotheses(&observation, &intrinsics, &options)   ──▶ Vec<TemplateHypothesis>
 //! ```
+//!
+//! The second path needs no trained net: a bank of rendered views of the
+//! object model ([`templates`]).
 
 mod correspondences;
 mod error;
 mod nocs;
 mod pnp;
 mod posenet;
+pub mod templates;
 
 pub use correspondences::{select_correspondences, Correspondence, CorrespondenceOptions};
 pub use error::{CoarseError, Result};
 pub use nocs::{CropWindow, NocsBox, NocsImage};
+pub use templates::{MatchOptions, TemplateBank, TemplateHypothesis, TemplateObservation, TemplateOptions};
 pub use pnp::{solve_pnp_ransac, PoseHypothesis, RansacOptions, RansacResult};
 pub use posenet::{
     find_runtime_library, prefer_runtime_library, runtime_library_in, NocsPrediction, PoseNet, FORMAT_VERSION, META_CROP_SCALE, META_FORMAT, META_INPUT_SIZE, META_NOCS_BOXES, META_OBJECT_IDS, META_RGB_MEAN,
@@ -42,6 +48,13 @@ pub struct CoarsePose {
     /// Correspondences that passed the filters.
     pub correspondences: usize,
     pub ransac_iterations: usize,
+}
+
+impl CoarsePose {
+    /// The best pose and the runners-up, best first.
+    pub fn poses(&self) -> Vec<lie::Se3> {
+        std::iter::once(&self.best).chain(&self.alternatives).map(|h| h.cam_from_obj).collect()
+    }
 }
 
 /// The pipeline's one call: pose of the object whose NOCS image (normalised

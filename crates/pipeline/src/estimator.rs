@@ -283,6 +283,12 @@ impl Estimator {
         &self.ctx
     }
 
+    /// The context and the forward renderer, for stages that render
+    /// outside the refiner (the template banks).
+    pub fn gpu(&mut self) -> (&GpuContext, &mut render::Renderer) {
+        (&self.ctx, self.refiner.renderer())
+    }
+
     /// Runs the stages of `options` on `image` from `init` (metres).
     pub fn estimate(&mut self, model: &ObjectModel, image: &TargetImage, init: Se3, options: &PipelineOptions) -> Result<Estimate> {
         self.estimate_from_starts(model, image, &[init], options)

@@ -1,6 +1,7 @@
-//! Where a target's initial pose comes from: the Pose-Unet and PnP, ground
-//! truth turned and shifted by exact amounts (refiner studies), or another
-//! method's BOP results CSV.
+//! Where a target's initial pose comes from: the coarse stage (template
+//! hypotheses from the object model, the Pose-Unet and PnP, or both),
+//! ground truth turned and shifted by exact amounts (refiner studies), or
+//! another method's BOP results CSV.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -13,6 +14,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{PipelineError, Result};
+use crate::estimator::Estimator;
+use crate::models::ObjectModel;
+use crate::templates::TemplateInit;
 
 /// Identifies one instance of one target (the BOP key and the index of the
 /// instance among the frame's instances of that object).
@@ -144,6 +148,87 @@ impl CoarseInit {
         })?;
         let prediction = self.net.predict(rgb, mask, &bbox, obj_id)?;
         Ok(coarse::estimate_coarse(&prediction.nocs, &prediction.mask, intrinsics, &model_box, &self.options)?)
+    }
+}
+
+/// Which hypotheses the coarse stage makes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CoarseSource {
+    /// The Pose-Unet's NOCS and PnP + RANSAC (needs a trained net).
+    Posenet,
+    /// The template bank rendered from the object model.
+    Templates,
+    Both,
+}
+
+impl FromStr for CoarseSource {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "posenet" => Ok(Self::Posenet),
+            "templates" => Ok(Self::Templates),
+            "both" => Ok(Self::Both),
+            other => Err(format!("the coarse source must be posenet, templates or both, got `{other}`")),
+        }
+    }
+}
+
+/// The coarse stage: the distinct starts of a target, from the template
+/// bank, the Pose-Unet, or both (each up to `starts`); the estimator
+/// aligns each to the mask and goes on from the one that fits best.
+pub struct CoarseStage {
+    pub posenet: Option<CoarseInit>,
+    pub templates: Option<TemplateInit>,
+    /// Hypotheses each source contributes at most.
+    pub starts: usize,
+}
+
+impl CoarseStage {
+    /// The starts of object `model` inside `mask` (frame-sized; `hidden`:
+    /// the pixels where other objects may hide it), best first: the
+    /// templates' then the net's. With both sources, one that finds
+    /// nothing is passed over; `notes` hears what a user waits for (a
+    /// bank being rendered).
+    #[allow(clippy::too_many_arguments)]
+    pub fn starts(
+        &mut self,
+        estimator: &mut Estimator,
+        model: &ObjectModel,
+        rgb8: &image::RgbImage,
+        rgb: &[[f32; 3]],
+        mask: &Mask,
+        hidden: Option<&[bool]>,
+        intrinsics: &Intrinsics,
+        notes: &mut dyn FnMut(&str),
+    ) -> Result<Vec<Se3>> {
+        if self.starts == 0 {
+            return Err(PipelineError::Invalid("the coarse stage needs at least one start".into()));
+        }
+        let mut starts = Vec::new();
+        let mut failures = Vec::new();
+        if let Some(templates) = &mut self.templates {
+            templates.matching.hypotheses = self.starts;
+            let camera = lie::Camera::new(*intrinsics, mask.width, mask.height);
+            let (ctx, renderer) = estimator.gpu();
+            match templates.hypotheses(ctx, renderer, model, &camera, rgb, &mask.inside, hidden, notes) {
+                Ok(found) => starts.extend(found.iter().map(|h| h.cam_from_obj)),
+                Err(e) => failures.push(format!("templates: {e}")),
+            }
+        }
+        if let Some(posenet) = &mut self.posenet {
+            posenet.options.ransac.num_hypotheses = self.starts;
+            match posenet.estimate(rgb8, mask, intrinsics, model.obj_id) {
+                Ok(pose) => starts.extend(pose.poses()),
+                Err(e) => failures.push(format!("posenet: {e}")),
+            }
+        }
+        if starts.is_empty() {
+            return Err(match failures.len() {
+                0 => PipelineError::NoInit("the coarse stage has neither a template bank nor a Pose-Unet".into()),
+                _ => PipelineError::NoInit(failures.join("; ")),
+            });
+        }
+        Ok(starts)
     }
 }
 

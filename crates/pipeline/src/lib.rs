@@ -22,14 +22,17 @@ pub mod masks;
 pub mod models;
 pub mod run;
 pub mod stages;
+pub mod templates;
 pub mod vis;
 
 pub use error::{PipelineError, Result};
 pub use estimator::{Estimate, Estimator, IcpStarts, PipelineOptions, ScoredStart, Stage, StageRecord, TargetImage, DEPTH_WEIGHT_PER_M, LIGHT_SCHEDULE, TRANSLATION_LR_SCALE};
-pub use init::{mask_bbox, CoarseInit, CsvPoses, GtNoise, InstanceKey};
+pub use init::{mask_bbox, CoarseInit, CoarseSource, CoarseStage, CsvPoses, GtNoise, InstanceKey};
 pub use masks::{nearest_to_pose, CandidateMask, Detections};
 pub use models::{ModelLibrary, ModelUnits, ObjectModel, ICP_HIT_RULE};
 pub use run::{run_dataset, InitSource, MaskSource, RunConfig, RunProgress, RunSummary};
 pub use refine::LightSchedule;
 pub use stages::Stages;
+pub use templates::TemplateInit;
+pub use coarse::{MatchOptions, TemplateOptions};
 pub use vis::{Overlay, Stroke};

@@ -22,14 +22,14 @@ use serde_json::{json, Value};
 
 use crate::error::{PipelineError, Result};
 use crate::estimator::{Estimate, Estimator, PipelineOptions, ScoredStart, StageRecord, TargetImage};
-use crate::init::{CoarseInit, CsvPoses, GtNoise, InstanceKey};
+use crate::init::{CoarseStage, CsvPoses, GtNoise, InstanceKey};
 use crate::masks::{nearest_to_pose, CandidateMask, Detections};
 use crate::models::ModelLibrary;
 use crate::vis::{Overlay, Stroke};
 
 /// Where initial poses come from.
 pub enum InitSource {
-    Coarse(Box<CoarseInit>),
+    Coarse(Box<CoarseStage>),
     GtNoise(GtNoise),
     Csv(CsvPoses),
 }
@@ -77,6 +77,8 @@ pub struct RunProgress {
     pub images_total: usize,
     pub instances_ok: usize,
     pub instances_failed: usize,
+    /// Something the user should hear now (a template bank being built).
+    pub note: Option<String>,
 }
 
 /// What a run did.
@@ -149,7 +151,7 @@ pub fn run_dataset(
             continue;
         }
         let image_started = Instant::now();
-        let mut fail = |key: InstanceKey, reason: String, log: &mut Option<LogFile>| -> Result<()> {
+        let fail = |key: InstanceKey, reason: String, log: &mut Option<LogFile>, state: &mut RunProgress, summary: &mut RunSummary| -> Result<()> {
             state.instances_failed += 1;
             summary.instances_failed += 1;
             write_log(log, &failed_record(key, init_name, &reason))
@@ -160,7 +162,7 @@ pub fn run_dataset(
                 Ok(scene) => &*slot.insert(scene),
                 Err(e) => {
                     for t in targets {
-                        fail(target_key(t, 0), format!("scene {scene_id}: {e}"), &mut log)?;
+                        fail(target_key(t, 0), format!("scene {scene_id}: {e}"), &mut log, &mut state, &mut summary)?;
                     }
                     state.images_done += 1;
                     progress(&state);
@@ -178,7 +180,7 @@ pub fn run_dataset(
             Ok(v) => v,
             Err(e) => {
                 for t in targets {
-                    fail(target_key(t, 0), format!("image {im_id}: {e}"), &mut log)?;
+                    fail(target_key(t, 0), format!("image {im_id}: {e}"), &mut log, &mut state, &mut summary)?;
                 }
                 state.images_done += 1;
                 progress(&state);
@@ -188,10 +190,17 @@ pub fn run_dataset(
         let mut canvas = overlay.as_ref().map(|_| loaded.rgb8.clone());
         let mut estimates: Vec<(InstanceKey, Estimate, f64)> = Vec::new();
         for target in targets {
-            let jobs = match make_jobs(target, frame, &loaded, &gt_masks, &config.masks, &mut config.init, &camera) {
+            let mut notes = Vec::new();
+            let jobs = make_jobs(target, frame, &loaded, &gt_masks, &config.masks, &mut config.init, &camera, models, estimator, &mut notes);
+            for note in notes {
+                state.note = Some(note);
+                progress(&state);
+            }
+            state.note = None;
+            let jobs = match jobs {
                 Ok(jobs) => jobs,
                 Err(e) => {
-                    fail(target_key(target, 0), e.to_string(), &mut log)?;
+                    fail(target_key(target, 0), e.to_string(), &mut log, &mut state, &mut summary)?;
                     continue;
                 }
             };
@@ -221,7 +230,7 @@ pub fn run_dataset(
                         summary.instances_ok += 1;
                         estimates.push((job.key, estimate, job.mask.score));
                     }
-                    Err(e) => fail(job.key, e.to_string(), &mut log)?,
+                    Err(e) => fail(job.key, e.to_string(), &mut log, &mut state, &mut summary)?,
                 }
             }
         }
@@ -311,7 +320,8 @@ fn other_masks(gt_masks: &[CandidateMask], own: usize) -> Vec<bool> {
     union
 }
 
-/// The instances of `target` to estimate, each with its start and mask.
+/// The instances of `target` to estimate, each with its starts and mask.
+#[allow(clippy::too_many_arguments)]
 fn make_jobs(
     target: &Target,
     frame: &Frame,
@@ -320,6 +330,9 @@ fn make_jobs(
     masks: &MaskSource,
     init: &mut InitSource,
     camera: &lie::Camera,
+    models: &mut ModelLibrary,
+    estimator: &mut Estimator,
+    notes: &mut Vec<String>,
 ) -> Result<Vec<Job>> {
     let obj_id = target.obj_id;
     let wanted = target.inst_count as usize;
@@ -371,9 +384,19 @@ fn make_jobs(
             }
         }
         InitSource::Coarse(coarse) => {
+            let model = models.get(estimator.ctx(), obj_id)?;
             for (n, mask) in candidates.iter().take(wanted).enumerate() {
-                let pose = coarse.estimate(&loaded.rgb8, &mask.mask, &camera.intrinsics, obj_id)?;
-                let starts: Vec<Se3> = std::iter::once(&pose.best).chain(&pose.alternatives).map(|h| h.cam_from_obj).collect();
+                let hidden = mask.gt_index.map(|own| other_masks(gt_masks, own));
+                let starts = coarse.starts(
+                    estimator,
+                    model,
+                    &loaded.rgb8,
+                    &loaded.rgb,
+                    &mask.mask,
+                    hidden.as_deref(),
+                    &camera.intrinsics,
+                    &mut |note| notes.push(note.to_string()),
+                )?;
                 let truth = mask.gt_index.map(|i| frame.gt[i].cam_from_obj).or_else(|| truth_near(&starts[0]));
                 jobs.push(Job { key: key(n), starts, mask: mask.clone(), truth });
             }
