@@ -2,7 +2,7 @@
 
 GaussianModel: 3DGS models (INRIA PLY), Renderer: the GPU splatting renderer,
 PoseNet: the Pose-Unet of the coarse stage (ONNX), Estimator: the pose of one
-target, from the PoseNet's coarse pose (estimate) or a given one (refine),
+target, from the coarse stage (estimate: template hypotheses, a PoseNet, or both) or a given one (refine),
 through GS-ICP and the GS-refiner (millimetres), NoPoseError: the coarse stage
 found no pose, BopDataset: BOP frames, ground truth and targets (depth and
 translations in millimetres), evaluate: BOP scores of a results CSV.
@@ -10,7 +10,7 @@ translations in millimetres), evaluate: BOP scores of a results CSV.
 
 import os
 import pathlib
-from typing import Iterator, Optional, Sequence, Tuple, TypedDict, Union
+from typing import Iterator, Literal, Optional, Sequence, Tuple, TypedDict, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -218,25 +218,11 @@ class StageRecord(TypedDict):
     note: Optional[str]
     """Why a stage was skipped or its result rejected."""
 
-class CoarseRecord(TypedDict):
-    """How ``Estimator.estimate`` found its coarse pose (the ``init`` stage)."""
-
-    inliers: int
-    """RANSAC inliers of the pose."""
-    inlier_ratio: float
-    """Inliers over correspondences, in (0, 1]."""
-    reprojection_rms_px: float
-    """RMS reprojection error over the inliers, pixels."""
-    correspondences: int
-    """NOCS pixels that passed the filters (the 2D-3D correspondences)."""
-    ransac_iterations: int
-    """Hypotheses RANSAC drew."""
-
 class StartRecord(TypedDict):
     """One of the coarse hypotheses of ``Estimator.estimate(starts=N)``."""
 
     init: _F64
-    """(4, 4) float64, the PnP hypothesis, t in mm."""
+    """(4, 4) float64, the coarse hypothesis, t in mm."""
     aligned: _F64
     """(4, 4) float64, after the align stage (``init`` without one)."""
     fit: float
@@ -253,11 +239,9 @@ class EstimateResult(TypedDict):
     """The stages in order, the initial pose first."""
     refine_seconds: Optional[float]
     """The refiner's wall time; None when it did not run."""
-    coarse: Optional[CoarseRecord]
-    """``estimate``: how the coarse pose was found; ``refine``: None."""
     starts: list[StartRecord]
-    """``estimate`` with ``starts`` > 1: every hypothesis, best PnP first;
-    otherwise empty."""
+    """``estimate`` with several hypotheses: every one, the templates' best
+    match first, then the net's; otherwise empty."""
 
 class Estimator:
     """The GPU context and the refiner's kernels, made once; reuse one
@@ -325,37 +309,37 @@ class Estimator:
         rgb: Union[npt.NDArray[np.uint8], _F32],
         mask: Union[npt.NDArray[np.bool_], npt.NDArray[np.uint8]],
         K: npt.ArrayLike,
-        coarse: PoseNet,
         depth: Optional[_F32] = None,
         *,
         obj_id: int,
+        coarse: Literal["templates", "posenet", "both"] = "templates",
+        posenet: Optional[PoseNet] = None,
         occluders: Optional[Union[npt.NDArray[np.bool_], npt.NDArray[np.uint8]]] = None,
         refine_occluders: bool = False,
         stages: str = "align,icp,camera,object,light,realign",
         iters: Optional[int] = None,
         crop_side: int = 128,
         filter_downscale: bool = False,
-        starts: int = 1,
+        starts: int = 8,
     ) -> EstimateResult:
         """Estimates the pose of object ``obj_id`` (its ``model``) in one
-        image: the coarse pose from ``coarse`` (Pose-Unet on the crop around
-        ``mask``, PnP + RANSAC on its NOCS image), then the stages of
-        ``refine`` from there.
+        image: the coarse stage's hypotheses, aligned to ``mask`` and scored
+        by their silhouette fit, then the stages of ``refine`` from the best.
 
-        ``coarse``: a ``PoseNet`` with a head for ``obj_id``. The other
-        arguments are those of ``refine``; ``obj_id`` also picks the net's
-        head. By default the coarse translation is first fitted to the mask's
-        silhouette (``align``), and again after the refiner (``realign``);
-        ``stages="none"`` returns the coarse pose. ``starts`` > 1 (at most
-        16): up to that many distinct PnP hypotheses (10° or 2 cm apart) are
-        each aligned and scored by their silhouette fit to ``mask``; the
-        other stages run from the best one.
+        ``coarse``: ``"templates"`` (views rendered from ``model``, no
+        trained net; the bank is built at the first call for an object and
+        cached beside the model's file as ``obj_XXXXXX.templates`` when the
+        model was loaded from one), ``"posenet"`` (``posenet``'s NOCS image
+        + PnP/RANSAC), or ``"both"``. Each source gives up to ``starts``
+        (1 to 64) distinct hypotheses. The other arguments are those of
+        ``refine``. By default the coarse translation is first fitted to
+        the mask's silhouette (``align``), and again after the refiner
+        (``realign``); ``stages="none"`` returns the best-fitting
+        hypothesis.
 
-        Returns the dict of ``refine``, the chosen coarse pose being the
-        ``init`` stage, with ``coarse`` and, for ``starts`` > 1, ``starts``
-        filled. Raises NoPoseError when the net's NOCS
-        image yields no pose, ValueError for bad input or an object the net
-        does not know. The GIL is released while it runs.
+        Raises NoPoseError when no source yields a pose, ValueError for bad
+        input or an object the net does not know. The GIL is released while
+        it runs.
         """
 
 class GtInstance:

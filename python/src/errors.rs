@@ -195,7 +195,7 @@ impl Classify for coarse::CoarseError {
             | E::ModelCorrupt { .. }
             | E::ModelMetadata { .. }
             | E::UnknownObject { .. } => Kind::Value,
-            E::RuntimeMissing { .. } | E::RuntimeLoad { .. } | E::Inference { .. } => Kind::Runtime,
+            E::RuntimeMissing { .. } | E::RuntimeLoad { .. } | E::Inference { .. } | E::TemplateFile { .. } => Kind::Runtime,
         }
     }
 }

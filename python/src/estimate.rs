@@ -1,7 +1,8 @@
 //! `gs2pose.Estimator`: one target through the GS2POSE pipeline. `refine`
-//! starts from a given pose; `estimate` starts from the Pose-Unet's coarse
-//! pose (`pipeline::CoarseInit`). Both then run GS-ICP (with depth) and
-//! the GS-refiner.
+//! starts from a given pose; `estimate` starts from the coarse stage's
+//! hypotheses (`pipeline::coarse_starts`: the model's template bank, a
+//! Pose-Unet, or both). Both then run GS-ICP (with depth) and the
+//! GS-refiner.
 //!
 //! Units: the `pipeline` crate works in metres; Python passes BOP's
 //! millimetres for the model, depth and translations, as `BopDataset` hands
@@ -9,10 +10,12 @@
 
 use std::path::PathBuf;
 
-use coarse::CoarsePose;
 use image::RgbImage;
 use lie::{Camera, Intrinsics, Matrix3, Se3};
-use pipeline::{Estimate, Estimator, ObjectModel, PipelineOptions, Stage, Stages, TargetImage};
+use pipeline::{
+    CoarseSource, CoarseSources, Estimate, Estimator, ObjectModel, PipelineOptions, Stage, Stages,
+    TargetImage, TemplateInit,
+};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -38,6 +41,9 @@ pub struct PyEstimator {
     /// object id: converting it to metres, uploading it and building its ray
     /// casting tree is done once for many targets of one object.
     loaded: Option<(u64, u32, ObjectModel)>,
+    /// The template banks of the models seen, by object id (cached beside
+    /// the model's file when it was loaded from one).
+    templates: TemplateInit,
 }
 
 #[pymethods]
@@ -48,6 +54,7 @@ impl PyEstimator {
         Ok(Self {
             estimator,
             loaded: None,
+            templates: TemplateInit::default(),
         })
     }
 
@@ -128,34 +135,32 @@ impl PyEstimator {
         let estimate = py
             .detach(|| self.run(model, obj_id, &target.image(), &[init], &options))
             .py()?;
-        estimate_dict(py, &estimate, None)
+        estimate_dict(py, &estimate)
     }
 
     /// Estimates the pose of object ``obj_id`` (its ``model``) in one
-    /// image: the coarse pose from ``coarse`` (Pose-Unet on the crop
-    /// around ``mask``, PnP + RANSAC on its NOCS image), then the stages
-    /// of ``refine`` from there.
+    /// image: the coarse stage's hypotheses, aligned to ``mask`` and scored
+    /// by their silhouette fit, then the stages of ``refine`` from the best.
     ///
-    /// ``coarse``: a ``PoseNet`` with a head for ``obj_id``. The other
-    /// arguments are those of ``refine``; ``obj_id`` also picks the net's
-    /// head. By default the coarse translation is first fitted to the
-    /// mask's silhouette (``align``), and again after the refiner
-    /// (``realign``); ``stages="none"`` returns the coarse
-    /// pose. ``starts`` > 1 (at most 16): up to that many distinct PnP
-    /// hypotheses are each aligned and scored by their silhouette fit to
-    /// ``mask``; the other stages run from the best one, which is then the
-    /// ``init`` stage.
+    /// ``coarse``: where the hypotheses come from: ``"templates"`` (views
+    /// rendered from ``model``, no trained net; the bank is built at the
+    /// first call for an object, in a minute or two on a CPU, and cached
+    /// beside the model's file as ``obj_XXXXXX.templates`` when the model
+    /// was loaded from one), ``"posenet"`` (``posenet``, a ``PoseNet``
+    /// with a head for ``obj_id``: its NOCS image + PnP/RANSAC), or
+    /// ``"both"``. Each source gives up to ``starts`` (1 to 64) distinct
+    /// hypotheses. The other arguments are those of ``refine``. By
+    /// default the coarse translation is first fitted to the mask's
+    /// silhouette (``align``), and again after the refiner (``realign``);
+    /// ``stages="none"`` returns the best-fitting hypothesis.
     ///
-    /// Returns the dict of ``refine``, the coarse pose being the ``init``
-    /// stage, with ``coarse``: ``inliers`` (RANSAC inliers of the pose),
-    /// ``inlier_ratio``, ``reprojection_rms_px`` (over the inliers),
-    /// ``correspondences`` (NOCS pixels that passed the filters),
-    /// ``ransac_iterations``; and ``starts``, with more than one: per
+    /// Returns the dict of ``refine``, the chosen hypothesis being the
+    /// ``init`` stage, with ``starts``, when there were several: per
     /// hypothesis ``init`` and ``aligned`` (4x4, mm) and ``fit``.
-    /// NoPoseError when the net's NOCS image yields
-    /// no pose, ValueError for bad input or an object the net does not
-    /// know. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, coarse, depth=None, *, obj_id, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=false, starts=1))]
+    /// NoPoseError when no source yields a pose, ValueError for bad input
+    /// or an object the net does not know. The GIL is released while it
+    /// runs.
+    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=false, starts=8))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -164,9 +169,10 @@ impl PyEstimator {
         rgb: &Bound<'py, PyAny>,
         mask: &Bound<'py, PyAny>,
         K: &Bound<'py, PyAny>,
-        coarse: &Bound<'py, PyPoseNet>,
         depth: Option<&Bound<'py, PyAny>>,
         obj_id: u32,
+        coarse: &str,
+        posenet: Option<&Bound<'py, PyPoseNet>>,
         occluders: Option<&Bound<'py, PyAny>>,
         refine_occluders: bool,
         stages: &str,
@@ -178,27 +184,46 @@ impl PyEstimator {
         let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
         let options =
             pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale)?;
-        if !(1..=16).contains(&starts) {
-            return Err(PyValueError::new_err(format!("starts must be 1 to 16, got {starts}")));
+        if !(1..=64).contains(&starts) {
+            return Err(PyValueError::new_err(format!("starts must be 1 to 64, got {starts}")));
         }
+        let source: CoarseSource = coarse.parse().map_err(|e| PyValueError::new_err(format!("coarse: {e}")))?;
+        let mut net = match (source, posenet) {
+            (CoarseSource::Templates, _) => None,
+            (_, Some(net)) => Some(net.try_borrow_mut()?),
+            (_, None) => {
+                return Err(PyValueError::new_err(format!("coarse=\"{coarse}\" needs posenet=PoseNet")))
+            }
+        };
         let frame = target.rgb8()?;
         let model = model.get();
-        let mut net = coarse.try_borrow_mut()?;
-        let net = &mut net.coarse;
-        net.options.ransac.num_hypotheses = starts;
-        let (coarse_pose, estimate) = py
+        let net = net.as_mut().map(|n| &mut n.coarse);
+        let estimate = py
             .detach(|| {
-                let coarse_pose =
-                    net.estimate(&frame, &target.mask, &target.camera.intrinsics, obj_id)?;
-                let starts: Vec<Se3> = std::iter::once(&coarse_pose.best)
-                    .chain(&coarse_pose.alternatives)
-                    .map(|h| h.cam_from_obj)
-                    .collect();
-                let estimate = self.run(model, obj_id, &target.image(), &starts, &options)?;
-                Ok::<_, pipeline::PipelineError>((coarse_pose, estimate))
+                let object = self.object(model, obj_id)?;
+                let sources = CoarseSources {
+                    templates: (source != CoarseSource::Posenet).then_some(&mut self.templates),
+                    posenet: net,
+                    starts,
+                };
+                let image = target.image();
+                let found = pipeline::coarse_starts(
+                    &mut self.estimator,
+                    sources,
+                    &object,
+                    &frame,
+                    image.rgb,
+                    &target.mask,
+                    image.occluders,
+                    &target.camera.intrinsics,
+                    &mut |_| {},
+                );
+                let estimate = found.and_then(|found| self.estimator.estimate_from_starts(&object, &image, &found, &options));
+                self.loaded = Some((model.id, obj_id, object));
+                estimate
             })
             .py()?;
-        estimate_dict(py, &estimate, Some(&coarse_pose))
+        estimate_dict(py, &estimate)
     }
 
     fn __repr__(&self) -> String {
@@ -215,22 +240,26 @@ impl PyEstimator {
         starts: &[Se3],
         options: &PipelineOptions,
     ) -> pipeline::Result<Estimate> {
-        let object = match self.loaded.take() {
-            Some((id, loaded_obj_id, object)) if id == model.id && loaded_obj_id == obj_id => {
-                object
-            }
-            _ => ObjectModel::from_host(
-                self.estimator.ctx(),
-                obj_id,
-                PathBuf::from("<GaussianModel>"),
-                model.model.clone().rescaled((1.0 / MM_PER_M) as f32),
-            )?,
-        };
+        let object = self.object(model, obj_id)?;
         let estimate = self
             .estimator
             .estimate_from_starts(&object, image, starts, options);
         self.loaded = Some((model.id, obj_id, object));
         estimate
+    }
+
+    /// `model` in metres on the GPU: the last call's when it is the same
+    /// (give it back to `self.loaded`), else converted and uploaded.
+    fn object(&mut self, model: &PyGaussianModel, obj_id: u32) -> pipeline::Result<ObjectModel> {
+        match self.loaded.take() {
+            Some((id, loaded_obj_id, object)) if id == model.id && loaded_obj_id == obj_id => Ok(object),
+            _ => ObjectModel::from_host(
+                self.estimator.ctx(),
+                obj_id,
+                model.path.clone().unwrap_or_else(|| PathBuf::from("<GaussianModel>")),
+                model.model.clone().rescaled((1.0 / MM_PER_M) as f32),
+            ),
+        }
     }
 }
 
@@ -405,11 +434,7 @@ fn stage_name(stage: Stage) -> &'static str {
     }
 }
 
-fn estimate_dict<'py>(
-    py: Python<'py>,
-    estimate: &Estimate,
-    coarse: Option<&CoarsePose>,
-) -> PyResult<Bound<'py, PyDict>> {
+fn estimate_dict<'py>(py: Python<'py>, estimate: &Estimate) -> PyResult<Bound<'py, PyDict>> {
     let stages = PyList::empty(py);
     for record in &estimate.stages {
         let item = PyDict::new(py);
@@ -446,17 +471,5 @@ fn estimate_dict<'py>(
         starts.append(item)?;
     }
     result.set_item("starts", starts)?;
-    let coarse = coarse.map(|pose| coarse_dict(py, pose)).transpose()?;
-    result.set_item("coarse", coarse)?;
     Ok(result)
-}
-
-fn coarse_dict<'py>(py: Python<'py>, pose: &CoarsePose) -> PyResult<Bound<'py, PyDict>> {
-    let item = PyDict::new(py);
-    item.set_item("inliers", pose.best.inlier_count)?;
-    item.set_item("inlier_ratio", pose.best.inlier_ratio)?;
-    item.set_item("reprojection_rms_px", pose.best.reprojection_rms_px)?;
-    item.set_item("correspondences", pose.correspondences)?;
-    item.set_item("ransac_iterations", pose.ransac_iterations)?;
-    Ok(item)
 }

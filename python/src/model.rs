@@ -32,13 +32,16 @@ static NEXT_MODEL_ID: AtomicU64 = AtomicU64::new(0);
 pub struct PyGaussianModel {
     pub(crate) model: GaussianModel,
     pub(crate) id: u64,
+    /// The file it was loaded from: where its template bank is cached.
+    pub(crate) path: Option<PathBuf>,
 }
 
 impl PyGaussianModel {
-    fn wrap(model: GaussianModel) -> Self {
+    fn wrap(model: GaussianModel, path: Option<PathBuf>) -> Self {
         Self {
             model,
             id: NEXT_MODEL_ID.fetch_add(1, Ordering::Relaxed),
+            path,
         }
     }
 }
@@ -99,14 +102,14 @@ impl PyGaussianModel {
             triples(sh),
         )
         .py()?;
-        Ok(Self::wrap(model))
+        Ok(Self::wrap(model, None))
     }
 
     /// Reads an INRIA 3DGS PLY file (SH degree 0 to 3).
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
         let model = py.detach(|| GaussianModel::load_ply(&path)).py()?;
-        Ok(Self::wrap(model))
+        Ok(Self::wrap(model, Some(path)))
     }
 
     /// Writes the model as an INRIA 3DGS PLY file (binary little-endian),

@@ -1,7 +1,9 @@
 """Estimator.refine: GS-ICP and the refiner on a frame rendered from the
 shipped LM-O ape model (so the truth is known exactly), the no-stage path,
-and bad input raising ValueError. Estimator.estimate: the shipped Pose-Unet
-on the two real LM-O frames of assets/lmo, then the refiner."""
+and bad input raising ValueError. Estimator.estimate: the template
+hypotheses of the shipped models on the two real LM-O frames of
+assets/lmo, then the refiner; PoseNet on a tiny ONNX model with the
+Pose-Unet's signature."""
 
 import math
 import os
@@ -197,16 +199,27 @@ def test_bad_input_raises_value_error(estimator, ape, frame, change, message):
         estimator.refine(ape, **args)
 
 
-# --- estimate: the shipped Pose-Unet on the real LM-O frames ---------------
+# --- estimate: template hypotheses on the real LM-O frames; PoseNet ---------
 
-POSENET_ONNX = REPO / "assets" / "models" / "posenet_lmo.onnx"
 LMO_ASSETS = REPO / "assets" / "lmo"
 LMO_OBJECTS = [1, 5, 6, 8, 9, 10, 11, 12]
+# Of the 16 targets, this many coarse poses are within 15° (measured: see the test).
+MIN_TEMPLATE_WITHIN_15 = 6
+TINY_POSENET_SCRIPT = REPO / "crates" / "coarse" / "tests" / "make_tiny_posenet.py"
 
 
 @pytest.fixture(scope="module")
-def posenet():
-    return gs2pose.PoseNet.load(POSENET_ONNX)
+def tiny_posenet_path(tmp_path_factory):
+    """A tiny ONNX model with the Pose-Unet's signature and metadata (heads
+    for objects 1 and 5, 32² input): its NOCS is its RGB input."""
+    path = tmp_path_factory.mktemp("posenet") / "tiny_posenet.onnx"
+    subprocess.run([sys.executable, str(TINY_POSENET_SCRIPT), str(path), "32"], check=True, timeout=120)
+    return path
+
+
+@pytest.fixture(scope="module")
+def posenet(tiny_posenet_path):
+    return gs2pose.PoseNet.load(tiny_posenet_path)
 
 
 @pytest.fixture(scope="module")
@@ -227,6 +240,8 @@ def lmo_targets():
 
 @pytest.fixture(scope="module")
 def lmo_models():
+    """Loaded from their files, so that their template banks are the ones
+    cached beside them (assets/models/lmo/obj_*.templates)."""
     return {obj_id: gs2pose.GaussianModel.load(REPO / "assets" / "models" / "lmo" / f"obj_{obj_id:06d}.ply") for obj_id in LMO_OBJECTS}  # fmt: skip
 
 
@@ -238,73 +253,40 @@ def assert_rigid(m):
     np.testing.assert_array_equal(m[3], [0, 0, 0, 1])
 
 
-def test_posenet_reads_its_metadata(posenet):
-    assert posenet.object_ids == LMO_OBJECTS
-    assert posenet.input_size == 64
-    assert posenet.path == POSENET_ONNX
+def test_posenet_reads_its_metadata(posenet, tiny_posenet_path):
+    assert posenet.object_ids == [1, 5]
+    assert posenet.input_size == 32
+    assert posenet.path == tiny_posenet_path
     lo, hi = posenet.nocs_box(1)
-    # The ape is about 10 cm across: its box in mm, not metres.
-    assert all(20 < h - l < 200 for l, h in zip(lo, hi))
+    # The metadata's box is in metres; the Python side speaks millimetres.
+    np.testing.assert_allclose(lo, [-40.0] * 3)
+    np.testing.assert_allclose(hi, [40.0] * 3)
     assert posenet.nocs_box(2) is None
-    assert "objects [1, 5, 6, 8, 9, 10, 11, 12]" in repr(posenet)
+    assert "objects [1, 5]" in repr(posenet)
 
 
-def test_posenet_finds_onnxruntime_from_the_running_interpreter(tmp_path):
+def test_posenet_finds_onnxruntime_from_the_running_interpreter(tmp_path, tiny_posenet_path):
     """No ORT_DYLIB_PATH and no python3 on PATH: the runtime comes from the
     onnxruntime package this interpreter imports."""
     env = {k: v for k, v in os.environ.items() if k != "ORT_DYLIB_PATH"}
     env["PATH"] = str(tmp_path)  # an empty folder: no python3 to ask
-    code = f"import gs2pose; print(gs2pose.PoseNet.load({str(POSENET_ONNX)!r}).object_ids)"
+    code = f"import gs2pose; print(gs2pose.PoseNet.load({str(tiny_posenet_path)!r}).object_ids)"
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == str(LMO_OBJECTS)
-
-
-def test_posenet_predicts_the_nocs_rendered_at_the_truth(renderer, lmo_models, posenet, lmo_targets):
-    """The raw NOCS image of each real target of the demo's (held-out) frames
-    against the NOCS the model renders at the ground truth, in the crop the
-    net saw (`crop_to_frame` turned into the crop's camera)."""
-    size = posenet.input_size
-    errors, blind = [], []
-    for target in lmo_targets:
-        obj_id, mask = target["obj_id"], target["mask"]
-        if (mask > 0).sum() < 400:
-            continue  # a sliver: its crop says little
-        out = posenet.predict(target["rgb"], mask, obj_id=obj_id)
-        assert out["nocs"].shape == (size, size, 3) and out["nocs"].dtype == np.float32
-        assert out["confidence"].shape == (size, size) and out["mask"].dtype == np.bool_
-        x0, y0, scale = out["crop_to_frame"]
-        ys, xs = np.nonzero(mask)
-        box = (xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1)
-        # The default box is the mask's tight box; the window is centred on it.
-        np.testing.assert_array_equal(posenet.predict(target["rgb"], mask, obj_id=obj_id, bbox=box)["nocs"], out["nocs"])
-        assert x0 + scale * (size - 1) / 2 == pytest.approx(box[0] + box[2] / 2 - 0.5)
-        assert y0 + scale * (size - 1) / 2 == pytest.approx(box[1] + box[3] / 2 - 0.5)
-        assert scale * size > max(box[2], box[3])
-        K, (fx, fy, cx, cy) = target["K"], (target["K"][0, 0], target["K"][1, 1], target["K"][0, 2], target["K"][1, 2])
-        crop_K = np.array([[fx / scale, 0, (cx - x0) / scale], [0, fy / scale, (cy - y0) / scale], [0, 0, 1]])
-        truth = renderer.render(lmo_models[obj_id], crop_K, target["truth"], (size, size), nocs_box=posenet.nocs_box(obj_id))  # fmt: skip
-        on_object = out["mask"] & (truth["alpha"] > 0.5)
-        expected = truth["nocs"][on_object] / truth["alpha"][on_object][:, None]
-        errors.append(np.abs(out["nocs"][on_object] - expected).mean())
-        blind.append(np.abs(0.5 - expected).mean())
-    assert len(errors) >= 10
-    # Measured: median 0.067 over the 16 (one occluded ape 0.31); the box
-    # centre everywhere, 0.21. README's table: 0.056 over the 25 held-out frames.
-    assert np.median(errors) < 0.1 and np.median(errors) < 0.5 * np.median(blind), (errors, blind)
+    assert done.stdout.strip() == "[1, 5]"
 
 
 @pytest.mark.parametrize(
     "change, message",
     [
-        (dict(obj_id=2), r"object 2 is not one the model .* was trained on \(it knows \[1, 5, 6, 8, 9, 10, 11, 12\]\)"),
+        (dict(obj_id=2), r"object 2 is not one the model .* was trained on \(it knows \[1, 5\]\)"),
         (dict(mask=np.zeros((480, 640), bool)), r"the mask is empty: give a bbox"),
         (dict(bbox=(10, 10, 0, 5)), r"bbox \(10, 10, 0, 5\) has no area"),
         (dict(mask=np.ones((480, 639), bool)), r"mask must be a bool or uint8 numpy array of shape \(480, 640\)"),
     ],
 )  # fmt: skip
 def test_posenet_predict_bad_input(posenet, lmo_targets, change, message):
-    target = lmo_targets[0]
+    target = next(t for t in lmo_targets if t["obj_id"] == 1)
     args = dict(rgb=target["rgb"], mask=target["mask"], obj_id=target["obj_id"]) | change
     with pytest.raises(ValueError, match=message):
         posenet.predict(**args)
@@ -320,109 +302,117 @@ def test_no_pose_error_is_a_runtime_error():
     assert issubclass(gs2pose.NoPoseError, RuntimeError)
 
 
-def coarse_outcome(estimator, models, posenet, target, mask):
+def coarse_outcome(estimator, models, target, mask, **kwargs):
     """The coarse pose of `target` alone (stages="none"): its result dict,
     or the NoPoseError raised."""
     try:
-        return estimator.estimate(models[target["obj_id"]], target["rgb"], mask, target["K"], posenet, obj_id=target["obj_id"], stages="none")  # fmt: skip
+        return estimator.estimate(models[target["obj_id"]], target["rgb"], mask, target["K"], obj_id=target["obj_id"], stages="none", **kwargs)  # fmt: skip
     except gs2pose.NoPoseError as error:
         return error
 
 
-def test_estimate_on_real_frames_gives_rigid_poses_mostly_within_15_degrees(estimator, lmo_models, posenet, lmo_targets):
-    # Frames 402 and 773 are among the frames the shipped net was never
-    # trained on (python/training/lmo_heldout_frames.json). Every target gets
-    # a pose; 9 of the 16 are within 15° of the truth (symmetries ignored
-    # here), translations are often 5-20 cm off (README).
-    within_15 = 0
+def test_templates_give_rigid_poses_on_real_frames_mostly_within_15_degrees(estimator, lmo_models, lmo_targets):
+    """The template hypotheses alone (no trained net) on the 16 real targets
+    of the demo's frames: every one gets a pose in front of the camera,
+    the best-fitting of `starts` distinct hypotheses (symmetries ignored
+    here)."""
+    errors = []
     for target in lmo_targets:
-        outcome = coarse_outcome(estimator, lmo_models, posenet, target, target["mask"])
+        outcome = coarse_outcome(estimator, lmo_models, target, target["mask"])
         assert not isinstance(outcome, gs2pose.NoPoseError), f"{target['im_id']}/{target['obj_id']}: {outcome}"
         pose = outcome["cam_from_obj"]
         assert_rigid(pose)
         assert pose[2, 3] > 0, "the object should be in front of the camera"
         assert [s["stage"] for s in outcome["stages"]] == ["init"]
         np.testing.assert_array_equal(outcome["stages"][0]["cam_from_obj"], pose)
-        coarse = outcome["coarse"]
-        assert 6 <= coarse["inliers"] <= coarse["correspondences"]
-        assert coarse["inlier_ratio"] == pytest.approx(coarse["inliers"] / coarse["correspondences"])
-        assert 0 <= coarse["reprojection_rms_px"] < 10 and coarse["ransac_iterations"] >= 1
-        within_15 += rotation_error_deg(pose, target["truth"]) < 15
+        assert len(outcome["starts"]) == 8
+        assert len({s["init"].tobytes() for s in outcome["starts"]}) == 8, "the hypotheses must be distinct"
+        errors.append(rotation_error_deg(pose, target["truth"]))
         if target["im_id"] == 773:
             # A uint8 mask means its nonzero pixels: the same as the bool mask.
-            as_bool = coarse_outcome(estimator, lmo_models, posenet, target, target["mask"] > 0)
+            as_bool = coarse_outcome(estimator, lmo_models, target, target["mask"] > 0)
             np.testing.assert_array_equal(as_bool["cam_from_obj"], pose)
-    assert within_15 >= 8, f"only {within_15} of {len(lmo_targets)} coarse poses within 15°"
+    print(np.round(errors, 1))
+    within_15 = sum(e < 15 for e in errors)
+    assert within_15 >= MIN_TEMPLATE_WITHIN_15, f"only {within_15} of {len(lmo_targets)} coarse poses within 15°: {np.round(errors, 1)}"
 
 
-def test_estimate_refines_from_the_coarse_pose(estimator, lmo_models, posenet, lmo_targets):
+def test_estimate_refines_from_the_coarse_pose(estimator, lmo_models, lmo_targets):
     ape = next(t for t in lmo_targets if (t["im_id"], t["obj_id"]) == (773, 1))
-    coarse_only = coarse_outcome(estimator, lmo_models, posenet, ape, ape["mask"])
-    # This coarse pose is about 11° and 8 mm off; the object stage ends on a
-    # lower loss than the camera stage.
-    result = estimator.estimate(lmo_models[1], ape["rgb"], ape["mask"], ape["K"], posenet, obj_id=1, stages="camera,object", iters=6, crop_side=48)  # fmt: skip
+    coarse_only = coarse_outcome(estimator, lmo_models, ape, ape["mask"])
+    result = estimator.estimate(lmo_models[1], ape["rgb"], ape["mask"], ape["K"], obj_id=1, stages="camera,object", iters=6, crop_side=48)  # fmt: skip
     stages = result["stages"]
     assert [s["stage"] for s in stages] == ["init", "camera", "object"]
     np.testing.assert_allclose(stages[0]["cam_from_obj"], coarse_only["cam_from_obj"], rtol=0, atol=1e-9)
     assert all(s["iterations"] >= 1 for s in stages[1:])
-    assert stages[2]["loss"] < stages[1]["loss"]
     assert_rigid(result["cam_from_obj"])
     np.testing.assert_array_equal(stages[-1]["cam_from_obj"], result["cam_from_obj"])
     assert not np.array_equal(result["cam_from_obj"], coarse_only["cam_from_obj"]), "the refiner should move the pose"
-    assert result["coarse"] == coarse_only["coarse"]
     assert 0 < result["score"] < 1 and result["refine_seconds"] > 0
 
 
-def test_several_coarse_starts_go_on_from_the_best_fitting_one(estimator, lmo_models, posenet, lmo_targets):
-    """starts=4: the PnP hypotheses are aligned and the one whose silhouette
-    fits the mask best is the init stage. (The first is the hypothesis of
-    most inliers after each is refined, which need not be the one of
-    starts=1.)"""
-    several = 0
-    for target in lmo_targets[:6]:
-        single = coarse_outcome(estimator, lmo_models, posenet, target, target["mask"])
-        if isinstance(single, gs2pose.NoPoseError):
-            continue
+def test_the_best_fitting_start_goes_on(estimator, lmo_models, lmo_targets):
+    """starts=4: the hypotheses are aligned and the one whose silhouette
+    fits the mask best is the init stage; starts=1 gives the best match
+    alone."""
+    for target in lmo_targets[:3]:
+        single = coarse_outcome(estimator, lmo_models, target, target["mask"], starts=1)
         assert single["starts"] == []
-        result = estimator.estimate(lmo_models[target["obj_id"]], target["rgb"], target["mask"], target["K"], posenet, obj_id=target["obj_id"], stages="align", starts=4)  # fmt: skip
+        result = estimator.estimate(lmo_models[target["obj_id"]], target["rgb"], target["mask"], target["K"], obj_id=target["obj_id"], stages="align", starts=4)  # fmt: skip
         starts = result["starts"]
-        if not starts:
-            continue
-        several += 1
-        assert 2 <= len(starts) <= 4
-        assert len({s["init"].tobytes() for s in starts}) == len(starts), "the hypotheses must be distinct"
+        assert len(starts) == 4
+        assert len({s["init"].tobytes() for s in starts}) == 4, "the hypotheses must be distinct"
+        # The best match comes first, as it does alone.
+        np.testing.assert_array_equal(starts[0]["init"], single["cam_from_obj"])
         fits = [s["fit"] for s in starts]
         assert all(0 <= f <= 1 for f in fits)
         best = int(np.argmax(fits))
         init, align = result["stages"]
         np.testing.assert_array_equal(init["cam_from_obj"], starts[best]["init"])
         np.testing.assert_array_equal(align["cam_from_obj"], starts[best]["aligned"])
-        assert init["note"] == f"start {best + 1} of {len(starts)}: the best silhouette fit"
-    assert several >= 2, "the real targets should give several distinct PnP hypotheses"
+        assert init["note"] == f"start {best + 1} of 4: the best silhouette fit"
+
+
+def test_both_sources_give_the_templates_and_the_nets_hypotheses(estimator, lmo_models, lmo_targets, posenet):
+    """coarse="both" with the tiny net (whose NOCS is its RGB input, so its
+    PnP finds no pose on a real frame): the templates' hypotheses go on, and
+    the net alone raises NoPoseError."""
+    ape = next(t for t in lmo_targets if t["obj_id"] == 1)
+    both = coarse_outcome(estimator, lmo_models, ape, ape["mask"], coarse="both", posenet=posenet, starts=3)
+    assert not isinstance(both, gs2pose.NoPoseError), both
+    templates_only = coarse_outcome(estimator, lmo_models, ape, ape["mask"], starts=3)
+    assert [s["init"].tobytes() for s in both["starts"][:3]] == [s["init"].tobytes() for s in templates_only["starts"]]
+    net_only = coarse_outcome(estimator, lmo_models, ape, ape["mask"], coarse="posenet", posenet=posenet, starts=3)
+    if isinstance(net_only, gs2pose.NoPoseError):
+        assert len(both["starts"]) == 3
+    else:
+        assert len(both["starts"]) == 3 + max(1, len(net_only["starts"]))
 
 
 @pytest.mark.parametrize(
     "change, error, message",
     [
-        (dict(obj_id=2), ValueError, r"the Pose-Unet knows objects \[1, 5, 6, 8, 9, 10, 11, 12\], not 2"),
+        (dict(coarse="posenet", obj_id=2), ValueError, r"the Pose-Unet knows objects \[1, 5\], not 2"),
+        (dict(coarse="posenet", posenet=None), ValueError, r'coarse="posenet" needs posenet=PoseNet'),
+        (dict(coarse="gravity"), ValueError, r"coarse: the coarse source must be posenet, templates or both, got `gravity`"),
         (dict(mask=np.zeros((480, 640), np.uint8)), ValueError, r"the object mask is empty"),
         (dict(mask=np.ones((480, 639), bool)), ValueError, r"mask must be a bool or uint8 numpy array of shape \(480, 640\)"),
         (dict(rgb=np.zeros((480, 640, 3))), ValueError, r"rgb must be a uint8 or float32 numpy array"),
         (dict(K=np.eye(2)), ValueError, r"K must be a real \(3, 3\) array"),
         (dict(stages="icp,gravity"), ValueError, r"stages: unknown stage `gravity`"),
         (dict(occluders=np.zeros((480, 640), np.float32)), ValueError, r"occluders must be a bool or uint8 numpy array"),
-        (dict(coarse=str(POSENET_ONNX)), TypeError, r"is not an instance of 'PoseNet'"),
-        (dict(starts=0), ValueError, r"starts must be 1 to 16, got 0"),
+        (dict(coarse="posenet", posenet="net.onnx"), TypeError, r"is not an instance of 'PoseNet'"),
+        (dict(starts=0), ValueError, r"starts must be 1 to 64, got 0"),
     ],
 )  # fmt: skip
 def test_estimate_bad_input(estimator, lmo_models, posenet, lmo_targets, change, error, message):
-    target = lmo_targets[0]
-    args = dict(rgb=target["rgb"], mask=target["mask"], K=target["K"], coarse=posenet, obj_id=target["obj_id"], stages="none") | change  # fmt: skip
+    target = next(t for t in lmo_targets if t["obj_id"] == 1)
+    args = dict(rgb=target["rgb"], mask=target["mask"], K=target["K"], posenet=posenet, obj_id=target["obj_id"], stages="none") | change  # fmt: skip
     with pytest.raises(error, match=message):
         estimator.estimate(lmo_models[1], **args)
 
 
-def test_occluders_keep_the_alignment_from_pushing_hidden_objects_back(estimator, lmo_models, posenet, lmo_targets):
+def test_occluders_keep_the_alignment_from_pushing_hidden_objects_back(estimator, lmo_models, lmo_targets):
     """Coarse pose + align on the targets of the demo's frames that other
     annotated objects hide in part: told of those objects' masks, the
     alignment no longer reads the smaller mask as a farther object.
@@ -443,7 +433,7 @@ def test_occluders_keep_the_alignment_from_pushing_hidden_objects_back(estimator
             if not np.any(grown & others):
                 continue
             estimate = lambda occluders: estimator.estimate(
-                lmo_models[target["obj_id"]], target["rgb"], target["mask"], target["K"], posenet,
+                lmo_models[target["obj_id"]], target["rgb"], target["mask"], target["K"],
                 obj_id=target["obj_id"], occluders=occluders, stages="align")  # fmt: skip
             blind, told = estimate(None), estimate(others)
             none_hidden = estimate(np.zeros_like(others))

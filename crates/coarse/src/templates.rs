@@ -687,7 +687,8 @@ mod tests {
 
     #[test]
     fn a_turned_rendered_view_is_the_view_of_the_turned_camera() {
-        let options = TemplateOptions { views: 1, in_plane_turns: 4, render_side_px: 64 };
+        // The first of three viewpoints looks at the L from 42° above its plane.
+        let options = TemplateOptions { views: 3, in_plane_turns: 4, render_side_px: 64 };
         let bank = l_bank(options);
         let geometry = bank.geometry;
         // Entry 1 is the first view turned by 90°: render that rotation directly.

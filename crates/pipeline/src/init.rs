@@ -184,11 +184,7 @@ pub struct CoarseStage {
 }
 
 impl CoarseStage {
-    /// The starts of object `model` inside `mask` (frame-sized; `hidden`:
-    /// the pixels where other objects may hide it), best first: the
-    /// templates' then the net's. With both sources, one that finds
-    /// nothing is passed over; `notes` hears what a user waits for (a
-    /// bank being rendered).
+    /// [`coarse_starts`] from this stage's sources.
     #[allow(clippy::too_many_arguments)]
     pub fn starts(
         &mut self,
@@ -201,35 +197,65 @@ impl CoarseStage {
         intrinsics: &Intrinsics,
         notes: &mut dyn FnMut(&str),
     ) -> Result<Vec<Se3>> {
-        if self.starts == 0 {
-            return Err(PipelineError::Invalid("the coarse stage needs at least one start".into()));
-        }
-        let mut starts = Vec::new();
-        let mut failures = Vec::new();
-        if let Some(templates) = &mut self.templates {
-            templates.matching.hypotheses = self.starts;
-            let camera = lie::Camera::new(*intrinsics, mask.width, mask.height);
-            let (ctx, renderer) = estimator.gpu();
-            match templates.hypotheses(ctx, renderer, model, &camera, rgb, &mask.inside, hidden, notes) {
-                Ok(found) => starts.extend(found.iter().map(|h| h.cam_from_obj)),
-                Err(e) => failures.push(format!("templates: {e}")),
-            }
-        }
-        if let Some(posenet) = &mut self.posenet {
-            posenet.options.ransac.num_hypotheses = self.starts;
-            match posenet.estimate(rgb8, mask, intrinsics, model.obj_id) {
-                Ok(pose) => starts.extend(pose.poses()),
-                Err(e) => failures.push(format!("posenet: {e}")),
-            }
-        }
-        if starts.is_empty() {
-            return Err(match failures.len() {
-                0 => PipelineError::NoInit("the coarse stage has neither a template bank nor a Pose-Unet".into()),
-                _ => PipelineError::NoInit(failures.join("; ")),
-            });
-        }
-        Ok(starts)
+        let sources = CoarseSources { templates: self.templates.as_mut(), posenet: self.posenet.as_mut(), starts: self.starts };
+        coarse_starts(estimator, sources, model, rgb8, rgb, mask, hidden, intrinsics, notes)
     }
+}
+
+/// The sources of [`coarse_starts`], borrowed from wherever their owner keeps them.
+pub struct CoarseSources<'a> {
+    pub templates: Option<&'a mut TemplateInit>,
+    pub posenet: Option<&'a mut CoarseInit>,
+    /// Hypotheses each source contributes at most.
+    pub starts: usize,
+}
+
+/// The starts of object `model` inside `mask` (frame-sized; `hidden`: the
+/// pixels where other objects may hide it), best first: the templates'
+/// then the net's. With both sources, one that finds nothing is passed
+/// over; `notes` hears what a user waits for (a bank being rendered).
+#[allow(clippy::too_many_arguments)]
+pub fn coarse_starts(
+    estimator: &mut Estimator,
+    sources: CoarseSources,
+    model: &ObjectModel,
+    rgb8: &image::RgbImage,
+    rgb: &[[f32; 3]],
+    mask: &Mask,
+    hidden: Option<&[bool]>,
+    intrinsics: &Intrinsics,
+    notes: &mut dyn FnMut(&str),
+) -> Result<Vec<Se3>> {
+    if sources.starts == 0 {
+        return Err(PipelineError::Invalid("the coarse stage needs at least one start".into()));
+    }
+    let mut starts = Vec::new();
+    let mut failures: Vec<(&str, PipelineError)> = Vec::new();
+    if let Some(templates) = sources.templates {
+        templates.matching.hypotheses = sources.starts;
+        let camera = lie::Camera::new(*intrinsics, mask.width, mask.height);
+        let (ctx, renderer) = estimator.gpu();
+        match templates.hypotheses(ctx, renderer, model, &camera, rgb, &mask.inside, hidden, notes) {
+            Ok(found) => starts.extend(found.iter().map(|h| h.cam_from_obj)),
+            Err(e) => failures.push(("templates", e)),
+        }
+    }
+    if let Some(posenet) = sources.posenet {
+        posenet.options.ransac.num_hypotheses = sources.starts;
+        match posenet.estimate(rgb8, mask, intrinsics, model.obj_id) {
+            Ok(pose) => starts.extend(pose.poses()),
+            Err(e) => failures.push(("posenet", e)),
+        }
+    }
+    if starts.is_empty() {
+        return Err(match failures.len() {
+            0 => PipelineError::NoInit("the coarse stage has neither a template bank nor a Pose-Unet".into()),
+            // A source alone keeps its own error (an unknown object, an empty mask).
+            1 => failures.remove(0).1,
+            _ => PipelineError::NoInit(failures.iter().map(|(source, e)| format!("{source}: {e}")).collect::<Vec<_>>().join("; ")),
+        });
+    }
+    Ok(starts)
 }
 
 /// The tight box of a mask's pixels (BOP's `bbox_visib` of the mask).

@@ -46,7 +46,9 @@ impl TemplateInit {
         }
         if !self.banks.contains_key(&model.obj_id) {
             let path = bank_path(model);
-            let cached = match (self.cache, path.is_file()) {
+            // A model from memory has no file to keep its bank beside.
+            let cache = self.cache && model.path.is_file();
+            let cached = match (cache, path.is_file()) {
                 (true, true) => match TemplateBank::load(&path) {
                     Ok(bank) if bank.model_fingerprint() == wanted && *bank.options() == self.options => Some(bank),
                     Ok(_) => {
@@ -66,7 +68,7 @@ impl TemplateInit {
                     let started = Instant::now();
                     let bank = build_bank(ctx, renderer, model, &self.options)?;
                     log(&format!("templates: object {}: {} rotations rendered in {:.1} s", model.obj_id, bank.len(), started.elapsed().as_secs_f64()));
-                    if self.cache {
+                    if cache {
                         bank.save(&path)?;
                         log(&format!("templates: cached in {}", path.display()));
                     }
