@@ -226,7 +226,13 @@ class StartRecord(TypedDict):
     aligned: _F64
     """(4, 4) float64, after the align stage (``init`` without one)."""
     fit: float
-    """The silhouette IoU of ``aligned`` with the mask; the best goes on."""
+    """The silhouette IoU of ``aligned`` with the mask."""
+    colour: float
+    """How unlike the observed colours the model's are at ``aligned``:
+    the mean absolute difference of the normalised colours, in standard
+    deviations, over the pixels of both the mask and the silhouette."""
+    rank: float
+    """``fit`` − 0.1 · ``colour``: the start of highest rank goes on."""
 
 class EstimateResult(TypedDict):
     cam_from_obj: _F64

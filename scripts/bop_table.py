@@ -2,8 +2,8 @@
 """The README's per-object accuracy tables from a `gs2pose run` CSV and log.
 
 Scores only the images that are in the CSV (a run carried across sessions is
-scored as far as it has got), optionally only those in a frames file (e.g.
-the Pose-Unet's held-out frames) or only those not in it (`--exclude`). The
+scored as far as it has got), optionally only those in a frames file (a list
+of {"scene_id", "im_id"}) or only those not in it (`--exclude`). The
 recalls come from `gs2pose eval` itself, so they are bop_toolkit's; this
 script adds what eval does not print: the median rotation / translation error
 per object from the log's `final` entry and the by-stage medians. A log
@@ -11,13 +11,13 @@ written by a run that was stopped mid-image may hold an instance twice: the
 last line wins.
 
     python3 scripts/bop_table.py --dataset ../shared/data/lmo \
-        --results docs/results/lmo_coarse_all/gs2pose_lmo-test.csv \
-        --log docs/results/lmo_coarse_all/log.jsonl \
-        --frames python/training/lmo_heldout_frames.json
+        --results docs/results/lmo_templates/coarse/gs2pose_lmo-test.csv \
+        --log docs/results/lmo_templates/coarse/log.jsonl --stage init
 """
 import argparse
 import json
 import os
+import math
 import statistics
 import subprocess
 import sys
@@ -82,8 +82,8 @@ def read_log(path, images):
 
 
 def read_gt(dataset, images):
-    """(scene, image, object) -> GT translation (mm) and visib_fract."""
-    gt, visib = {}, {}
+    """(scene, image, object) -> GT translation (mm), visib_fract and GT R (row-major)."""
+    gt, visib, rot = {}, {}, {}
     for scene in {s for s, _ in images}:
         folder = os.path.join(dataset, "test", f"{scene:06d}")
         scene_gt = load_json(os.path.join(folder, "scene_gt.json"))
@@ -94,7 +94,34 @@ def read_gt(dataset, images):
             for g, inf in zip(scene_gt[str(i)], info[str(i)]):
                 gt[(s, i, g["obj_id"])] = g["cam_t_m2c"]
                 visib[(s, i, g["obj_id"])] = inf["visib_fract"]
-    return gt, visib
+                rot[(s, i, g["obj_id"])] = g["cam_R_m2c"]
+    return gt, visib, rot
+
+
+def symmetries(dataset):
+    """object -> the rotations (row-major 3x3) of its discrete symmetries, identity first."""
+    info = load_json(os.path.join(dataset, "models", "models_info.json"))
+    out = {}
+    for obj, d in info.items():
+        rs = [[1, 0, 0, 0, 1, 0, 0, 0, 1]]
+        for m in d.get("symmetries_discrete", []):
+            rs.append([m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]])
+        out[int(obj)] = rs
+    return out
+
+
+def matmul(a, b):
+    return [sum(a[3 * i + k] * b[3 * k + j] for k in range(3)) for i in range(3) for j in range(3)]
+
+
+def rotation_error_deg(r_est, r_gt, syms):
+    """The angle between two rotations, the least over the object's symmetries (as BOP's re)."""
+    best = 180.0
+    for sym in syms:
+        g = matmul(r_gt, sym)
+        trace = sum(r_est[3 * k + i] * g[3 * k + i] for i in range(3) for k in range(3))
+        best = min(best, math.degrees(math.acos(max(-1.0, min(1.0, (trace - 1) / 2)))))
+    return best
 
 
 def ray_split(t, truth):
@@ -189,7 +216,7 @@ def main():
     # and its translation error split along the ground truth's viewing ray
     # (depth) and across it. LM-O has one instance per object and image, so
     # the ground truth is the image's entry of that object.
-    gt, visib = read_gt(args.dataset, images)
+    gt, visib, gt_rot = read_gt(args.dataset, images)
     by_stage = {}
     for k, d in log.items():
         truth = gt.get((k[0], k[1], k[2]))
@@ -207,6 +234,18 @@ def main():
         zs = [ray_split(d["final"]["t_mm"], gt[k[:3]])[0] for k, d in log.items()
               if "final" in d and k[:3] in gt and lo <= visib[k[:3]] < hi]
         print(f"  final |along the ray| at {label}: median {median(zs):.0f} mm over {len(zs)}")
+    # The coarse stage's target: rotation error (symmetry-aware) under 15° for
+    # the targets at least half visible, after the stage scored.
+    syms = symmetries(args.dataset)
+    for lo, label in [(0.5, "visib_fract >= 0.5"), (0.0, "all")]:
+        errors = []
+        for k, d in log.items():
+            if k[:3] not in gt_rot or visib[k[:3]] < lo:
+                continue
+            pose = pose_after(d, args.stage)
+            errors.append(rotation_error_deg(pose["R"], gt_rot[k[:3]], syms.get(k[2], [[1, 0, 0, 0, 1, 0, 0, 0, 1]])) if pose else 180.0)
+        share = sum(e < 15 for e in errors) / max(1, len(errors))
+        print(f"  R < 15° (symmetry-aware) at {label}: {share:.3f} of {len(errors)}, median {median(errors):.1f}°")
     secs = [d["seconds"] for d in log.values() if "seconds" in d]
     print(f"seconds per target: median {median(secs):.1f}")
 

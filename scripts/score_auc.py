@@ -6,14 +6,13 @@ against the ground truth by ADD(-S) < 0.1·d (ADD-S for the symmetric eggbox
 and glue, on the `models_eval` points), and the area under the ROC curve is
 printed for two confidences: the log's `score` (what the CSV's score column
 held when the run was made) and the silhouette fit of the final pose
-(1 − the `realign` stage's loss; since session 15 that is the score). An
-AUC of 1 ranks every right pose above every wrong one, 0.5 is chance. The
-first 338 rows of docs/results/lmo_coarse_all were made with the score
-before session 15 (1/(1 + the refiner's loss)), hence `--rows`:
+(1 − the `realign` stage's loss; the score since c6e4267). An AUC of 1
+ranks every right pose above every wrong one, 0.5 is chance. `--rows N`
+takes the first N rows only (a run whose later rows were made with another
+score):
 
     python3 scripts/score_auc.py --dataset ../shared/data/lmo \
-        --results docs/results/lmo_coarse_all/gs2pose_lmo-test.csv \
-        --log docs/results/lmo_coarse_all/log.jsonl --rows 338
+        --results RESULTS.csv --log LOG.jsonl
 """
 import argparse
 import os

@@ -468,6 +468,8 @@ fn estimate_dict<'py>(py: Python<'py>, estimate: &Estimate) -> PyResult<Bound<'p
         item.set_item("init", matrix_to_numpy(py, &matrix_mm(&start.init)))?;
         item.set_item("aligned", matrix_to_numpy(py, &matrix_mm(&start.aligned)))?;
         item.set_item("fit", start.fit)?;
+        item.set_item("colour", start.colour)?;
+        item.set_item("rank", start.rank())?;
         starts.append(item)?;
     }
     result.set_item("starts", starts)?;

@@ -352,9 +352,9 @@ def test_estimate_refines_from_the_coarse_pose(estimator, lmo_models, lmo_target
 
 
 def test_the_best_fitting_start_goes_on(estimator, lmo_models, lmo_targets):
-    """starts=4: the hypotheses are aligned and the one whose silhouette
-    fits the mask best is the init stage; starts=1 gives the best match
-    alone."""
+    """starts=4: the hypotheses are aligned and the one of highest rank
+    (silhouette fit less a tenth of the colour distance) is the init stage;
+    starts=1 gives the best match alone."""
     for target in lmo_targets[:3]:
         single = coarse_outcome(estimator, lmo_models, target, target["mask"], starts=1)
         assert single["starts"] == []
@@ -364,13 +364,13 @@ def test_the_best_fitting_start_goes_on(estimator, lmo_models, lmo_targets):
         assert len({s["init"].tobytes() for s in starts}) == 4, "the hypotheses must be distinct"
         # The best match comes first, as it does alone.
         np.testing.assert_array_equal(starts[0]["init"], single["cam_from_obj"])
-        fits = [s["fit"] for s in starts]
-        assert all(0 <= f <= 1 for f in fits)
-        best = int(np.argmax(fits))
+        assert all(0 <= s["fit"] <= 1 and s["colour"] >= 0 for s in starts)
+        assert all(s["rank"] == pytest.approx(s["fit"] - 0.1 * s["colour"]) for s in starts)
+        best = int(np.argmax([s["rank"] for s in starts]))
         init, align = result["stages"]
         np.testing.assert_array_equal(init["cam_from_obj"], starts[best]["init"])
         np.testing.assert_array_equal(align["cam_from_obj"], starts[best]["aligned"])
-        assert init["note"] == f"start {best + 1} of 4: the best silhouette fit"
+        assert init["note"] == f"start {best + 1} of 4: the best fit"
 
 
 def test_both_sources_give_the_templates_and_the_nets_hypotheses(estimator, lmo_models, lmo_targets, posenet):

@@ -254,7 +254,21 @@ pub struct ScoredStart {
     pub aligned: Se3,
     /// The silhouette-only [`Estimator::fit_score`] of `aligned`.
     pub fit: f64,
+    /// How unlike the observed colours the model's are at `aligned`
+    /// ([`colour_distance`]): what tells a view from its mirror twin,
+    /// whose silhouettes fit alike.
+    pub colour: f64,
 }
+
+impl ScoredStart {
+    /// What the starts are ranked by (higher is better).
+    pub fn rank(&self) -> f64 {
+        self.fit - START_COLOUR_WEIGHT * self.colour
+    }
+}
+
+/// Weight of [`ScoredStart::colour`] against the silhouette fit.
+pub const START_COLOUR_WEIGHT: f64 = 0.1;
 
 impl Estimate {
     /// A confidence for BOP's `score` column (higher is better): [`Self::fit`].
@@ -295,10 +309,11 @@ impl Estimator {
     }
 
     /// [`Self::estimate`] from the best of several starts (metres), such as
-    /// the coarse stage's distinct PnP hypotheses: each is aligned (when the
-    /// stages align) and scored by its silhouette fit to the mask; the
-    /// other stages run from the best one only. Silhouettes only, because a
-    /// coarse start's depth is too far off for the depth to judge it.
+    /// the coarse stage's hypotheses: each is aligned (when the stages
+    /// align) and ranked by its silhouette fit to the mask less a little of
+    /// its colour distance ([`ScoredStart::rank`]); the other stages run
+    /// from the best one only. No depth, because a coarse start's depth is
+    /// too far off for the depth to judge it.
     pub fn estimate_from_starts(&mut self, model: &ObjectModel, image: &TargetImage, starts: &[Se3], options: &PipelineOptions) -> Result<Estimate> {
         check_image(image)?;
         if starts.is_empty() {
@@ -318,12 +333,11 @@ impl Estimator {
             }
             if starts.len() > 1 {
                 let aligned = stages.last().expect("init is there").cam_from_obj;
-                let fit = match stages.last() {
-                    Some(StageRecord { stage: Stage::Align, loss: Some(loss), .. }) => 1.0 - loss,
-                    _ => self.fit_score(model, &silhouette, &window, &aligned)?,
-                };
-                scored.push(ScoredStart { init, aligned, fit });
-                if chosen.as_ref().is_some_and(|(best, _)| scored[*best].fit >= fit) {
+                let rendered = self.render_window(model, &window, &aligned)?;
+                let fit = overlap(&silhouette, &window, &rendered);
+                let colour = colour_distance(image, &window, &rendered);
+                scored.push(ScoredStart { init, aligned, fit, colour });
+                if chosen.as_ref().is_some_and(|(best, _)| scored[*best].rank() >= scored[k].rank()) {
                     continue;
                 }
             }
@@ -331,7 +345,7 @@ impl Estimator {
         }
         let (k, mut stages) = chosen.expect("at least one start");
         if !scored.is_empty() {
-            stages[0].note = Some(format!("start {} of {}: the best silhouette fit", k + 1, scored.len()));
+            stages[0].note = Some(format!("start {} of {}: the best fit", k + 1, scored.len()));
         }
         let mut pose = stages.last().expect("init is there").cam_from_obj;
         if options.stages.icp {
@@ -500,9 +514,12 @@ impl Estimator {
     /// [`FIT_DEPTH_TOLERANCE_M`] of the observed one (or nothing was
     /// observed there). Rendered at frame resolution inside the window only.
     fn fit_score(&mut self, model: &ObjectModel, image: &TargetImage, window: &FitWindow, cam_from_obj: &Se3) -> Result<f64> {
-        let rendered =
-            self.refiner.renderer().render(&self.ctx, &model.gpu, cam_from_obj, &window.camera, &RenderSettings::default())?.read(&self.ctx)?;
+        let rendered = self.render_window(model, window, cam_from_obj)?;
         Ok(overlap(image, window, &rendered))
+    }
+
+    fn render_window(&mut self, model: &ObjectModel, window: &FitWindow, cam_from_obj: &Se3) -> Result<RenderOutput> {
+        Ok(self.refiner.renderer().render(&self.ctx, &model.gpu, cam_from_obj, &window.camera, &RenderSettings::default())?.read(&self.ctx)?)
     }
 }
 
@@ -525,6 +542,42 @@ fn overlap(image: &TargetImage, window: &FitWindow, rendered: &RenderOutput) -> 
         }
     }
     both as f64 / either.max(1) as f64
+}
+
+/// The mean absolute difference, in standard deviations, of the rendered
+/// and the observed colours over the pixels of both the mask and the
+/// silhouette, each channel normalised by its mean and deviation there (a
+/// change of exposure or white balance moves neither); 1 where they share
+/// fewer than 16 pixels.
+fn colour_distance(image: &TargetImage, window: &FitWindow, rendered: &RenderOutput) -> f64 {
+    let crop = &window.camera;
+    let width = image.camera.width as usize;
+    let pairs: Vec<([f32; 3], [f32; 3])> = rendered
+        .alpha
+        .iter()
+        .enumerate()
+        .filter(|(_, &alpha)| alpha >= 0.5)
+        .filter_map(|(k, &alpha)| {
+            let p = (window.y0 + k / crop.width as usize) * width + window.x0 + k % crop.width as usize;
+            image.mask[p].then(|| (rendered.rgb[k].map(|c| c / alpha), image.rgb[p]))
+        })
+        .collect();
+    if pairs.len() < 16 {
+        return 1.0;
+    }
+    let n = pairs.len() as f64;
+    let mut sum = 0.0;
+    for c in 0..3 {
+        let stats = |pick: &dyn Fn(&([f32; 3], [f32; 3])) -> f32| {
+            let mean = pairs.iter().map(|p| f64::from(pick(p))).sum::<f64>() / n;
+            let std = (pairs.iter().map(|p| (f64::from(pick(p)) - mean).powi(2)).sum::<f64>() / n).sqrt().max(0.02);
+            (mean, std)
+        };
+        let (rm, rs) = stats(&|p| p.0[c]);
+        let (om, os) = stats(&|p| p.1[c]);
+        sum += pairs.iter().map(|p| ((f64::from(p.0[c]) - rm) / rs - (f64::from(p.1[c]) - om) / os).abs()).sum::<f64>() / n;
+    }
+    sum / 3.0
 }
 
 /// Updates of [`Estimator::align_stage`]; each costs one render of the fit window.
@@ -879,6 +932,33 @@ mod tests {
     }
 
     #[test]
+    fn of_two_starts_whose_silhouettes_fit_alike_the_colours_pick_the_right_one() {
+        let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
+        // A square plate, red on its left half and blue on its right: turned
+        // by 180° about its vertical axis it has the same silhouette, mirrored colours.
+        let positions: Vec<[f32; 3]> =
+            (0..40).flat_map(|i| (0..40).map(move |j| [(i as f32 - 19.5) * 0.0025, (j as f32 - 19.5) * 0.0025, 0.0])).collect();
+        let colours: Vec<[f32; 3]> = positions.iter().map(|p| if p[0] < 0.0 { [0.8, 0.1, 0.1] } else { [0.1, 0.2, 0.8] }).collect();
+        let normals = vec![[0.0, 0.0, 1.0]; positions.len()];
+        let init = InitOptions { opacity_logit: 3.0, sh_degree: 0, ..InitOptions::default() };
+        let host = GaussianModel::from_points(&positions, Some(&colours), Some(&normals), &init).unwrap();
+        let model = ObjectModel::from_host(&estimator.ctx, 1, "plate".into(), host).unwrap();
+        let camera = Camera::new(Intrinsics::new(240.0, 240.0, 63.5, 47.5).unwrap(), 128, 96);
+        let pose = Se3::new(So3::exp(&Vector3::new(0.0, 0.0, 0.3)), Vector3::new(0.0, 0.0, 0.5));
+        let seen = render_output(&mut estimator, &model, &pose, &camera);
+        let mask: Vec<bool> = seen.alpha.iter().map(|&a| a >= 0.5).collect();
+        let rgb: Vec<[f32; 3]> = seen.rgb.iter().zip(&seen.alpha).map(|(c, &a)| c.map(|v| 0.7 * v / a.max(1e-3) + 0.05)).collect();
+        let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, occluders: None, camera };
+        let options = PipelineOptions { stages: Stages::none(), ..PipelineOptions::default() };
+        let flipped = Se3::new(pose.rotation * So3::exp(&Vector3::new(0.0, std::f64::consts::PI, 0.0)), pose.translation);
+        let estimate = estimator.estimate_from_starts(&model, &image, &[flipped, pose], &options).unwrap();
+        let (twin, right) = (&estimate.starts[0], &estimate.starts[1]);
+        assert!((twin.fit - right.fit).abs() < 0.02, "the silhouettes should fit alike: {} {}", twin.fit, right.fit);
+        assert!(right.colour < 0.1 && twin.colour > 0.8, "colour distances {} (right) {} (mirrored)", right.colour, twin.colour);
+        assert_eq!(estimate.cam_from_obj, pose);
+    }
+
+    #[test]
     fn of_several_starts_the_best_fitting_one_goes_on() {
         let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
         let (model, camera, pose, images) = plate_scene(&mut estimator);
@@ -896,7 +976,7 @@ mod tests {
         let starts = [turned(70.0), turned(5.0), turned(-60.0)];
         let estimate = estimator.estimate_from_starts(&model, &image, &starts, &options).unwrap();
         assert_eq!(estimate.stages[0].cam_from_obj, starts[1], "{:?}", estimate.stages[0]);
-        assert_eq!(estimate.stages[0].note.as_deref(), Some("start 2 of 3: the best silhouette fit"));
+        assert_eq!(estimate.stages[0].note.as_deref(), Some("start 2 of 3: the best fit"));
         let fits: Vec<f64> = estimate.starts.iter().map(|s| s.fit).collect();
         assert!(fits[1] > 0.95 && fits[0] < 0.6 && fits[2] < 0.7, "{fits:?}");
         // The chosen start went on from its alignment, which fixed the shift.
@@ -910,7 +990,11 @@ mod tests {
     }
 
     fn render_alpha(estimator: &mut Estimator, model: &ObjectModel, pose: &Se3, camera: &Camera) -> Vec<f32> {
+        render_output(estimator, model, pose, camera).alpha
+    }
+
+    fn render_output(estimator: &mut Estimator, model: &ObjectModel, pose: &Se3, camera: &Camera) -> RenderOutput {
         let frame = estimator.refiner.renderer().render(&estimator.ctx, &model.gpu, pose, camera, &RenderSettings::default()).unwrap();
-        frame.read(&estimator.ctx).unwrap().alpha
+        frame.read(&estimator.ctx).unwrap()
     }
 }

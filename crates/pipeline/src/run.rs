@@ -470,7 +470,7 @@ fn ok_record(job: &Job, init: &str, estimate: &Estimate, seconds: f64) -> Value 
     record["stages"] = Value::Array(estimate.stages.iter().map(|s| stage_record(s, job.truth.as_ref())).collect());
     if !estimate.starts.is_empty() {
         let start = |s: &ScoredStart| {
-            json!({"init": pose_fields(&s.init, job.truth.as_ref()), "aligned": pose_fields(&s.aligned, job.truth.as_ref()), "fit": s.fit})
+            json!({"init": pose_fields(&s.init, job.truth.as_ref()), "aligned": pose_fields(&s.aligned, job.truth.as_ref()), "fit": s.fit, "colour": s.colour})
         };
         record["starts"] = Value::Array(estimate.starts.iter().map(start).collect());
     }
