@@ -9,6 +9,7 @@ mod reconstruct_cmd;
 mod run_cmd;
 mod render_cmd;
 mod synth_cmd;
+mod templates_cmd;
 
 use clap::{Parser, Subcommand};
 
@@ -31,6 +32,8 @@ enum Command {
     Reconstruct(reconstruct_cmd::ReconstructArgs),
     /// Write Pose-Unet training crops (RGB, mask, NOCS) of synthetic scenes.
     NocsData(nocs_cmd::NocsDataArgs),
+    /// Render and cache the template bank of each 3DGS model of a folder (the coarse stage's hypotheses).
+    Templates(templates_cmd::TemplatesArgs),
     /// Estimate the pose of every target of a BOP split into a results CSV.
     Run(run_cmd::RunArgs),
     /// Score a BOP results CSV as bop_toolkit does.
@@ -42,7 +45,9 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
+    quiet_vulkan_loader();
     match Cli::parse().command {
+        Command::Templates(args) => templates_cmd::run(&args),
         Command::Render(args) => render_cmd::run(&args),
         Command::Synth(args) => synth_cmd::run_synth(&args),
         Command::Masks(args) => synth_cmd::run_masks(&args),
@@ -52,5 +57,25 @@ fn main() -> anyhow::Result<()> {
         Command::Convert(args) => convert_cmd::run(&args),
         Command::NocsData(args) => nocs_cmd::run(&args),
         Command::Reconstruct(args) => reconstruct_cmd::run(&args),
+    }
+}
+
+/// Mesa's Vulkan drivers print `error: XDG_RUNTIME_DIR is invalid or not
+/// set` at start-up on a machine without a desktop session, though nothing
+/// here needs it: point it at a private folder of ours instead. Done first
+/// thing, before any thread exists to read the environment.
+fn quiet_vulkan_loader() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|dir| std::path::Path::new(&dir).is_dir()) {
+        return;
+    }
+    let user = std::env::var("USER").unwrap_or_default();
+    let dir = std::env::temp_dir().join(format!("gs2pose-runtime-{user}"));
+    if std::fs::create_dir_all(&dir).is_ok() {
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+        }
+        std::env::set_var("XDG_RUNTIME_DIR", &dir);
     }
 }

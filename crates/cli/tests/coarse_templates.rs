@@ -60,3 +60,34 @@ fn coarse_templates_runs_on_the_shipped_frames() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success() && stderr.contains("--coarse posenet needs --coarse-model FILE.onnx"), "{stderr}");
 }
+
+#[test]
+fn templates_builds_a_bank_beside_the_model_once() {
+    let dir = fresh_dir("templates_cmd");
+    let models = dir.join("models");
+    std::fs::create_dir_all(&models).unwrap();
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/lmo/obj_000001.ply");
+    std::fs::copy(shipped, models.join("obj_000001.ply")).unwrap();
+    let small = ["--template-views", "20", "--template-turns", "4"];
+    let args = |extra: &[&'static str]| -> Vec<String> {
+        ["templates", "--models", s(&models)].iter().chain(extra).map(|a| a.to_string()).collect()
+    };
+    let first = gs2pose(args(&small));
+    let bank = models.join("obj_000001.templates");
+    assert!(first.contains("80 rotations rendered"), "{first}");
+    assert!(!first.contains("XDG_RUNTIME_DIR"), "the Vulkan loader's noise should be gone: {first}");
+    let made = std::fs::metadata(&bank).unwrap().modified().unwrap();
+    // The same model and options: the cached bank is kept.
+    let again = gs2pose(args(&small));
+    assert!(!again.contains("rendered"), "{again}");
+    assert_eq!(std::fs::metadata(&bank).unwrap().modified().unwrap(), made);
+    // Other options: rebuilt, and said so.
+    let other = gs2pose(args(&["--template-views", "10", "--template-turns", "4"]));
+    assert!(other.contains("other options; rebuilding") && other.contains("40 rotations rendered"), "{other}");
+
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let output = gs2pose_output(["templates", "--models", s(&empty)]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success() && stderr.contains("no obj_NNNNNN.ply model in it"), "{stderr}");
+}

@@ -184,21 +184,9 @@ pub struct CoarseStage {
 }
 
 impl CoarseStage {
-    /// [`coarse_starts`] from this stage's sources.
-    #[allow(clippy::too_many_arguments)]
-    pub fn starts(
-        &mut self,
-        estimator: &mut Estimator,
-        model: &ObjectModel,
-        rgb8: &image::RgbImage,
-        rgb: &[[f32; 3]],
-        mask: &Mask,
-        hidden: Option<&[bool]>,
-        intrinsics: &Intrinsics,
-        notes: &mut dyn FnMut(&str),
-    ) -> Result<Vec<Se3>> {
-        let sources = CoarseSources { templates: self.templates.as_mut(), posenet: self.posenet.as_mut(), starts: self.starts };
-        coarse_starts(estimator, sources, model, rgb8, rgb, mask, hidden, intrinsics, notes)
+    /// This stage's sources, for [`coarse_starts`].
+    pub fn sources(&mut self) -> CoarseSources<'_> {
+        CoarseSources { templates: self.templates.as_mut(), posenet: self.posenet.as_mut(), starts: self.starts }
     }
 }
 

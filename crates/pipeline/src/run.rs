@@ -22,7 +22,7 @@ use serde_json::{json, Value};
 
 use crate::error::{PipelineError, Result};
 use crate::estimator::{Estimate, Estimator, PipelineOptions, ScoredStart, StageRecord, TargetImage};
-use crate::init::{CoarseStage, CsvPoses, GtNoise, InstanceKey};
+use crate::init::{coarse_starts, CoarseStage, CsvPoses, GtNoise, InstanceKey};
 use crate::masks::{nearest_to_pose, CandidateMask, Detections};
 use crate::models::ModelLibrary;
 use crate::vis::{Overlay, Stroke};
@@ -387,8 +387,9 @@ fn make_jobs(
             let model = models.get(estimator.ctx(), obj_id)?;
             for (n, mask) in candidates.iter().take(wanted).enumerate() {
                 let hidden = mask.gt_index.map(|own| other_masks(gt_masks, own));
-                let starts = coarse.starts(
+                let starts = coarse_starts(
                     estimator,
+                    coarse.sources(),
                     model,
                     &loaded.rgb8,
                     &loaded.rgb,
