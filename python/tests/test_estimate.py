@@ -100,7 +100,7 @@ def test_refine_moves_towards_the_truth(estimator, ape, frame):
     assert stages[1]["note"] is None and stages[1]["iterations"] > 0, "ICP should register the rendered depth"
     assert sum(s["iterations"] for s in stages[2:]) <= 30
     assert 0 < result["score"] <= 1 and result["refine_seconds"] > 0
-    assert result["coarse"] is None
+    assert result["starts"] == []
 
 
 def test_refine_occluders_leaves_hidden_pixels_out_of_the_loss(estimator, ape, frame):
