@@ -52,7 +52,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             model_units: pipeline::ModelUnits::Millimetres,
             coarse_model: None,
             coarse: pipeline::CoarseSource::Templates,
-            coarse_starts: 8,
+            coarse_starts: pipeline::DEFAULT_COARSE_STARTS as u32,
             template_views: pipeline::TemplateOptions::default().views,
             template_turns: pipeline::TemplateOptions::default().in_plane_turns,
             init: init.into(),

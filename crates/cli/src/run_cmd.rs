@@ -48,7 +48,7 @@ pub struct RunArgs {
     /// With --init coarse: each source gives up to this many distinct
     /// hypotheses; each is aligned to the mask, and the rest of the stages
     /// run from the one whose silhouette fits it best.
-    #[arg(long, default_value_t = 8, value_parser = clap::value_parser!(u32).range(1..=64))]
+    #[arg(long, default_value_t = pipeline::DEFAULT_COARSE_STARTS as u32, value_parser = clap::value_parser!(u32).range(1..=64))]
     pub coarse_starts: u32,
     /// Viewpoints of a template bank (each turned in-plane --template-turns times).
     #[arg(long, default_value_t = TemplateOptions::default().views)]

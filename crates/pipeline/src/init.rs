@@ -173,6 +173,10 @@ impl FromStr for CoarseSource {
     }
 }
 
+/// Hypotheses each coarse source gives by default (the CLI's, the demo's
+/// and the README's tables').
+pub const DEFAULT_COARSE_STARTS: usize = 8;
+
 /// The coarse stage: the distinct starts of a target, from the template
 /// bank, the Pose-Unet, or both (each up to `starts`); the estimator
 /// aligns each to the mask and goes on from the one that fits best.
