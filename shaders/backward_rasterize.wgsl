@@ -1,8 +1,10 @@
 // Reverse-mode rasterization, one chunk of every tile's list: each pixel walks
 // its tile's list from its last contributor back to the front, undoing T from
 // the saved final transmittance (docs/renderer.md, "Backward pass"). Each
-// Gaussian's gradient is summed over a subgroup's pixels (subgroupAdd) and
-// one lane per subgroup adds the sums to v_projected.
+// subgroup walks from the last contributor of its own pixels, in batches of
+// one entry per lane (shuffled to every lane, as in render_rasterize.wgsl);
+// each Gaussian's gradient is summed over the subgroup's pixels
+// (subgroupAdd) and one lane adds the sums to v_projected.
 // Inputs:  frame, chunk (which part of the lists, which components to add),
 //          projected[], isect_ids[], tile_ranges[], pixels[] (the forward's
 //          final transmittance and last contributor), v_pixels[] (dL/d images).
@@ -47,11 +49,15 @@ struct PixelGradient {
 alias GradientAtomic = atomic<f32>;
 fn add_gradient(i: u32, v: f32) { atomicAdd(&v_projected[i], v); }
 
-// Subgroup sums. Without subgroups, src/backward.rs rewrites these two lines
-// so that every thread adds its own sums (64 atomics per value, not one per
-// subgroup).
+// Subgroup operations. Without subgroups, src/backward.rs rewrites these
+// lines and drops the two subgroup builtins of `main`: every thread then walks
+// alone, one entry per batch, and adds its own sums (64 atomics per value, not
+// one per subgroup).
 fn group_sum(v: vec4<f32>) -> vec4<f32> { return subgroupAdd(v); }
 fn leads_group(thread: u32) -> bool { return subgroupBroadcastFirst(thread) == thread; }
+fn group_any(v: bool) -> bool { return subgroupAny(v); }
+fn group_max(v: u32) -> u32 { return subgroupMax(v); }
+fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return subgroupShuffle(v, j); }
 
 // chunk.components, read once: a storage load between the atomics of the
 // walk would be repeated at every use.
@@ -76,34 +82,11 @@ fn add_components(g: u32, first: u32, v: vec4<f32>) {
 
 // Pixel rows per thread: thread (x, y) owns rows y, y + 4, y + 8, y + 12.
 const ROWS: u32 = 4u;
-// List entries per batch: one per thread loads it. A chunk stays far below
-// lavapipe's 65,535 loop iterations (which count every loop of a thread):
-// one per entry.
-const BATCH: u32 = 64u;
+// A chunk stays far below lavapipe's 65,535 loop iterations (which count
+// every loop of a thread): one per entry.
 const BACKWARD_CHUNK_LEN: u32 = 4096u;
 // Per-pixel walk state saved between chunks, in vec4s.
 const CARRY_STRIDE: u32 = 4u;
-
-// Two batches: one being walked while the next is loaded, so one barrier
-// per batch suffices.
-var<workgroup> batch_ids: array<array<u32, BATCH>, 2>;
-var<workgroup> batch_mean_opacity: array<array<vec4<f32>, BATCH>, 2>;
-var<workgroup> batch_conic: array<array<vec4<f32>, BATCH>, 2>;
-var<workgroup> batch_rgb_depth: array<array<vec4<f32>, BATCH>, 2>;
-var<workgroup> batch_nocs: array<array<vec4<f32>, BATCH>, 2>;
-var<workgroup> max_last: atomic<u32>;
-var<workgroup> max_last_snapshot: u32;
-
-// Loads intersection-list entry k into slot `slot` of batch buffer `buf`.
-fn load_entry(buf: u32, slot: u32, k: u32) {
-    let g = isect_ids[k];
-    let p = projected[g];
-    batch_ids[buf][slot] = g;
-    batch_mean_opacity[buf][slot] = vec4<f32>(p.mean_x, p.mean_y, p.opacity, 0.0);
-    batch_conic[buf][slot] = vec4<f32>(p.conic_x, p.conic_y, p.conic_z, 0.0);
-    batch_rgb_depth[buf][slot] = vec4<f32>(p.r, p.g, p.b, p.depth);
-    batch_nocs[buf][slot] = vec4<f32>(p.nocs_x, p.nocs_y, p.nocs_z, 0.0);
-}
 
 // The matrices below hold one quantity of the thread's four pixels: column k
 // is channel k (r, g, b, depth, or nocs x, y, z and a zero), lane q pixel q.
@@ -129,7 +112,12 @@ fn replaced(old: mat4x4<f32>, value: vec4<f32>, on: vec4<bool>) -> mat4x4<f32> {
 }
 
 @compute @workgroup_size(64)
-fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lindex: u32) {
+fn main(
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(local_invocation_index) lindex: u32,
+    @builtin(subgroup_size) subgroup_size: u32,
+    @builtin(subgroup_invocation_id) lane: u32,
+) {
     wanted_components = chunk.components;
     let tile = wid.y * frame.tile_count.x + wid.x;
     let list_start = tile_ranges[2u * tile];
@@ -157,10 +145,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) 
     var next_nocs = v_nocs;
     var next_alpha = vec4<f32>(0.0);
 
-    if lindex == 0u {
-        atomicStore(&max_last, 0u);
-    }
-    workgroupBarrier();
     for (var q = 0u; q < ROWS; q++) {
         let py = row0 + q * (TILE_SIZE / ROWS);
         if px < frame.image_size.x && py < frame.image_size.y {
@@ -180,19 +164,17 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) 
             v_nocs[2][q] = v.nocs_z;
             // Through rgb = C + T·background and alpha = 1 − T.
             v_final_t[q] = dot(frame.background.xyz, vec3<f32>(v.r, v.g, v.b)) - v.alpha;
-            atomicMax(&max_last, s.last_contributor);
         }
     }
-    workgroupBarrier();
-    if lindex == 0u {
-        max_last_snapshot = atomicLoad(&max_last);
-    }
-    let tile_last = workgroupUniformLoad(&max_last_snapshot);
+    // The walk of this subgroup (uniform in it): chunk c covers list positions
+    // [L − (c+1)·BACKWARD_CHUNK_LEN, L − c·BACKWARD_CHUNK_LEN), L = the
+    // largest last contributor of its pixels.
+    let group_last = group_max(max(max(last.x, last.y), max(last.z, last.w)));
     let skipped = chunk.index * BACKWARD_CHUNK_LEN;
-    if tile_last <= skipped {
+    if group_last <= skipped {
         return;
     }
-    let hi = tile_last - skipped;
+    let hi = group_last - skipped;
     let lo = hi - min(hi, BACKWARD_CHUNK_LEN);
 
     if chunk.index > 0u {
@@ -217,27 +199,31 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) 
         }
     }
 
-    let num_batches = (hi - lo + BATCH - 1u) / BATCH;
-    if lindex < min(BATCH, hi - lo) {
-        load_entry(0u, lindex, list_start + hi - 1u - lindex);
-    }
-    for (var b = 0u; b < num_batches; b++) {
-        // Batch b is loaded, and batch b − 1 (in the other buffer) walked.
-        workgroupBarrier();
-        let buf = b % 2u;
-        let batch_hi = hi - b * BATCH;
-        let count = min(BATCH, batch_hi - lo);
-        let next_hi = batch_hi - count;
-        if lindex < min(BATCH, next_hi - lo) {
-            load_entry(1u - buf, lindex, list_start + next_hi - 1u - lindex);
+    for (var batch_hi = hi; batch_hi > lo; batch_hi -= min(subgroup_size, batch_hi - lo)) {
+        let count = min(subgroup_size, batch_hi - lo);
+        // Lane i holds the entry at list position batch_hi − 1 − i; nocs.w
+        // carries its Gaussian index.
+        var entry_mean_opacity = vec4<f32>(0.0);
+        var entry_conic = entry_mean_opacity;
+        var entry_rgb_depth = entry_mean_opacity;
+        var entry_nocs = entry_mean_opacity;
+        if lane < count {
+            let g = isect_ids[list_start + batch_hi - 1u - lane];
+            let p = projected[g];
+            entry_mean_opacity = vec4<f32>(p.mean_x, p.mean_y, p.opacity, 0.0);
+            entry_conic = vec4<f32>(p.conic_x, p.conic_y, p.conic_z, 0.0);
+            entry_rgb_depth = vec4<f32>(p.r, p.g, p.b, p.depth);
+            entry_nocs = vec4<f32>(p.nocs_x, p.nocs_y, p.nocs_z, bitcast<f32>(g));
         }
         for (var j = 0u; j < count; j++) {
-            // The entry's list position, walking back to front.
+            // The entry's list position, walking back to front. Every lane
+            // takes part in the shuffles.
             let pos = batch_hi - 1u - j;
-            let mo = batch_mean_opacity[buf][j];
-            let co = batch_conic[buf][j].xyz;
-            let rgbd = batch_rgb_depth[buf][j];
-            let nocs = batch_nocs[buf][j];
+            let mo = from_lane(entry_mean_opacity, j);
+            let co = from_lane(entry_conic, j).xyz;
+            let rgbd = from_lane(entry_rgb_depth, j);
+            let nocs_id = from_lane(entry_nocs, j);
+            let nocs = vec4<f32>(nocs_id.xyz, 0.0);
             let dx = mo.x - f32(px);
             let dy = vec4<f32>(mo.y) - fpy;
             let power = -0.5 * (co.x * dx * dx + co.z * dy * dy) - co.y * dx * dy;
@@ -246,6 +232,12 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) 
             let raw_alpha = mo.z * gauss;
             let alpha = min(vec4<f32>(0.99), raw_alpha);
             let hit = (vec4<u32>(pos) < last) & (power <= vec4<f32>(0.0)) & (alpha >= vec4<f32>(1.0 / 255.0));
+            // Nothing changes for an entry no pixel of the group uses: most of
+            // a tile's list misses most of its pixels. Decided per group, so
+            // that the group sums below stay in uniform control flow.
+            if !group_any(any(hit)) {
+                continue;
+            }
             let step_alpha = select(vec4<f32>(0.0), alpha, hit);
 
             t = t / (1.0 - step_alpha);
@@ -269,7 +261,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) 
             let g_mean = vec2<f32>(dot(v_power, -co.x * dx - co.y * dy), dot(v_power, -co.z * dy - co.y * dx));
             let g_conic = vec3<f32>(dot(v_power, vec4<f32>(-0.5 * dx * dx)), dot(v_power, -dx * dy), dot(v_power, -0.5 * dy * dy));
 
-            let g = batch_ids[buf][j];
+            let g = bitcast<u32>(nocs_id.w);
             let s0 = group_sum(vec4<f32>(g_mean, g_conic.xy));
             let s1 = group_sum(vec4<f32>(g_conic.z, g_opacity, g_rgbd.xy));
             let s2 = group_sum(vec4<f32>(g_rgbd.zw, g_nocs.xy));

@@ -18,11 +18,18 @@ struct Blur {
     _pad: u32,
 }
 
-const BLUR_RADIUS: i32 = 5;
-
 @group(0) @binding(0) var<storage, read> blur: Blur;
 @group(0) @binding(1) var<storage, read> src: array<f32>;
 @group(0) @binding(2) var<storage, read_write> dst: array<f32>;
+
+// src at position j along the axis (0 outside 0..len) of the line whose
+// position 0 is at index `origin`.
+fn tap(origin: i32, j: i32, len: i32, step: i32) -> f32 {
+    if j < 0 || j >= len {
+        return 0.0;
+    }
+    return src[u32(origin + j * step)];
+}
 
 @compute @workgroup_size(256)
 fn main(
@@ -47,13 +54,18 @@ fn main(
         len = i32(blur.height);
         step = i32(blur.width);
     }
-    var sum = 0.0;
-    for (var k = 0; k < 2 * BLUR_RADIUS + 1; k++) {
-        let j = at + k - BLUR_RADIUS;
-        if j >= 0 && j < len {
-            let q = i32(p) + (j - at) * step;
-            sum += blur.taps[k / 4][k % 4] * src[base + u32(q)];
-        }
-    }
+    // Taps read once, and the window unrolled: a loop that indexed the
+    // parameters or skipped the taps past the border per thread would be
+    // gathers and masks on CPU back-ends (lavapipe).
+    let w0 = blur.taps[0];
+    let w1 = blur.taps[1];
+    let w2 = blur.taps[2];
+    let origin = i32(base) + i32(p) - at * step;
+    var sum = w0.x * tap(origin, at - 5, len, step) + w0.y * tap(origin, at - 4, len, step);
+    sum += w0.z * tap(origin, at - 3, len, step) + w0.w * tap(origin, at - 2, len, step);
+    sum += w1.x * tap(origin, at - 1, len, step) + w1.y * src[base + p];
+    sum += w1.z * tap(origin, at + 1, len, step) + w1.w * tap(origin, at + 2, len, step);
+    sum += w2.x * tap(origin, at + 3, len, step) + w2.y * tap(origin, at + 4, len, step);
+    sum += w2.z * tap(origin, at + 5, len, step);
     dst[base + p] = sum;
 }

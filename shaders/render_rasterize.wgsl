@@ -6,8 +6,8 @@
 //          tile_ranges[2t], tile_ranges[2t + 1] (start, end).
 // Outputs: pixels[] (row-major). The first chunk starts from T = 1; later ones
 //          continue from the stored state; the last one adds T·background.
-// Dispatch: (tiles_x, tiles_y) workgroups of 16 × 16 threads, one per pixel;
-//          once per chunk.
+// Dispatch: (tiles_x, tiles_y) workgroups of 64 threads, each thread four
+//          pixels of the 16 × 16 tile; once per chunk.
 
 struct Chunk {
     // Offset into every tile's list where this dispatch starts.
@@ -23,29 +23,26 @@ struct Chunk {
 @group(0) @binding(4) var<storage, read_write> pixels: array<Pixel>;
 @group(1) @binding(0) var<storage, read> chunk: Chunk;
 
-const BATCH: u32 = 256u;
+// Pixel rows per thread: thread (x, y) owns rows y, y + 4, y + 8, y + 12.
+const ROWS: u32 = 4u;
 
-// One batch of the tile's list, loaded cooperatively by the workgroup.
-var<workgroup> batch_mean: array<vec2<f32>, BATCH>;
-var<workgroup> batch_conic_opacity: array<vec4<f32>, BATCH>;
-var<workgroup> batch_rgb_depth: array<vec4<f32>, BATCH>;
-var<workgroup> batch_nocs: array<vec4<f32>, BATCH>;
-// Threads of this workgroup whose pixel has stopped (or lies outside the image).
-var<workgroup> done_count: atomic<u32>;
-var<workgroup> done_snapshot: u32;
+// The tile's list is walked in batches of one entry per subgroup lane: each
+// lane loads its entry into registers and the walk takes entry j from lane j.
+// Register shuffles, unlike workgroup memory, cost CPU back-ends (lavapipe)
+// no gathers, and no barrier is needed. Without subgroups, src/forward.rs
+// rewrites these two lines and drops the two subgroup builtins of `main`, so
+// that each thread walks the list alone in batches of one entry.
+fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return subgroupShuffle(v, j); }
+fn all_in_group(v: bool) -> bool { return subgroupAll(v); }
 
-@compute @workgroup_size(16, 16)
+@compute @workgroup_size(64)
 fn main(
     @builtin(workgroup_id) wid: vec3<u32>,
-    @builtin(local_invocation_id) lid: vec3<u32>,
     @builtin(local_invocation_index) lindex: u32,
+    @builtin(subgroup_size) subgroup_size: u32,
+    @builtin(subgroup_invocation_id) lane: u32,
 ) {
-    let px = wid.x * TILE_SIZE + lid.x;
-    let py = wid.y * TILE_SIZE + lid.y;
-    let inside = px < frame.image_size.x && py < frame.image_size.y;
-    let pix = py * frame.image_size.x + px;
     let tile = wid.y * frame.tile_count.x + wid.x;
-
     let list_start = tile_ranges[2u * tile];
     let list_end = tile_ranges[2u * tile + 1u];
     let begin = min(list_start + chunk.start, list_end);
@@ -54,96 +51,102 @@ fn main(
     if begin == end && chunk.is_first == 0u && chunk.is_last == 0u {
         return;
     }
+    let px = wid.x * TILE_SIZE + lindex % TILE_SIZE;
+    let row0 = wid.y * TILE_SIZE + lindex / TILE_SIZE;
+    let fpy = vec4<f32>(f32(row0)) + vec4<f32>(0.0, 1.0, 2.0, 3.0) * f32(TILE_SIZE / ROWS);
 
-    var t = 1.0;
-    var c = vec3<f32>(0.0);
-    var d = 0.0;
-    var n = vec3<f32>(0.0);
-    var last = 0u;
-    var done = !inside;
-    if inside && chunk.is_first == 0u {
-        let s = pixels[pix];
-        t = s.transmittance;
-        c = vec3<f32>(s.r, s.g, s.b);
-        d = s.depth;
-        n = vec3<f32>(s.nocs_x, s.nocs_y, s.nocs_z);
-        last = s.last_contributor;
-        done = s.done != 0u;
-    }
-
-    if lindex == 0u {
-        atomicStore(&done_count, 0u);
-    }
-    workgroupBarrier();
-    if done {
-        atomicAdd(&done_count, 1u);
-    }
-
-    let num_batches = (end - begin + BATCH - 1u) / BATCH;
-    let fpix = vec2<f32>(f32(px), f32(py));
-
-    for (var batch = 0u; batch < num_batches; batch++) {
-        // Also keeps the loads below from overwriting a batch still being read.
-        workgroupBarrier();
-        if lindex == 0u {
-            done_snapshot = atomicLoad(&done_count);
+    // The thread's four pixels are the four lanes of every vec4 below, so
+    // that each entry serves four pixels in straight-line vector code.
+    var t = vec4<f32>(1.0);
+    var r = vec4<f32>(0.0);
+    var g = r;
+    var b = r;
+    var d = r;
+    var nx = r;
+    var ny = r;
+    var nz = r;
+    var last = vec4<u32>(0u);
+    var done = vec4<bool>(true);
+    for (var q = 0u; q < ROWS; q++) {
+        let py = row0 + q * (TILE_SIZE / ROWS);
+        if px < frame.image_size.x && py < frame.image_size.y {
+            done[q] = false;
+            if chunk.is_first == 0u {
+                let s = pixels[py * frame.image_size.x + px];
+                t[q] = s.transmittance;
+                r[q] = s.r;
+                g[q] = s.g;
+                b[q] = s.b;
+                d[q] = s.depth;
+                nx[q] = s.nocs_x;
+                ny[q] = s.nocs_y;
+                nz[q] = s.nocs_z;
+                last[q] = s.last_contributor;
+                done[q] = s.done != 0u;
+            }
         }
-        if workgroupUniformLoad(&done_snapshot) == BATCH {
+    }
+
+    let fpx = f32(px);
+    for (var batch_begin = begin; batch_begin < end; batch_begin += subgroup_size) {
+        if all_in_group(all(done)) {
             break;
         }
-        let batch_begin = begin + batch * BATCH;
-        let k = batch_begin + lindex;
+        var mean_opacity = vec4<f32>(0.0);
+        var conic = mean_opacity;
+        var rgb_depth = mean_opacity;
+        var nocs = mean_opacity;
+        let k = batch_begin + lane;
         if k < end {
             let p = projected[isect_ids[k]];
-            batch_mean[lindex] = vec2<f32>(p.mean_x, p.mean_y);
-            batch_conic_opacity[lindex] = vec4<f32>(p.conic_x, p.conic_y, p.conic_z, p.opacity);
-            batch_rgb_depth[lindex] = vec4<f32>(p.r, p.g, p.b, p.depth);
-            batch_nocs[lindex] = vec4<f32>(p.nocs_x, p.nocs_y, p.nocs_z, 0.0);
+            mean_opacity = vec4<f32>(p.mean_x, p.mean_y, p.opacity, 0.0);
+            conic = vec4<f32>(p.conic_x, p.conic_y, p.conic_z, 0.0);
+            rgb_depth = vec4<f32>(p.r, p.g, p.b, p.depth);
+            nocs = vec4<f32>(p.nocs_x, p.nocs_y, p.nocs_z, 0.0);
         }
-        workgroupBarrier();
-        if !done {
-            let count = min(BATCH, end - batch_begin);
-            for (var j = 0u; j < count; j++) {
-                let delta = batch_mean[j] - fpix;
-                let co = batch_conic_opacity[j];
-                let power = -0.5 * (co.x * delta.x * delta.x + co.z * delta.y * delta.y) - co.y * delta.x * delta.y;
-                if power > 0.0 {
-                    continue;
-                }
-                let alpha = min(0.99, co.w * exp(power));
-                if alpha < 1.0 / 255.0 {
-                    continue;
-                }
-                let test_t = t * (1.0 - alpha);
-                if test_t < 1e-4 {
-                    done = true;
-                    break;
-                }
-                let weight = alpha * t;
-                let rd = batch_rgb_depth[j];
-                c += weight * rd.xyz;
-                d += weight * rd.w;
-                n += weight * batch_nocs[j].xyz;
-                t = test_t;
-                // Position in the whole tile list, one past this entry.
-                last = batch_begin - list_start + j + 1u;
-            }
-            if done {
-                atomicAdd(&done_count, 1u);
-            }
+        let count = min(subgroup_size, end - batch_begin);
+        for (var j = 0u; j < count; j++) {
+            // Every lane takes part in the shuffles: branches below only mask.
+            let mo = from_lane(mean_opacity, j);
+            let co = from_lane(conic, j);
+            let rd = from_lane(rgb_depth, j);
+            let nc = from_lane(nocs, j);
+            let dx = mo.x - fpx;
+            let dy = vec4<f32>(mo.y) - fpy;
+            let power = -0.5 * (co.x * dx * dx + co.z * dy * dy) - co.y * dx * dy;
+            // Clamped so that lanes that miss stay finite.
+            let alpha = min(vec4<f32>(0.99), mo.z * exp(min(power, vec4<f32>(0.0))));
+            let hit = !done & (power <= vec4<f32>(0.0)) & (alpha >= vec4<f32>(1.0 / 255.0));
+            let test_t = t * (1.0 - alpha);
+            let stops = hit & (test_t < vec4<f32>(1e-4));
+            done = done | stops;
+            let adds = hit & !stops;
+            let weight = select(vec4<f32>(0.0), alpha * t, adds);
+            r += weight * rd.x;
+            g += weight * rd.y;
+            b += weight * rd.z;
+            d += weight * rd.w;
+            nx += weight * nc.x;
+            ny += weight * nc.y;
+            nz += weight * nc.z;
+            t = select(t, test_t, adds);
+            // Position in the whole tile list, one past this entry.
+            last = select(last, vec4<u32>(batch_begin + j + 1u - list_start), adds);
         }
     }
 
-    if !inside {
-        return;
+    for (var q = 0u; q < ROWS; q++) {
+        let py = row0 + q * (TILE_SIZE / ROWS);
+        if px < frame.image_size.x && py < frame.image_size.y {
+            var out = Pixel(r[q], g[q], b[q], d[q], 0.0, nx[q], ny[q], nz[q], t[q], last[q], u32(done[q]));
+            if chunk.is_last != 0u {
+                let rgb = vec3<f32>(r[q], g[q], b[q]) + t[q] * frame.background.xyz;
+                out.r = rgb.x;
+                out.g = rgb.y;
+                out.b = rgb.z;
+                out.alpha = 1.0 - t[q];
+            }
+            pixels[py * frame.image_size.x + px] = out;
+        }
     }
-    var out = Pixel(c.x, c.y, c.z, d, 0.0, n.x, n.y, n.z, t, last, u32(done));
-    if chunk.is_last != 0u {
-        let rgb = c + t * frame.background.xyz;
-        out.r = rgb.x;
-        out.g = rgb.y;
-        out.b = rgb.z;
-        out.alpha = 1.0 - t;
-    }
-    pixels[pix] = out;
 }

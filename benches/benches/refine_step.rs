@@ -1,5 +1,9 @@
 //! The refiner's inner loop on the GPU, timed until its result is on the host:
-//! (a) one pose iteration (forward, images to the host, L1 image gradient on
+//! (0) `refine/iteration/128px/20k`: the real object-refiner loop
+//! (`refine::Refiner`: render into a 128² crop, L1 + D-SSIM loss, backward to
+//! the twist, Adam step), ten iterations per call, reported per iteration
+//! (each call also crops, uploads and scores the last pose once: ≈ one
+//! forward and loss more); (a) one pose iteration (forward, images to the host, L1 image gradient on
 //! the host and its upload, backward with the twist reduction, twists to the
 //! host) next to the forward alone, on object crops; (b) the "peer" scene that
 //! other 3DGS renderers are timed on (brush): 640×480, forward and forward +
@@ -13,6 +17,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use lie::{Camera, Intrinsics, Se3, So3, Vector3, Vector6};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use criterion::Throughput;
+use refine::{ObservedFrame, RefineOptions, Refiner};
 use render::{Backward, BackwardOptions, GpuContext, GpuFrame, GpuGradients, GpuImageGradients, GpuModel, Renderer};
 use splat::reference::ImageGradients;
 use splat::{GaussianModel, RenderSettings};
@@ -53,6 +59,41 @@ fn peer_model(rng: &mut impl Rng, n: usize) -> GaussianModel {
         }
     }
     model
+}
+
+/// Iterations per `refine/iteration` call.
+const LOOP_ITERATIONS: u32 = 10;
+
+fn refine_iteration(c: &mut Criterion) {
+    let ctx = GpuContext::new().expect("no GPU adapter (on lavapipe set WGPU_BACKEND=vulkan)");
+    eprintln!("adapter: {}", ctx.describe());
+    let mut refiner = Refiner::new(&ctx);
+    let host = object_model(&mut ChaCha8Rng::seed_from_u64(20), 20_000);
+    let model = GpuModel::upload(&ctx, &host).expect("upload");
+    // A 640×480 frame in which the 20 cm object spans ≈ 200 px: the crop
+    // (the box plus 15 % a side) is rendered at 128² by a downscaled camera.
+    let camera = Camera::new(Intrinsics::new(600.0, 600.0, 320.0, 240.0).expect("intrinsics"), 640, 480);
+    let truth = Se3::new(So3::from_quaternion(0.9, 0.2, -0.3, 0.1).expect("rotation"), Vector3::new(0.01, -0.02, 0.6));
+    let observed =
+        refiner.renderer().render(&ctx, &model, &truth, &camera, &RenderSettings::default()).expect("render").read(&ctx).expect("read");
+    let mask: Vec<bool> = observed.alpha.iter().map(|&a| a > 0.5).collect();
+    let frame = ObservedFrame { rgb: &observed.rgb, depth: None, mask: &mask, occluders: None, camera };
+    let init = truth.left_perturb(&Vector6::new(0.005, -0.003, 0.01, 0.05, -0.08, 0.03));
+    // One object-refiner phase, without early stop or outlier pass.
+    let mut options = RefineOptions::default();
+    options.min_step = 0.0;
+    options.outliers = None;
+    options.phases = vec![options.phases[1].clone()];
+    options.phases[0].iterations = LOOP_ITERATIONS;
+    let warm = refiner.refine(&ctx, &frame, &model, &host, init, &options).expect("warm-up");
+    let side = warm.crop.camera.width.max(warm.crop.camera.height);
+    assert_eq!(side, 128, "the crop must be rendered at 128 px");
+    let mut group = c.benchmark_group("refine");
+    group.throughput(Throughput::Elements(u64::from(LOOP_ITERATIONS)));
+    group.bench_function("iteration/128px/20k", |b| {
+        b.iter(|| refiner.refine(&ctx, &frame, &model, &host, init, &options).expect("refine"))
+    });
+    group.finish();
 }
 
 fn refine_step(c: &mut Criterion) {
@@ -142,6 +183,6 @@ fn peer(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
-    targets = refine_step, peer
+    targets = refine_iteration, refine_step, peer
 }
 criterion_main!(benches);

@@ -55,7 +55,7 @@ pub enum FloatAtomics {
 }
 
 /// The lines of backward_rasterize.wgsl that differ between the variants:
-/// the float atomics' two, and the subgroup reduction's two.
+/// the float atomics' two, and the subgroup operations'.
 const NATIVE_ALIAS: &str = "alias GradientAtomic = atomic<f32>;";
 const NATIVE_ADD: &str = "fn add_gradient(i: u32, v: f32) { atomicAdd(&v_projected[i], v); }";
 const FALLBACK_ALIAS: &str = "alias GradientAtomic = atomic<u32>;";
@@ -71,8 +71,18 @@ const FALLBACK_ADD: &str = "fn add_gradient(i: u32, v: f32) {
 }";
 const SUBGROUP_SUM: &str = "fn group_sum(v: vec4<f32>) -> vec4<f32> { return subgroupAdd(v); }";
 const SUBGROUP_LEADER: &str = "fn leads_group(thread: u32) -> bool { return subgroupBroadcastFirst(thread) == thread; }";
+const SUBGROUP_ANY: &str = "fn group_any(v: bool) -> bool { return subgroupAny(v); }";
+const SUBGROUP_MAX: &str = "fn group_max(v: u32) -> u32 { return subgroupMax(v); }";
+const SUBGROUP_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return subgroupShuffle(v, j); }";
+const SUBGROUP_BUILTINS: &str =
+    "    @builtin(subgroup_size) subgroup_size: u32,\n    @builtin(subgroup_invocation_id) lane: u32,\n";
 const THREAD_SUM: &str = "fn group_sum(v: vec4<f32>) -> vec4<f32> { return v; }";
 const THREAD_LEADER: &str = "fn leads_group(thread: u32) -> bool { return true; }";
+const THREAD_ANY: &str = "fn group_any(v: bool) -> bool { return v; }";
+const THREAD_MAX: &str = "fn group_max(v: u32) -> u32 { return v; }";
+const THREAD_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return v; }
+const subgroup_size = 1u;
+const lane = 0u;";
 
 /// How the rasterizer's backward is compiled for a device.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -80,7 +90,8 @@ pub struct BackwardVariant {
     pub atomics: FloatAtomics,
     /// Each Gaussian's gradient is summed over a subgroup (`subgroupAdd`,
     /// needs `SUBGROUP`) and added once per subgroup; without, every thread
-    /// adds its own sums: correct, but with 8–64 times the atomic adds.
+    /// walks the list alone (each entry loaded by every thread) and adds its
+    /// own sums: correct, but with 8–64 times the loads and atomic adds.
     pub subgroups: bool,
 }
 
@@ -98,7 +109,13 @@ impl BackwardVariant {
             source = source.replace(NATIVE_ALIAS, FALLBACK_ALIAS).replace(NATIVE_ADD, FALLBACK_ADD);
         }
         if !self.subgroups {
-            source = source.replace(SUBGROUP_SUM, THREAD_SUM).replace(SUBGROUP_LEADER, THREAD_LEADER);
+            source = source
+                .replace(SUBGROUP_SUM, THREAD_SUM)
+                .replace(SUBGROUP_LEADER, THREAD_LEADER)
+                .replace(SUBGROUP_ANY, THREAD_ANY)
+                .replace(SUBGROUP_MAX, THREAD_MAX)
+                .replace(SUBGROUP_SHUFFLE, THREAD_SHUFFLE)
+                .replace(SUBGROUP_BUILTINS, "");
         }
         let name = match (self.atomics, self.subgroups) {
             (FloatAtomics::Native, true) => "backward_rasterize",
@@ -744,13 +761,17 @@ mod tests {
     #[test]
     fn the_fallbacks_rewrite_their_lines() {
         let fast = shaders::backward_rasterize().source;
-        for line in [NATIVE_ALIAS, NATIVE_ADD, SUBGROUP_SUM, SUBGROUP_LEADER] {
+        for line in [NATIVE_ALIAS, NATIVE_ADD, SUBGROUP_SUM, SUBGROUP_LEADER, SUBGROUP_ANY, SUBGROUP_MAX, SUBGROUP_SHUFFLE, SUBGROUP_BUILTINS] {
             assert_eq!(fast.matches(line).count(), 1, "{line}");
         }
         let fallback = BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: false }.rasterize_kernel().source;
         assert!(!fallback.contains("atomic<f32>") && fallback.contains(FALLBACK_ADD));
-        assert!(!fallback.contains(SUBGROUP_SUM) && !fallback.contains(SUBGROUP_LEADER));
-        assert!(fallback.contains(THREAD_SUM) && fallback.contains(THREAD_LEADER));
+        for call in ["subgroupAdd(", "subgroupAny(", "subgroupMax(", "subgroupShuffle(", "subgroupBroadcastFirst(", "@builtin(subgroup"] {
+            assert!(!fallback.contains(call), "{call}");
+        }
+        for line in [THREAD_SUM, THREAD_LEADER, THREAD_ANY, THREAD_MAX, THREAD_SHUFFLE] {
+            assert!(fallback.contains(line), "{line}");
+        }
     }
 
     #[test]

@@ -24,6 +24,8 @@ pub enum RenderError {
     EmptyCamera { width: u32, height: u32 },
     #[error("camera intrinsics unusable: {0}")]
     InvalidIntrinsics(String),
+    #[error("adapter `{0}` has no subgroup operations")]
+    NoSubgroups(String),
     #[error("render settings: {0}")]
     InvalidSettings(String),
     #[error("GPU error in {stage}: {message}")]

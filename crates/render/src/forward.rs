@@ -131,8 +131,22 @@ pub struct GpuFrame {
 }
 
 impl Renderer {
-    /// Compiles the pipelines (lavapipe finishes compiling at the first dispatch).
+    /// Compiles the pipelines (lavapipe finishes compiling at the first
+    /// dispatch), with subgroups where the device has them.
     pub fn new(ctx: &GpuContext) -> Self {
+        Self::compile(ctx, ctx.features().subgroups)
+    }
+
+    /// With `subgroups == false`, the rasterizer that every device runs
+    /// (for tests on devices that have subgroups).
+    pub fn with_subgroups(ctx: &GpuContext, subgroups: bool) -> Result<Self> {
+        if subgroups && !ctx.features().subgroups {
+            return Err(RenderError::NoSubgroups(ctx.adapter_info().name.clone()));
+        }
+        Ok(Self::compile(ctx, subgroups))
+    }
+
+    fn compile(ctx: &GpuContext, subgroups: bool) -> Self {
         let device = &ctx.device;
         let pipeline = |kernel: Kernel| compute_pipeline(device, kernel.name, &kernel.source);
         Self {
@@ -140,7 +154,7 @@ impl Renderer {
             tile_count: pipeline(shaders::tile_count()),
             emit_intersections: pipeline(shaders::emit_intersections()),
             tile_ranges: pipeline(shaders::tile_ranges()),
-            rasterize: pipeline(shaders::rasterize()),
+            rasterize: pipeline(shaders::rasterize(subgroups)),
             sort: RadixSorter::new(device),
             scan: ExclusiveScan::new(device),
             grid: DispatchGrid::new(device),

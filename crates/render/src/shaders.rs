@@ -36,13 +36,33 @@ pub(crate) fn tile_ranges() -> Kernel {
     with_common("render_tile_ranges", shader_file!("render_tile_ranges.wgsl"))
 }
 
-pub(crate) fn rasterize() -> Kernel {
-    with_common("render_rasterize", shader_file!("render_rasterize.wgsl"))
+/// The lines of render_rasterize.wgsl that a device without subgroups
+/// compiles differently: each thread walks its tile's list alone, one entry
+/// per batch (see the shader's note).
+const SUBGROUP_BUILTINS: &str =
+    "    @builtin(subgroup_size) subgroup_size: u32,\n    @builtin(subgroup_invocation_id) lane: u32,\n";
+const SUBGROUP_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return subgroupShuffle(v, j); }";
+const SUBGROUP_ALL: &str = "fn all_in_group(v: bool) -> bool { return subgroupAll(v); }";
+const THREAD_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return v; }
+const subgroup_size = 1u;
+const lane = 0u;";
+const THREAD_ALL: &str = "fn all_in_group(v: bool) -> bool { return v; }";
+
+/// The forward rasterizer, with subgroups or (`subgroups == false`) without.
+pub(crate) fn rasterize(subgroups: bool) -> Kernel {
+    let source = shader_file!("render_rasterize.wgsl");
+    if subgroups {
+        return with_common("render_rasterize", source);
+    }
+    let fallback =
+        source.replace(SUBGROUP_BUILTINS, "").replace(SUBGROUP_SHUFFLE, THREAD_SHUFFLE).replace(SUBGROUP_ALL, THREAD_ALL);
+    with_common("render_rasterize (per-thread batches)", &fallback)
 }
 
-/// Every forward kernel, for validation tests.
-pub fn forward_kernels() -> Vec<Kernel> {
-    vec![project(), tile_count(), emit_intersections(), tile_ranges(), rasterize()]
+/// Every forward kernel as a device with (or without) subgroups compiles
+/// it, for validation tests (naga needs `SUBGROUP` for subgroups).
+pub fn forward_kernels(subgroups: bool) -> Vec<Kernel> {
+    vec![project(), tile_count(), emit_intersections(), tile_ranges(), rasterize(subgroups)]
 }
 
 const BACKWARD_COMMON: &str = shader_file!("backward_common.wgsl");
@@ -99,4 +119,20 @@ pub(crate) fn loss_reduce() -> Kernel {
 /// Every loss kernel, for validation tests.
 pub fn loss_kernels() -> Vec<Kernel> {
     vec![loss_pointwise(), loss_blur(), loss_ssim(), loss_gradient(), loss_reduce()]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_rasterizer_fallback_rewrites_its_lines() {
+        let source = shader_file!("render_rasterize.wgsl");
+        for line in [SUBGROUP_BUILTINS, SUBGROUP_SHUFFLE, SUBGROUP_ALL] {
+            assert_eq!(source.matches(line).count(), 1, "{line}");
+        }
+        let fallback = rasterize(false).source;
+        assert!(!fallback.contains("subgroup_invocation_id") && !fallback.contains("subgroupShuffle"));
+        assert!(!fallback.contains("subgroupAll") && fallback.contains(THREAD_SHUFFLE) && fallback.contains(THREAD_ALL));
+    }
 }

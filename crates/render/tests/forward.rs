@@ -5,7 +5,7 @@ mod common;
 
 use common::{assert_identical, assert_matches_reference, camera_for, gpu, random_model, random_pose, rng, scene_past_the_loop_cap};
 use lie::{Camera, Intrinsics, Se3, So3, Vector3};
-use render::{GpuFrame, GpuModel, RenderError};
+use render::{GpuFrame, GpuModel, RenderError, Renderer};
 use splat::{GaussianModel, RenderOutput, RenderSettings};
 
 fn render_gpu(model: &GaussianModel, pose: &Se3, camera: &Camera, settings: &RenderSettings) -> RenderOutput {
@@ -139,6 +139,33 @@ fn a_tile_list_longer_than_the_loop_cap_is_walked_to_the_end() {
     assert!(cpu.alpha.iter().all(|&a| a < 0.99), "no pixel may terminate early");
     let gpu = render_gpu(&model, &Se3::identity(), &camera, &settings);
     assert_matches_reference(&gpu, &reference, "70,000 Gaussians on one tile");
+}
+
+/// Devices without subgroups walk each tile's list one entry per batch, each
+/// thread alone: that rasterizer against the reference too (the loop-cap
+/// scene included, whose lists span several chunks).
+#[test]
+fn the_rasterizer_without_subgroups_matches_the_reference() {
+    let guard = gpu();
+    let ctx = &guard.0;
+    let mut renderer = Renderer::with_subgroups(ctx, false).expect("the fallback needs no feature");
+    let mut r = rng(8);
+    let model = random_model(&mut r, 5_000, 3);
+    let pose = random_pose(&mut r, 0.6);
+    let camera = camera_for(96, 80, 0.6);
+    let (long_model, long_camera) = scene_past_the_loop_cap(&mut rng(7));
+    for (model, pose, camera, what) in
+        [(&model, pose, camera, "96x80, 5,000 Gaussians"), (&long_model, Se3::identity(), long_camera, "70,000 Gaussians on one tile")]
+    {
+        let settings = RenderSettings { background: [0.2, 0.5, 0.1], ..Default::default() };
+        let reference = splat::reference::render_frame(model, &pose, &camera, &settings).expect("reference");
+        let gpu_model = GpuModel::upload(ctx, model).expect("upload");
+        let out = renderer.render(ctx, &gpu_model, &pose, &camera, &settings).expect("render").read(ctx).expect("read back");
+        assert_matches_reference(&out, &reference, &format!("per-thread batches, {what}"));
+    }
+    if !ctx.features().subgroups {
+        assert!(matches!(Renderer::with_subgroups(ctx, true), Err(RenderError::NoSubgroups(_))));
+    }
 }
 
 #[test]

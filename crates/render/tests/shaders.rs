@@ -1,6 +1,7 @@
 //! naga validation of every WGSL kernel of the crate, as the device compiles
 //! it (shared declarations prepended), with no optional capability: kernels
-//! must not need float atomics or subgroups to run, nor read uniforms.
+//! must not need float atomics or subgroups to run, nor read uniforms. The
+//! rasterizer is also validated as a device with subgroups compiles it.
 
 fn validate(name: &str, source: &str) {
     let module = naga::front::wgsl::parse_str(source).unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string(source)));
@@ -17,10 +18,25 @@ fn validate(name: &str, source: &str) {
 
 #[test]
 fn forward_kernels_validate() {
-    let kernels = render::shaders::forward_kernels();
+    let kernels = render::shaders::forward_kernels(false);
     assert_eq!(kernels.len(), 5);
     for kernel in &kernels {
         validate(kernel.name, &kernel.source);
+    }
+}
+
+/// The rasterizer as a device with subgroups compiles it.
+#[test]
+fn forward_kernels_validate_with_subgroups() {
+    use naga::valid::{Capabilities, ShaderStages, SubgroupOperationSet, ValidationFlags, Validator};
+    for kernel in render::shaders::forward_kernels(true) {
+        let module = naga::front::wgsl::parse_str(&kernel.source)
+            .unwrap_or_else(|e| panic!("{} does not parse:\n{}", kernel.name, e.emit_to_string(&kernel.source)));
+        Validator::new(ValidationFlags::all(), Capabilities::SUBGROUP)
+            .subgroup_stages(ShaderStages::COMPUTE)
+            .subgroup_operations(SubgroupOperationSet::all())
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{} does not validate:\n{}", kernel.name, e.emit_to_string(&kernel.source)));
     }
 }
 
