@@ -135,33 +135,33 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if det <= 0.0 {
         return;
     }
-    // Step 7.
-    let mid = 0.5 * (a + c);
-    let lambda = mid + sqrt(max(0.1, mid * mid - det));
-    let radius = ceil(3.0 * sqrt(lambda));
-    if radius <= 0.0 {
-        return;
-    }
-    // Step 8.
-    let u = fx * p.x / p.z + cx;
-    let v = fy * p.y / p.z + cy;
-    // Step 9.
-    let tiles = frame.tile_count;
-    let x_min = tile_bound(u - radius, tiles.x);
-    let x_max = tile_bound(u + radius + 15.0, tiles.x);
-    let y_min = tile_bound(v - radius, tiles.y);
-    let y_max = tile_bound(v + radius + 15.0, tiles.y);
-    if x_max <= x_min || y_max <= y_min {
-        return;
-    }
-
-    // Steps 10–12.
-    let rgb = sh_colour(i, normalize(mu - frame.cam_center_obj.xyz));
+    // Step 11's opacity, which steps 7 and 9 need.
     var opacity = 1.0 / (1.0 + exp(-opacity_logits[i]));
     if any(frame.low_pass_total != frame.low_pass_native) {
         let native = frame.low_pass_native;
         opacity *= sqrt(((a_plain + native.x) * (c_plain + native.y) - b * b) / det);
     }
+    // Step 7: alpha ≥ 1/255 exactly where d² ≤ τ; that ellipse's bounding box.
+    let tau = 2.0 * log(255.0 * opacity);
+    if !(tau > 0.0) {
+        return;
+    }
+    let extent = sqrt(tau * vec2<f32>(a, c));
+    // Step 8.
+    let u = fx * p.x / p.z + cx;
+    let v = fy * p.y / p.z + cy;
+    // Step 9.
+    let tiles = frame.tile_count;
+    let x_min = tile_bound(u - extent.x, tiles.x);
+    let x_max = tile_bound(u + extent.x + f32(TILE_SIZE), tiles.x);
+    let y_min = tile_bound(v - extent.y, tiles.y);
+    let y_max = tile_bound(v + extent.y + f32(TILE_SIZE), tiles.y);
+    if x_max <= x_min || y_max <= y_min {
+        return;
+    }
+
+    // Steps 10 and 12.
+    let rgb = sh_colour(i, normalize(mu - frame.cam_center_obj.xyz));
     // A flat axis of the NOCS box maps to its middle.
     let lo = frame.nocs_min.xyz;
     let hi = frame.nocs_max.xyz;
@@ -173,7 +173,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         opacity, p.z,
         rgb.x, rgb.y, rgb.z,
         nocs.x, nocs.y, nocs.z,
-        u32(radius),
+        u32(ceil(max(extent.x, extent.y))),
         x_min, y_min, x_max, y_max,
     );
     depth_keys[i] = bitcast<u32>(p.z);

@@ -287,14 +287,15 @@ fn tile_lists_are_sorted_by_depth_then_index_and_match_the_rectangles() {
         got.sort();
         assert_eq!(got, expected);
     }
-    // Rectangle of a splat: tiles from floor((u − r)/16) to floor((u + r + 15)/16).
+    // Rectangle of a splat: tiles from floor((u − e)/16) to floor((u + e)/16) + 1,
+    // e the half-width where alpha falls to 1/255.
     for g in projections.iter().filter_map(Projection::visible) {
-        let r = f64::from(g.radius);
+        let tau = 2.0 * (255.0 * g.opacity).ln();
+        let e = (tau * g.cov2d[0]).sqrt();
+        assert!((g.extent[0] - e).abs() <= 1e-12 * e, "extent {:?} vs {e}", g.extent);
         let tile = f64::from(TILE_SIZE);
-        let lo = ((g.mean2d[0] - r) / tile).floor().clamp(0.0, 4.0) as u32;
-        let hi = ((g.mean2d[0] + r + tile - 1.0) / tile)
-            .floor()
-            .clamp(0.0, 4.0) as u32;
+        let lo = ((g.mean2d[0] - e) / tile).floor().clamp(0.0, 4.0) as u32;
+        let hi = ((g.mean2d[0] + e) / tile).floor().clamp(-1.0, 3.0) as u32 + 1;
         assert_eq!((g.tile_rect.x_min, g.tile_rect.x_max), (lo, hi));
     }
 }
@@ -342,15 +343,11 @@ fn a_crop_equals_the_window_of_the_full_render() {
     let crop_cam = full_cam.crop(x0, y0, w, h).unwrap();
     let pose = tilted_pose(3.0);
     // Gaussians whose centres project well inside the crop window (so the
-    // J clamp, whose limits move with the crop, is inactive in both), and
-    // opacity ≤ 0.3: beyond its 3σ radius a splat is below 1/255, so the
-    // result cannot depend on which tiles it was listed in.
+    // J clamp, whose limits move with the crop, is inactive in both), of any
+    // opacity: a splat's tiles hold every pixel where its alpha reaches
+    // 1/255, so the result cannot depend on which tiles it was listed in.
     let mut model = random_scene(3, 60, 1);
     let k = full_cam.intrinsics;
-    model
-        .opacity_logits
-        .iter_mut()
-        .for_each(|l| *l = l.min(reference_common::logit(0.3)));
     for m in &mut model.means {
         let p = pose.transform(&Vector3::from(m.map(f64::from)));
         let target_u = f64::from(x0 as i32) + 8.0 + (p.x + 0.6) / 1.2 * (f64::from(w) - 16.0);

@@ -64,6 +64,8 @@ pub enum CullReason {
     SingularCovariance,
     /// Its tile rectangle is empty (entirely outside the image).
     OffScreen,
+    /// Opacity ≤ 1/255: its alpha never reaches the rasterizer's threshold.
+    Transparent,
 }
 
 /// Tiles `[x_min, x_max) × [y_min, y_max)` a splat touches, in tile units.
@@ -109,8 +111,11 @@ pub struct ProjectedGaussian {
     pub cov2d: [f64; 3],
     /// Inverse of the dilated covariance, `(c, −b, a)/det`.
     pub conic: [f64; 3],
-    /// Pixels.
+    /// `ceil(max(extent))`, pixels (≥ 1; 0 marks a culled Gaussian on the GPU).
     pub radius: u32,
+    /// Half-widths in x and y of the box around `mean2d` outside which the
+    /// splat's alpha is below 1/255 (pixels).
+    pub extent: [f64; 2],
     /// Pixel position of the centre (pixel centres are integers).
     pub mean2d: [f64; 2],
     pub tile_rect: TileRect,
@@ -224,19 +229,31 @@ impl Context<'_> {
             return Ok(Projection::Culled(CullReason::SingularCovariance));
         }
         let conic = [c / det, -b / det, a / det];
-        let mid = 0.5 * (a + c);
-        let lambda = mid + (mid * mid - det).max(0.1).sqrt();
-        // The spec also culls radius 0, which cannot happen: the low-pass
-        // keeps a and c above 1/12, so λ > 0.4 and the radius is at least 2.
-        let radius_px = (3.0 * lambda.sqrt()).ceil();
+        let opacity_scale = if self.low_pass.filters() {
+            let native = self.low_pass.native;
+            let det_native =
+                (cov2[(0, 0)] + native[0]) * (cov2[(1, 1)] + native[1]) - cov2[(0, 1)].powi(2);
+            (det_native / det).sqrt()
+        } else {
+            1.0
+        };
+        let opacity = sigmoid(f64::from(model.opacity_logits[i])) * opacity_scale;
+        // alpha = opacity·exp(−d²/2) ≥ 1/255 exactly where d² ≤ τ (d the
+        // Mahalanobis distance under the dilated covariance); that ellipse's
+        // bounding box has half-widths sqrt(τ·a) and sqrt(τ·c).
+        let tau = 2.0 * (255.0 * opacity).ln();
+        if !(tau > 0.0) {
+            return Ok(Projection::Culled(CullReason::Transparent));
+        }
+        let extent = [(tau * a).sqrt(), (tau * c).sqrt()];
         let mean2d = [k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy];
-        if !(radius_px.is_finite() && mean2d.iter().all(|v| v.is_finite())) {
+        if !(extent.iter().chain(&mean2d).all(|v| v.is_finite())) {
             return Err(RenderError::ProjectionOverflow {
                 index: i,
-                what: "2D mean or radius",
+                what: "2D mean or extent",
             });
         }
-        let tile_rect = tile_rect(self.camera, mean2d, radius_px);
+        let tile_rect = tile_rect(self.camera, mean2d, extent);
         if tile_rect.is_empty() {
             return Ok(Projection::Culled(CullReason::OffScreen));
         }
@@ -253,16 +270,6 @@ impl Context<'_> {
         let rgb_raw = sh_rgb.map(|v| v + 0.5);
         let rgb_clamped = rgb_raw.map(|v| v < 0.0);
         let rgb = rgb_raw.map(|v| v.max(0.0));
-
-        let opacity_scale = if self.low_pass.filters() {
-            let native = self.low_pass.native;
-            let det_native =
-                (cov2[(0, 0)] + native[0]) * (cov2[(1, 1)] + native[1]) - cov2[(0, 1)].powi(2);
-            (det_native / det).sqrt()
-        } else {
-            1.0
-        };
-        let opacity = sigmoid(f64::from(model.opacity_logits[i])) * opacity_scale;
         let (lo, hi) = self.nocs_box;
         let nocs = std::array::from_fn(|a| normalise_into(mean[a], lo[a], hi[a]));
 
@@ -278,7 +285,8 @@ impl Context<'_> {
             cov2d: [a, b, c],
             conic,
             // Saturates for absurd sizes, which then cover every tile anyway.
-            radius: radius_px as u32,
+            radius: extent[0].max(extent[1]).ceil() as u32,
+            extent,
             mean2d,
             tile_rect,
             view_dir,
@@ -356,7 +364,8 @@ fn projection_jacobian(camera: &Camera, p: &Vector3<f64>) -> (Matrix2x3<f64>, [b
     (j, [clamped_x, clamped_y])
 }
 
-fn tile_rect(camera: &Camera, [u, v]: [f64; 2], radius: f64) -> TileRect {
+/// The tiles holding a pixel centre within `extent` of `(u, v)`.
+fn tile_rect(camera: &Camera, [u, v]: [f64; 2], [ex, ey]: [f64; 2]) -> TileRect {
     let tile = f64::from(TILE_SIZE);
     let tiles_x = camera.width.div_ceil(TILE_SIZE);
     let tiles_y = camera.height.div_ceil(TILE_SIZE);
@@ -364,9 +373,9 @@ fn tile_rect(camera: &Camera, [u, v]: [f64; 2], radius: f64) -> TileRect {
     let to_tile =
         |coord: f64, tiles: u32| (coord / tile).floor().clamp(0.0, f64::from(tiles)) as u32;
     TileRect {
-        x_min: to_tile(u - radius, tiles_x),
-        x_max: to_tile(u + radius + tile - 1.0, tiles_x),
-        y_min: to_tile(v - radius, tiles_y),
-        y_max: to_tile(v + radius + tile - 1.0, tiles_y),
+        x_min: to_tile(u - ex, tiles_x),
+        x_max: to_tile(u + ex + tile, tiles_x),
+        y_min: to_tile(v - ey, tiles_y),
+        y_max: to_tile(v + ey + tile, tiles_y),
     }
 }
