@@ -74,6 +74,12 @@ fn inverse2(m: mat2x2<f32>) -> mat2x2<f32> {
     return mat2x2<f32>(vec2<f32>(m[1][1], -m[0][1]), vec2<f32>(-m[1][0], m[0][0])) * (1.0 / determinant(m));
 }
 
+// sh_k of Gaussian i dotted with dL/drgb.
+fn sh_weight(i: u32, k: u32, v_rgb: vec3<f32>) -> f32 {
+    let at = 3u * (i * frame.sh_coeffs + k);
+    return dot(vec3<f32>(sh[at], sh[at + 1u], sh[at + 2u]), v_rgb);
+}
+
 fn v_component3(i: u32, first: u32) -> vec3<f32> {
     let at = V_STRIDE * i + first;
     return vec3<f32>(v_projected[at], v_projected[at + 1u], v_projected[at + 2u]);
@@ -97,19 +103,30 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let view = mu - frame.cam_center_obj.xyz;
     let distance = length(view);
     let dir = view / distance;
-    let basis = sh_basis(dir);
-    let basis_grad = sh_basis_gradient(dir);
-    let coeffs = (frame.sh_degree + 1u) * (frame.sh_degree + 1u);
-    var v_dir = vec3<f32>(0.0);
-    for (var k = 0u; k < coeffs; k++) {
-        let at = 3u * (i * frame.sh_coeffs + k);
-        if wanted.sh != 0u {
+    if wanted.sh != 0u {
+        let basis = sh_basis(dir);
+        for (var k = 0u; k < (frame.sh_degree + 1u) * (frame.sh_degree + 1u); k++) {
+            let at = 3u * (i * frame.sh_coeffs + k);
             v_sh[at] = basis[k] * v_rgb.x;
             v_sh[at + 1u] = basis[k] * v_rgb.y;
             v_sh[at + 2u] = basis[k] * v_rgb.z;
         }
-        let coeff = vec3<f32>(sh[at], sh[at + 1u], sh[at + 2u]);
-        v_dir += dot(coeff, v_rgb) * basis_grad[k];
+    }
+    // Σ_k (sh_k · v_rgb)·∇Y_k, unrolled: an array indexed by the loop counter
+    // would live in memory on CPU back-ends (lavapipe), a gather per read.
+    let g = sh_basis_gradient(dir);
+    var v_dir = vec3<f32>(0.0);
+    if frame.sh_degree > 0u {
+        v_dir += sh_weight(i, 1u, v_rgb) * g[1] + sh_weight(i, 2u, v_rgb) * g[2] + sh_weight(i, 3u, v_rgb) * g[3];
+        if frame.sh_degree > 1u {
+            v_dir += sh_weight(i, 4u, v_rgb) * g[4] + sh_weight(i, 5u, v_rgb) * g[5] + sh_weight(i, 6u, v_rgb) * g[6]
+                + sh_weight(i, 7u, v_rgb) * g[7] + sh_weight(i, 8u, v_rgb) * g[8];
+            if frame.sh_degree > 2u {
+                v_dir += sh_weight(i, 9u, v_rgb) * g[9] + sh_weight(i, 10u, v_rgb) * g[10] + sh_weight(i, 11u, v_rgb) * g[11]
+                    + sh_weight(i, 12u, v_rgb) * g[12] + sh_weight(i, 13u, v_rgb) * g[13] + sh_weight(i, 14u, v_rgb) * g[14]
+                    + sh_weight(i, 15u, v_rgb) * g[15];
+            }
+        }
     }
     // Through dir = view/|view|.
     let v_view = (v_dir - dir * dot(dir, v_dir)) / distance;

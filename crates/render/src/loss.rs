@@ -54,6 +54,8 @@ use crate::shaders::{self, Kernel};
 const RENDERED_PIXEL_BYTES: u64 = 44;
 /// Threads per workgroup of the per-pixel kernels.
 const THREADS: u32 = 256;
+/// `RUN` of `shaders/loss_blur.wgsl`: pixels one blur thread computes.
+const BLUR_RUN: u32 = 4;
 /// `REDUCE_BLOCK` of `shaders/loss_reduce.wgsl`: values one workgroup sums.
 const REDUCE_BLOCK: u32 = 2048;
 /// Planes of the rendered moments x, x², x·y (3 channels each).
@@ -608,9 +610,11 @@ impl GpuLoss {
         planes: u32,
     ) {
         let taps = ssim_window();
-        let (x, y) = self.grid.shape((width * height).div_ceil(THREADS));
         pass.set_pipeline(&self.blur);
         for (axis, src, dst) in [(0, data, scratch), (1, scratch, data)] {
+            // One thread per run of BLUR_RUN pixels along the axis.
+            let runs = if axis == 0 { width.div_ceil(BLUR_RUN) * height } else { height.div_ceil(BLUR_RUN) * width };
+            let (x, y) = self.grid.shape(runs.div_ceil(THREADS));
             let params = BlurUniforms {
                 taps: std::array::from_fn(|i| std::array::from_fn(|j| taps.get(4 * i + j).map_or(0.0, |&w| w as f32))),
                 width,
@@ -730,6 +734,7 @@ mod tests {
 
     #[test]
     fn slots_and_sizes_match_the_shaders() {
+        assert!(shaders::loss_blur().source.contains(&format!("const RUN: u32 = {BLUR_RUN}u;")));
         let common = shaders::loss_pointwise().source;
         for (name, value) in [
             ("SUM_L1", slot::L1),

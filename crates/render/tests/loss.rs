@@ -241,6 +241,8 @@ fn random_images_match_the_reference() {
         (37, 29, false, true, false, LossConfig::default(), Exposure::default()),
         (64, 64, true, true, true, LossConfig::default(), tinted),
         (96, 72, true, false, true, half, Exposure::default()),
+        // Narrower and shorter than the 11-pixel window, and than a blur run.
+        (7, 3, false, true, false, LossConfig::default(), Exposure::default()),
     ];
     for (seed, (width, height, with_depth, with_mask, with_unknown, config, exposure)) in cases.into_iter().enumerate()
     {
