@@ -35,6 +35,7 @@ const V_STRIDE: usize = 13;
 /// Components of `v_projected` (bit positions of `BackwardChunk::components`).
 const V_OPACITY: u32 = 5;
 const V_RGB: u32 = 6;
+const V_NOCS: u32 = 10;
 /// Gaussians per workgroup of the per-Gaussian kernels (and per pose partial).
 const GAUSSIANS_PER_WORKGROUP: u32 = 256;
 /// dL/dR (9) and dL/dt (3) per pose partial.
@@ -167,9 +168,10 @@ impl BackwardOptions {
         if self.geometry {
             mask |= all;
         }
-        // The pose moves every projected quantity but the opacity.
+        // The pose moves every projected quantity but the opacity and the
+        // NOCS colour (a function of the object-frame mean alone).
         if self.pose {
-            mask |= all & !(1 << V_OPACITY);
+            mask |= all & !(1 << V_OPACITY) & !(0b111 << V_NOCS);
         }
         if self.sh {
             mask |= rgb;
@@ -781,12 +783,13 @@ mod tests {
         assert!(source.contains(&format!("const V_STRIDE: u32 = {V_STRIDE}u;")));
         assert!(source.contains(&format!("const V_OPACITY: u32 = {V_OPACITY}u;")));
         assert!(source.contains(&format!("const V_RGB: u32 = {V_RGB}u;")));
+        assert!(source.contains(&format!("const V_NOCS: u32 = {V_NOCS}u;")));
     }
 
     #[test]
     fn options_select_the_components_they_need() {
         assert_eq!(BackwardOptions::ALL.components(), 0x1fff);
         assert_eq!(BackwardOptions::sh_only().components(), 0b111 << 6);
-        assert_eq!(BackwardOptions::pose_only().components(), 0x1fff & !(1 << 5));
+        assert_eq!(BackwardOptions::pose_only().components(), 0x1fff & !(1 << 5) & !(0b111 << 10));
     }
 }
