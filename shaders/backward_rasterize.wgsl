@@ -80,7 +80,8 @@ fn add_components(g: u32, first: u32, v: vec4<f32>) {
     }
 }
 
-// Pixel rows per thread: thread (x, y) owns rows y, y + 4, y + 8, y + 12.
+// Pixel rows per thread: thread (x, y) owns rows 4y .. 4y + 3 of its tile, so
+// that a subgroup covers a compact block (8 × 4 pixels for 8 lanes).
 const ROWS: u32 = 4u;
 // A chunk stays far below lavapipe's 65,535 loop iterations (which count
 // every loop of a thread): one per entry.
@@ -122,8 +123,8 @@ fn main(
     let tile = wid.y * frame.tile_count.x + wid.x;
     let list_start = tile_ranges[2u * tile];
     let px = wid.x * TILE_SIZE + lindex % TILE_SIZE;
-    let row0 = wid.y * TILE_SIZE + lindex / TILE_SIZE;
-    let fpy = vec4<f32>(f32(row0)) + vec4<f32>(0.0, 1.0, 2.0, 3.0) * f32(TILE_SIZE / ROWS);
+    let row0 = wid.y * TILE_SIZE + ROWS * (lindex / TILE_SIZE);
+    let fpy = vec4<f32>(f32(row0)) + vec4<f32>(0.0, 1.0, 2.0, 3.0);
 
     // The thread's four pixels are the four lanes of every vec4 below (and of
     // every column of the matrices: rgb + depth, or nocs), so the walk is
@@ -146,7 +147,7 @@ fn main(
     var next_alpha = vec4<f32>(0.0);
 
     for (var q = 0u; q < ROWS; q++) {
-        let py = row0 + q * (TILE_SIZE / ROWS);
+        let py = row0 + q;
         if px < frame.image_size.x && py < frame.image_size.y {
             let p = py * frame.image_size.x + px;
             pix[q] = p;
@@ -217,13 +218,10 @@ fn main(
         }
         for (var j = 0u; j < count; j++) {
             // The entry's list position, walking back to front. Every lane
-            // takes part in the shuffles.
+            // takes part in the shuffles (the branch below is the group's).
             let pos = batch_hi - 1u - j;
             let mo = from_lane(entry_mean_opacity, j);
             let co = from_lane(entry_conic, j).xyz;
-            let rgbd = from_lane(entry_rgb_depth, j);
-            let nocs_id = from_lane(entry_nocs, j);
-            let nocs = vec4<f32>(nocs_id.xyz, 0.0);
             let dx = mo.x - f32(px);
             let dy = vec4<f32>(mo.y) - fpy;
             let power = -0.5 * (co.x * dx * dx + co.z * dy * dy) - co.y * dx * dy;
@@ -238,6 +236,9 @@ fn main(
             if !group_any(any(hit)) {
                 continue;
             }
+            let rgbd = from_lane(entry_rgb_depth, j);
+            let nocs_id = from_lane(entry_nocs, j);
+            let nocs = vec4<f32>(nocs_id.xyz, 0.0);
             let step_alpha = select(vec4<f32>(0.0), alpha, hit);
 
             t = t / (1.0 - step_alpha);

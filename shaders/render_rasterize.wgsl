@@ -23,17 +23,19 @@ struct Chunk {
 @group(0) @binding(4) var<storage, read_write> pixels: array<Pixel>;
 @group(1) @binding(0) var<storage, read> chunk: Chunk;
 
-// Pixel rows per thread: thread (x, y) owns rows y, y + 4, y + 8, y + 12.
+// Pixel rows per thread: thread (x, y) owns rows 4y .. 4y + 3 of its tile, so
+// that a subgroup covers a compact block (8 × 4 pixels for 8 lanes).
 const ROWS: u32 = 4u;
 
 // The tile's list is walked in batches of one entry per subgroup lane: each
 // lane loads its entry into registers and the walk takes entry j from lane j.
 // Register shuffles, unlike workgroup memory, cost CPU back-ends (lavapipe)
 // no gathers, and no barrier is needed. Without subgroups, src/forward.rs
-// rewrites these two lines and drops the two subgroup builtins of `main`, so
+// rewrites these three lines and drops the two subgroup builtins of `main`, so
 // that each thread walks the list alone in batches of one entry.
 fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return subgroupShuffle(v, j); }
 fn all_in_group(v: bool) -> bool { return subgroupAll(v); }
+fn any_in_group(v: bool) -> bool { return subgroupAny(v); }
 
 @compute @workgroup_size(64)
 fn main(
@@ -52,8 +54,8 @@ fn main(
         return;
     }
     let px = wid.x * TILE_SIZE + lindex % TILE_SIZE;
-    let row0 = wid.y * TILE_SIZE + lindex / TILE_SIZE;
-    let fpy = vec4<f32>(f32(row0)) + vec4<f32>(0.0, 1.0, 2.0, 3.0) * f32(TILE_SIZE / ROWS);
+    let row0 = wid.y * TILE_SIZE + ROWS * (lindex / TILE_SIZE);
+    let fpy = vec4<f32>(f32(row0)) + vec4<f32>(0.0, 1.0, 2.0, 3.0);
 
     // The thread's four pixels are the four lanes of every vec4 below, so
     // that each entry serves four pixels in straight-line vector code.
@@ -68,7 +70,7 @@ fn main(
     var last = vec4<u32>(0u);
     var done = vec4<bool>(true);
     for (var q = 0u; q < ROWS; q++) {
-        let py = row0 + q * (TILE_SIZE / ROWS);
+        let py = row0 + q;
         if px < frame.image_size.x && py < frame.image_size.y {
             done[q] = false;
             if chunk.is_first == 0u {
@@ -106,17 +108,22 @@ fn main(
         }
         let count = min(subgroup_size, end - batch_begin);
         for (var j = 0u; j < count; j++) {
-            // Every lane takes part in the shuffles: branches below only mask.
+            // Every lane takes part in the shuffles: the branch below is
+            // taken by the whole group, the others only mask.
             let mo = from_lane(mean_opacity, j);
             let co = from_lane(conic, j);
-            let rd = from_lane(rgb_depth, j);
-            let nc = from_lane(nocs, j);
             let dx = mo.x - fpx;
             let dy = vec4<f32>(mo.y) - fpy;
             let power = -0.5 * (co.x * dx * dx + co.z * dy * dy) - co.y * dx * dy;
             // Clamped so that lanes that miss stay finite.
             let alpha = min(vec4<f32>(0.99), mo.z * exp(min(power, vec4<f32>(0.0))));
             let hit = !done & (power <= vec4<f32>(0.0)) & (alpha >= vec4<f32>(1.0 / 255.0));
+            // Most of a tile's list misses most of its pixels.
+            if !any_in_group(any(hit)) {
+                continue;
+            }
+            let rd = from_lane(rgb_depth, j);
+            let nc = from_lane(nocs, j);
             let test_t = t * (1.0 - alpha);
             let stops = hit & (test_t < vec4<f32>(1e-4));
             done = done | stops;
@@ -136,7 +143,7 @@ fn main(
     }
 
     for (var q = 0u; q < ROWS; q++) {
-        let py = row0 + q * (TILE_SIZE / ROWS);
+        let py = row0 + q;
         if px < frame.image_size.x && py < frame.image_size.y {
             var out = Pixel(r[q], g[q], b[q], d[q], 0.0, nx[q], ny[q], nz[q], t[q], last[q], u32(done[q]));
             if chunk.is_last != 0u {

@@ -43,10 +43,12 @@ const SUBGROUP_BUILTINS: &str =
     "    @builtin(subgroup_size) subgroup_size: u32,\n    @builtin(subgroup_invocation_id) lane: u32,\n";
 const SUBGROUP_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return subgroupShuffle(v, j); }";
 const SUBGROUP_ALL: &str = "fn all_in_group(v: bool) -> bool { return subgroupAll(v); }";
+const SUBGROUP_ANY: &str = "fn any_in_group(v: bool) -> bool { return subgroupAny(v); }";
 const THREAD_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return v; }
 const subgroup_size = 1u;
 const lane = 0u;";
 const THREAD_ALL: &str = "fn all_in_group(v: bool) -> bool { return v; }";
+const THREAD_ANY: &str = "fn any_in_group(v: bool) -> bool { return v; }";
 
 /// The forward rasterizer, with subgroups or (`subgroups == false`) without.
 pub(crate) fn rasterize(subgroups: bool) -> Kernel {
@@ -54,8 +56,11 @@ pub(crate) fn rasterize(subgroups: bool) -> Kernel {
     if subgroups {
         return with_common("render_rasterize", source);
     }
-    let fallback =
-        source.replace(SUBGROUP_BUILTINS, "").replace(SUBGROUP_SHUFFLE, THREAD_SHUFFLE).replace(SUBGROUP_ALL, THREAD_ALL);
+    let fallback = source
+        .replace(SUBGROUP_BUILTINS, "")
+        .replace(SUBGROUP_SHUFFLE, THREAD_SHUFFLE)
+        .replace(SUBGROUP_ALL, THREAD_ALL)
+        .replace(SUBGROUP_ANY, THREAD_ANY);
     with_common("render_rasterize (per-thread batches)", &fallback)
 }
 
@@ -128,11 +133,14 @@ mod tests {
     #[test]
     fn the_rasterizer_fallback_rewrites_its_lines() {
         let source = shader_file!("render_rasterize.wgsl");
-        for line in [SUBGROUP_BUILTINS, SUBGROUP_SHUFFLE, SUBGROUP_ALL] {
+        for line in [SUBGROUP_BUILTINS, SUBGROUP_SHUFFLE, SUBGROUP_ALL, SUBGROUP_ANY] {
             assert_eq!(source.matches(line).count(), 1, "{line}");
         }
         let fallback = rasterize(false).source;
         assert!(!fallback.contains("subgroup_invocation_id") && !fallback.contains("subgroupShuffle"));
-        assert!(!fallback.contains("subgroupAll") && fallback.contains(THREAD_SHUFFLE) && fallback.contains(THREAD_ALL));
+        assert!(!fallback.contains("subgroupAll") && !fallback.contains("subgroupAny"));
+        for line in [THREAD_SHUFFLE, THREAD_ALL, THREAD_ANY] {
+            assert!(fallback.contains(line), "{line}");
+        }
     }
 }
