@@ -40,6 +40,10 @@ struct Frame {
     // differ, opacity is scaled by sqrt(det(Σ2 + native)/det(Σ2 + total)).
     low_pass_native: vec2<f32>,
     low_pass_total: vec2<f32>,
+    // A visible Gaussian's depth key is min(bits(z) − depth_key_base,
+    // depth_key_max) (src/forward.rs, `depth_key_range`).
+    depth_key_base: u32,
+    depth_key_max: u32,
 }
 
 // One Gaussian after projection (all scalars: stride 72 bytes, no padding).

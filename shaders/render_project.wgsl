@@ -1,8 +1,9 @@
 // Projection: docs/renderer.md steps 1–12 for every Gaussian.
 // Inputs:  frame (parameters), the model's parameter arrays (flat f32).
 // Outputs: projected[i]; depth_keys[i] = bits of the camera depth (positive
-//          f32 bits sort like the floats) or CULLED_KEY; depth_ids[i] = i, the
-//          values that the stable depth sort carries.
+//          f32 bits sort like the floats) relative to frame.depth_key_base, or
+//          CULLED_KEY; depth_ids[i] = i, the values that the stable depth
+//          sort carries.
 // Dispatch: linear over Gaussians, 256 threads per workgroup (see linear_index).
 
 @group(0) @binding(0) var<storage, read> frame: Frame;
@@ -176,5 +177,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         u32(ceil(max(extent.x, extent.y))),
         x_min, y_min, x_max, y_max,
     );
-    depth_keys[i] = bitcast<u32>(p.z);
+    let z_bits = max(bitcast<u32>(p.z), frame.depth_key_base);
+    depth_keys[i] = min(z_bits - frame.depth_key_base, frame.depth_key_max);
 }

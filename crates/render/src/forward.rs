@@ -77,6 +77,9 @@ struct FrameUniforms {
     near: f32,
     low_pass_native: [f32; 2],
     low_pass_total: [f32; 2],
+    depth_key_base: u32,
+    depth_key_max: u32,
+    _pad: [u32; 2],
 }
 
 /// `Chunk` in `shaders/render_rasterize.wgsl`.
@@ -224,7 +227,8 @@ impl Renderer {
                     ],
                 );
                 self.dispatch_linear(&mut encoder, "project", &self.project, &project, n);
-                self.sort.record(device, &mut encoder, frame.depth_keys.buffer(), frame.depth_ids.buffer(), n, 32)?;
+                let key_bits = u32::BITS - (uniforms.depth_key_max + 1).leading_zeros();
+                self.sort.record(device, &mut encoder, frame.depth_keys.buffer(), frame.depth_ids.buffer(), n, key_bits)?;
                 let count = bind_group(
                     device,
                     &self.tile_count,
@@ -512,6 +516,7 @@ fn frame_uniforms(model: &GpuModel, cam_from_obj: &Se3, camera: &Camera, setting
     if u64::from(camera.width) * u64::from(camera.height) > u64::from(u32::MAX) {
         return Err(RenderError::InvalidSettings(format!("camera {}x{} has too many pixels", camera.width, camera.height)));
     }
+    let (depth_key_base, depth_key_max) = depth_key_range(model.bounds(), cam_from_obj, settings.near);
     let cam_center_obj = -(r.transpose() * t);
     let row = |i: usize| [r[(i, 0)] as f32, r[(i, 1)] as f32, r[(i, 2)] as f32, 0.0];
     let vec4 = |v: [f32; 3]| [v[0], v[1], v[2], 0.0];
@@ -532,5 +537,79 @@ fn frame_uniforms(model: &GpuModel, cam_from_obj: &Se3, camera: &Camera, setting
         near: settings.near as f32,
         low_pass_native: low_pass.native.map(|v| v as f32),
         low_pass_total: low_pass.total.map(|v| v as f32),
+        depth_key_base,
+        depth_key_max,
+        _pad: [0; 2],
     })
+}
+
+/// The depth sort's keys are the f32 bits of a visible Gaussian's camera z
+/// (positive floats order like their bits) minus `base`, the bits of a
+/// lower bound of every mean's depth, clamped to `max`: the same order in
+/// fewer bits, so fewer radix passes (6 instead of 8 for an object 20 cm
+/// across at 60 cm). `max + 1` is below the culled key's low bits.
+fn depth_key_range(bounds: Option<([f32; 3], [f32; 3])>, cam_from_obj: &Se3, near: f64) -> (u32, u32) {
+    let Some((lo, hi)) = bounds else {
+        return (0, u32::MAX - 1);
+    };
+    let r = cam_from_obj.rotation.matrix();
+    let row = r.row(2);
+    let (mut z_min, mut z_max) = (f64::INFINITY, f64::NEG_INFINITY);
+    for corner in 0..8 {
+        let c = [0, 1, 2].map(|a| f64::from(if corner >> a & 1 == 0 { lo[a] } else { hi[a] }));
+        let z = row[0] * c[0] + row[1] * c[1] + row[2] * c[2] + cam_from_obj.translation.z;
+        z_min = z_min.min(z);
+        z_max = z_max.max(z);
+    }
+    // The GPU's f32 transform is off by a few ulps of the model's extent and distance.
+    let margin = 1e-5 * (z_max.abs() + z_min.abs() + hi.iter().chain(&lo).map(|v| f64::from(v.abs())).sum::<f64>());
+    let z_lo = (z_min - margin).max(near);
+    let z_hi = z_max + margin;
+    if !(z_hi > z_lo && z_hi.is_finite()) {
+        return (0, u32::MAX - 1);
+    }
+    let base = (z_lo as f32).to_bits();
+    let span = (z_hi as f32).to_bits().saturating_sub(base);
+    // All-ones in the sorted bits is the culled key.
+    let bits = (u32::BITS - (span + 1).leading_zeros()).min(32);
+    let max = if bits == 32 { u32::MAX - 1 } else { (1u32 << bits) - 2 };
+    (base, max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use lie::{So3, Vector3};
+
+    /// The key the projection kernel computes, on the host.
+    fn key(z: f32, (base, max): (u32, u32)) -> u32 {
+        (z.to_bits().max(base) - base).min(max)
+    }
+
+    #[test]
+    fn depth_keys_keep_the_order_of_every_depth_in_the_box() {
+        let bounds = ([-0.1f32, -0.08, -0.05], [0.1f32, 0.08, 0.05]);
+        for (k, distance) in [0.3, 0.6, 2.0].into_iter().enumerate() {
+            let rotation = So3::from_quaternion(0.9, 0.2 * k as f64, -0.3, 0.1).expect("rotation");
+            let pose = Se3::new(rotation, Vector3::new(0.02, -0.01, distance));
+            let range = depth_key_range(Some(bounds), &pose, 0.01);
+            let bits = u32::BITS - (range.1 + 1).leading_zeros();
+            assert!(bits <= 24, "{bits} key bits at {distance} m");
+            // Depths of points in the box, sorted: their keys must be strictly
+            // increasing and below the culled key's low bits.
+            let mut depths: Vec<f32> = (0..2000)
+                .map(|i| {
+                    let t = |a: usize, s: f64| f64::from(bounds.0[a]) + (f64::from(bounds.1[a] - bounds.0[a])) * ((i as f64 * s).fract());
+                    let p = pose.transform(&Vector3::new(t(0, 0.618), t(1, 0.414), t(2, 0.732)));
+                    p.z as f32
+                })
+                .collect();
+            depths.sort_by(f32::total_cmp);
+            depths.dedup();
+            let keys: Vec<u32> = depths.iter().map(|&z| key(z, range)).collect();
+            assert!(keys.windows(2).all(|w| w[0] < w[1]), "order lost at {distance} m");
+            assert!(keys.last().is_some_and(|&k| k < (1 << bits) - 1), "a key reaches the culled key");
+        }
+        assert_eq!(depth_key_range(None, &Se3::identity(), 0.01), (0, u32::MAX - 1));
+    }
 }
