@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Sets up a fresh Debian 12 machine and runs the main job on the data in
 # assets/: GS2POSE on two real LM-O frames (16 targets), from the shipped
-# Pose-Unet and from GT + 10°/10 mm, scored with the BOP metrics.
+# template hypotheses (the coarse pose from the models alone) and from
+# GT + 10°/10 mm, scored with the BOP metrics.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/setup.sh
