@@ -4,7 +4,6 @@
 //! the viewing ray, 10 mm across and 10° off. The observed depth is the
 //! reference renderer's expected depth at the true pose.
 
-use std::path::Path;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -14,16 +13,17 @@ use splat::{GaussianModel, InitOptions, RenderSettings};
 
 const GAUSSIANS: usize = 20_000;
 
-fn driller() -> GaussianModel {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/lmo");
-    let mesh = bop::Dataset::open(root).expect("LM-O copy in shared/data").model(8).expect("driller model");
+/// `None` (the bench is skipped, saying so) where the LM-O copy is missing.
+fn driller() -> Option<GaussianModel> {
+    let root = testdata::require("lmo")?;
+    let mesh = bop::Dataset::open(root).expect("LM-O copy of the test data folder").model(8).expect("driller model");
     let samples = splat::sample_mesh_surface(&mesh.vertices_m, &mesh.triangles, None, GAUSSIANS, 8).expect("samples");
     let init = InitOptions { opacity_logit: 3.0, sh_degree: 0, ..InitOptions::default() };
-    GaussianModel::from_points(&samples.positions, None, Some(&samples.normals), &init).expect("model")
+    Some(GaussianModel::from_points(&samples.positions, None, Some(&samples.normals), &init).expect("model"))
 }
 
 fn gs_icp(c: &mut Criterion) {
-    let model = driller();
+    let Some(model) = driller() else { return };
     let camera = Camera::new(Intrinsics::new(572.4114, 573.57043, 325.2611, 242.04899).expect("LM-O intrinsics"), 640, 480);
     let gt = Se3::new(So3::exp(&Vector3::new(1.2, -0.8, 0.4)), Vector3::new(0.02, -0.01, 0.8));
     let image = splat::render(&model, &gt, &camera, &RenderSettings::default()).expect("reference render");

@@ -17,8 +17,9 @@ use render::GpuModel;
 const ITERATIONS: u32 = 5;
 
 fn refine(c: &mut Criterion) {
+    let Some(ape) = common::load_mesh(1) else { return };
     let mut gpu = common::gpu();
-    let host = common::model_from_mesh(&common::load_mesh(1), 5000, 1.0, 1);
+    let host = common::model_from_mesh(&ape, 5000, 1.0, 1);
     let model = GpuModel::upload(&gpu.ctx, &host).expect("upload");
     let camera = common::camera();
     let truth = common::pose([2.0, 0.4, -0.3], [0.02, -0.01, 0.5]);

@@ -1,20 +1,58 @@
-"""Shared fixtures: the real data next to the repository, one GPU renderer
-for the whole session, and the gs2pose CLI built by cargo."""
+"""Shared fixtures: the real test data, one GPU renderer for the whole
+session, and the gs2pose CLI built by cargo."""
 
 import json
 import os
 import subprocess
 from pathlib import Path
+from typing import Optional
 
 import pytest
 
 import gs2pose
 
 REPO = Path(__file__).resolve().parents[2]
-# The project's real test data lives beside the repository (../shared/data).
-DATA = REPO.parent / "shared" / "data"
-PLANE_PLY = DATA / "3dgs" / "plane_sh3.ply"
-LMO = DATA / "lmo"
+
+
+def data_dir() -> Optional[Path]:
+    """The real test data (lmo/, 3dgs/, ycbv_real/), which no clone carries:
+    $GS2POSE_DATA (relative to the repository, as for the Rust tests), else
+    ../shared/data beside the repository when it exists. The Rust crate
+    `testdata` applies the same rule."""
+    given = os.environ.get("GS2POSE_DATA")
+    if given:
+        return REPO / given
+    default = REPO.parent / "shared" / "data"
+    return default if default.is_dir() else None
+
+
+DATA = data_dir()
+# Paths only: a test reaches them through the `lmo` and `plane` fixtures,
+# which skip (or fail, under GS2POSE_REQUIRE_DATA=1) where they are missing.
+PLANE_PLY = (DATA or REPO.parent / "shared" / "data") / "3dgs" / "plane_sh3.ply"
+LMO = (DATA or REPO.parent / "shared" / "data") / "lmo"
+
+
+def require(sub: str) -> Path:
+    """`sub` of the data folder; where it is missing, skips the calling test,
+    or fails it when GS2POSE_REQUIRE_DATA=1 (CI), saying what to set."""
+    path = DATA / sub if DATA is not None else None
+    if path is not None and path.exists():
+        return path
+    if path is not None:
+        wanted = str(path)
+    else:
+        wanted = f"{sub} (GS2POSE_DATA is unset and {REPO.parent / 'shared' / 'data'} does not exist)"
+    advice = "set GS2POSE_DATA to the folder holding lmo/, 3dgs/, ycbv_real/ (see scripts/get_data.sh)"
+    if os.environ.get("GS2POSE_REQUIRE_DATA", "").strip() == "1":
+        pytest.fail(f"GS2POSE_REQUIRE_DATA=1 and the test needs {wanted}, which is missing; {advice}", pytrace=False)
+    pytest.skip(f"needs {wanted}; {advice}")
+
+
+def pytest_configure(config):
+    # A skip for missing data must say so in the summary, not only count.
+    if not set("saA") & set(config.option.reportchars):
+        config.option.reportchars += "s"
 
 
 @pytest.fixture(scope="session")
@@ -24,12 +62,12 @@ def renderer() -> gs2pose.Renderer:
 
 @pytest.fixture(scope="session")
 def plane() -> gs2pose.GaussianModel:
-    return gs2pose.GaussianModel.load(PLANE_PLY)
+    return gs2pose.GaussianModel.load(require("3dgs/plane_sh3.ply"))
 
 
 @pytest.fixture(scope="session")
 def lmo() -> gs2pose.BopDataset:
-    return gs2pose.BopDataset(LMO)
+    return gs2pose.BopDataset(require("lmo"))
 
 
 @pytest.fixture(scope="session")

@@ -137,6 +137,10 @@ pub enum BopError {
         line: usize,
         reason: String,
     },
+
+    /// Another process (a second run with the same output) holds the lock.
+    #[error("{}: another process is writing this file (it holds its lock); give each run its own output", path.display())]
+    Locked { path: PathBuf },
 }
 
 pub type Result<T, E = BopError> = std::result::Result<T, E>;

@@ -38,5 +38,5 @@ pub use images::{sample_rgb_bilinear, unit_rgb, DepthMap, Mask};
 pub use json::{read_json, ROTATION_TOLERANCE};
 pub use mesh::Mesh;
 pub use models_info::{read_models_info, ContinuousSymmetry, ModelInfo};
-pub use results::{read_results, write_results, ResultRow, ResultsWriter};
+pub use results::{read_results, read_results_lenient, write_results, BadResultRow, ResultRow, ResultsWriter};
 pub use scene::{BBox, Frame, FrameId, GtInfo, GtInstance, Scene};

@@ -39,17 +39,40 @@ pub fn write_results(path: &Path, rows: &[ResultRow]) -> Result<()> {
 }
 
 /// Appends results image by image, syncing each image's rows to disk before
-/// returning, so a run that dies keeps every finished image.
+/// returning, so a run that dies keeps every finished image. The writer
+/// holds an exclusive advisory lock on the file while it lives: a second
+/// writer of the same file fails with [`BopError::Locked`] instead of
+/// writing every row again.
 #[derive(Debug)]
 pub struct ResultsWriter {
     file: File,
     path: PathBuf,
 }
 
+/// Takes the file's exclusive lock without waiting. A file system that
+/// has no locks gets none rather than no run.
+fn lock(file: &File, path: &Path) -> Result<()> {
+    match file.try_lock() {
+        Ok(()) => Ok(()),
+        Err(std::fs::TryLockError::WouldBlock) => Err(BopError::Locked { path: path.into() }),
+        Err(std::fs::TryLockError::Error(e)) if e.kind() == std::io::ErrorKind::Unsupported => Ok(()),
+        Err(std::fs::TryLockError::Error(e)) => Err(BopError::io(path, e)),
+    }
+}
+
 impl ResultsWriter {
     /// A new file with just the header (an existing one is replaced).
     pub fn create(path: &Path) -> Result<Self> {
-        let mut file = File::create(path).map_err(|e| BopError::io(path, e))?;
+        // Opened without truncating, so that a file another writer holds is
+        // left as it is.
+        let mut file = OpenOptions::new()
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(path)
+            .map_err(|e| BopError::io(path, e))?;
+        lock(&file, path)?;
+        file.set_len(0).map_err(|e| BopError::io(path, e))?;
         writeln!(file, "{HEADER}").map_err(|e| BopError::io(path, e))?;
         Ok(Self {
             file,
@@ -68,6 +91,7 @@ impl ResultsWriter {
             .create(true)
             .open(path)
             .map_err(io)?;
+        lock(&file, path)?;
         let len = file.metadata().map_err(io)?.len();
         if len == 0 {
             writeln!(file, "{HEADER}").map_err(io)?;
@@ -118,25 +142,59 @@ fn format_row(row: &ResultRow) -> String {
 }
 
 /// Reads a results CSV; like bop_toolkit, the header line is optional.
+/// The first bad line fails the whole file.
 pub fn read_results(path: &Path) -> Result<Vec<ResultRow>> {
     let text = std::fs::read_to_string(path).map_err(|e| BopError::io(path, e))?;
-    let mut rows = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || (i == 0 && line == HEADER) {
-            continue;
-        }
-        rows.push(parse_row(path, i + 1, line)?);
-    }
-    Ok(rows)
+    data_lines(&text)
+        .map(|(line_no, line)| {
+            let (ids, rest) = parse_ids(path, line_no, line)?;
+            parse_pose(path, line_no, rest, ids)
+        })
+        .collect()
 }
 
-fn parse_row(path: &Path, line_no: usize, line: &str) -> Result<ResultRow> {
-    let bad = |reason: String| BopError::CsvLine {
-        path: path.into(),
-        line: line_no,
-        reason,
-    };
+/// The numbered (from 1) lines that hold rows: not blank, not the header.
+fn data_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
+    text.lines()
+        .enumerate()
+        .map(|(i, line)| (i + 1, line.trim()))
+        .filter(|&(line_no, line)| !line.is_empty() && !(line_no == 1 && line == HEADER))
+}
+
+/// A line of a results CSV whose ids parse but whose score, pose or time
+/// does not (another method's NaN, a rotation that is no rotation).
+#[derive(Debug)]
+pub struct BadResultRow {
+    pub scene_id: u32,
+    pub im_id: u32,
+    pub obj_id: u32,
+    pub error: BopError,
+}
+
+/// As [`read_results`], but a line whose ids parse and the rest does not
+/// is returned among the bad rows, for its target alone to fail; a line
+/// without the seven fields or valid ids still fails the file, as no
+/// target can be named for it. Bad rows come in file order.
+pub fn read_results_lenient(path: &Path) -> Result<(Vec<ResultRow>, Vec<BadResultRow>)> {
+    let text = std::fs::read_to_string(path).map_err(|e| BopError::io(path, e))?;
+    let (mut rows, mut bad) = (Vec::new(), Vec::new());
+    for (line_no, line) in data_lines(&text) {
+        let (ids, rest) = parse_ids(path, line_no, line)?;
+        match parse_pose(path, line_no, rest, ids) {
+            Ok(row) => rows.push(row),
+            Err(error) => bad.push(BadResultRow { scene_id: ids[0], im_id: ids[1], obj_id: ids[2], error }),
+        }
+    }
+    Ok((rows, bad))
+}
+
+fn bad_line(path: &Path, line: usize) -> impl Fn(String) -> BopError + '_ {
+    move |reason| BopError::CsvLine { path: path.into(), line, reason }
+}
+
+/// scene_id, im_id and obj_id, and the other four fields.
+fn parse_ids<'a>(path: &Path, line_no: usize, line: &'a str) -> Result<([u32; 3], [&'a str; 4])> {
+    let bad = bad_line(path, line_no);
     let fields: Vec<&str> = line.split(',').collect();
     let &[scene_id, im_id, obj_id, score, r, t, time] = fields.as_slice() else {
         return Err(bad(format!(
@@ -149,14 +207,22 @@ fn parse_row(path: &Path, line_no: usize, line: &str) -> Result<ResultRow> {
             .parse::<u32>()
             .map_err(|e| bad(format!("{name} `{s}`: {e}")))
     };
+    Ok((
+        [id("scene_id", scene_id)?, id("im_id", im_id)?, id("obj_id", obj_id)?],
+        [score, r, t, time],
+    ))
+}
+
+fn parse_pose(path: &Path, line_no: usize, [score, r, t, time]: [&str; 4], ids: [u32; 3]) -> Result<ResultRow> {
+    let bad = bad_line(path, line_no);
     let r: [f64; 9] = parse_floats(r).map_err(|e| bad(format!("R: {e}")))?;
     let t_mm: [f64; 3] = parse_floats(t).map_err(|e| bad(format!("t: {e}")))?;
     let [score] = parse_floats(score).map_err(|e| bad(format!("score: {e}")))?;
     let [time] = parse_floats(time).map_err(|e| bad(format!("time: {e}")))?;
     Ok(ResultRow {
-        scene_id: id("scene_id", scene_id)?,
-        im_id: id("im_id", im_id)?,
-        obj_id: id("obj_id", obj_id)?,
+        scene_id: ids[0],
+        im_id: ids[1],
+        obj_id: ids[2],
         score,
         cam_from_obj: pose_from_bop(path, || format!("line {line_no}, R/t"), &r, &t_mm)?,
         time_s: (time >= 0.0).then_some(time),

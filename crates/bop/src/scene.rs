@@ -52,8 +52,13 @@ pub struct Frame {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GtInstance {
     pub obj_id: u32,
-    /// `cam_R_m2c`/`cam_t_m2c`, translation in metres.
+    /// `cam_R_m2c`/`cam_t_m2c`, translation in metres; the rotation is the
+    /// nearest proper rotation to the file's matrix.
     pub cam_from_obj: Se3,
+    /// `cam_R_m2c` exactly as the file holds it. LM-O's are up to 9.4e-3
+    /// from orthonormal; bop_toolkit scores with these matrices, and at a
+    /// metric's threshold the projection onto SO(3) can decide a hit.
+    pub cam_r_m2c_as_written: Matrix3<f64>,
     /// The matching entry of `scene_gt_info.json`, when the file exists.
     pub info: Option<GtInfo>,
 }
@@ -228,6 +233,7 @@ fn read_gt(path: &Path) -> Result<Option<BTreeMap<u32, Vec<GtInstance>>>> {
                     Ok(GtInstance {
                         obj_id: g.obj_id,
                         cam_from_obj,
+                        cam_r_m2c_as_written: Matrix3::from_row_slice(&g.cam_r_m2c),
                         info: None,
                     })
                 })
@@ -308,12 +314,16 @@ impl Frame {
         Ok(image)
     }
 
+    /// Where [`Frame::depth_m`] reads: `depth/{im_id:06}.png`.
+    pub fn depth_path(&self) -> PathBuf {
+        self.scene_dir
+            .join("depth")
+            .join(format!("{:06}.png", self.im_id))
+    }
+
     /// `depth/{im_id:06}.png` in metres (0 = no measurement).
     pub fn depth_m(&self) -> Result<DepthMap> {
-        let path = self
-            .scene_dir
-            .join("depth")
-            .join(format!("{:06}.png", self.im_id));
+        let path = self.depth_path();
         let depth = images::read_depth_m(&path, self.depth_scale)?;
         images::check_size(&path, self.expected_size, (depth.width, depth.height))?;
         Ok(depth)

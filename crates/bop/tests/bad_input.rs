@@ -67,8 +67,10 @@ fn a_valid_ascii_triangle_reads() {
 #[test]
 fn truncated_binary_ply() {
     let tmp = TempDir::new().unwrap();
+    // The shipped copy of LM-O's binary eval model, so that this runs
+    // without the real data folder.
     let source = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/lmo/models_eval/obj_000001.ply");
+        .join("../../assets/lmo/models_eval/obj_000001.ply");
     let bytes = fs::read(source).unwrap();
     let path = tmp.path().join("cut.ply");
     // Header (~230 bytes) plus part of the vertex block.

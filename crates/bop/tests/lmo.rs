@@ -1,8 +1,6 @@
-//! Reads the whole LM-O copy in `shared/data/lmo` and checks it against
-//! facts that do not come from this crate (PLY headers, image sizes, the
-//! BOP-computed bounding boxes).
-
-use std::path::PathBuf;
+//! Reads the whole LM-O copy (`lmo/` of the test data folder) and checks it
+//! against facts that do not come from this crate (PLY headers, image sizes,
+//! the BOP-computed bounding boxes).
 
 use approx::assert_relative_eq;
 use bop::Dataset;
@@ -10,12 +8,11 @@ use nalgebra::Vector3;
 
 const LMO_OBJECTS: [u32; 8] = [1, 5, 6, 8, 9, 10, 11, 12];
 
-fn lmo_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lmo")
-}
-
-fn open() -> Dataset {
-    Dataset::open(lmo_root()).expect("LM-O opens")
+/// The LM-O copy, or `None` (the test skips) where the data is missing.
+#[track_caller]
+fn open() -> Option<Dataset> {
+    let root = testdata::require("lmo")?;
+    Some(Dataset::open(root).expect("LM-O opens"))
 }
 
 /// The vertex count written in a PLY header, read as plain text.
@@ -43,7 +40,7 @@ fn vertex_diameter(vertices: &[[f32; 3]]) -> f32 {
 
 #[test]
 fn layout_and_camera() {
-    let dataset = open();
+    let Some(dataset) = open() else { return };
     assert_eq!(dataset.split_names(), ["test"]);
     let camera = dataset.camera().expect("camera.json").camera;
     assert_eq!((camera.width, camera.height), (640, 480));
@@ -55,11 +52,11 @@ fn layout_and_camera() {
 
 #[test]
 fn all_models_load_in_metres_with_diameters_matching_models_info() {
-    let dataset = open();
+    let Some(dataset) = open() else { return };
     let info = dataset.models_info().unwrap();
     assert_eq!(info.keys().copied().collect::<Vec<_>>(), LMO_OBJECTS);
     for obj_id in LMO_OBJECTS {
-        let path = lmo_root().join(format!("models/obj_{obj_id:06}.ply"));
+        let path = dataset.root().join(format!("models/obj_{obj_id:06}.ply"));
         let mesh = dataset.model(obj_id).unwrap();
         assert_eq!(
             mesh.vertices_m.len(),
@@ -108,9 +105,9 @@ fn all_models_load_in_metres_with_diameters_matching_models_info() {
 
 #[test]
 fn binary_eval_models_load() {
-    let dataset = open();
+    let Some(dataset) = open() else { return };
     for obj_id in LMO_OBJECTS {
-        let path = lmo_root().join(format!("models_eval/obj_{obj_id:06}.ply"));
+        let path = dataset.root().join(format!("models_eval/obj_{obj_id:06}.ply"));
         let mesh = dataset.eval_model(obj_id).unwrap();
         assert_eq!(mesh.vertices_m.len(), header_vertex_count(&path));
         assert!(mesh.normals.is_none() && mesh.colors.is_none());
@@ -128,7 +125,8 @@ fn binary_eval_models_load() {
 
 #[test]
 fn symmetries_of_eggbox_and_glue() {
-    let info = open().models_info().unwrap();
+    let Some(dataset) = open() else { return };
+    let info = dataset.models_info().unwrap();
     for obj_id in [1, 5, 6, 8, 9, 12] {
         assert!(!info[&obj_id].is_symmetric(), "object {obj_id}");
     }
@@ -161,7 +159,7 @@ fn symmetries_of_eggbox_and_glue() {
 
 #[test]
 fn all_frames_have_cameras_and_ground_truth() {
-    let dataset = open();
+    let Some(dataset) = open() else { return };
     let scene = dataset.split("test").unwrap().scene(2).unwrap();
     assert!(scene.has_gt());
     assert_eq!(scene.frames().len(), 100);
@@ -217,7 +215,7 @@ fn all_frames_have_cameras_and_ground_truth() {
 /// `bbox_obj`: checks the pose convention, the units and the intrinsics together.
 #[test]
 fn ground_truth_projects_onto_bop_bounding_boxes() {
-    let dataset = open();
+    let Some(dataset) = open() else { return };
     let frame = dataset
         .split("test")
         .unwrap()
@@ -253,7 +251,7 @@ fn ground_truth_projects_onto_bop_bounding_boxes() {
 
 #[test]
 fn rgb_images_load_with_the_camera_size() {
-    let dataset = open();
+    let Some(dataset) = open() else { return };
     let scene = dataset.split("test").unwrap().scene(2).unwrap();
     for frame in scene.frames() {
         let rgb = frame.rgb().unwrap();
@@ -273,7 +271,8 @@ fn rgb_images_load_with_the_camera_size() {
 
 #[test]
 fn targets() {
-    let targets = open().targets_bop19().unwrap();
+    let Some(dataset) = open() else { return };
+    let targets = dataset.targets_bop19().unwrap();
     assert_eq!(targets.len(), 728);
     assert_eq!(
         targets[0],

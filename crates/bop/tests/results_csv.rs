@@ -136,9 +136,39 @@ fn appending_writer_keeps_every_finished_image() {
     for (a, b) in first.iter().chain(&second).zip(&back) {
         assert_same(a, b);
     }
+    // A second writer of the file is refused while one holds it, and the
+    // file is left as it was.
+    for second_writer in [ResultsWriter::append(&path), ResultsWriter::create(&path)] {
+        match second_writer {
+            Err(BopError::Locked { path: locked }) => assert_eq!(locked, path),
+            other => panic!("a second writer of a held file: {other:?}"),
+        }
+    }
+    assert_eq!(read_results(&path).unwrap().len(), 3);
+    drop(writer);
     // `create` starts over.
     ResultsWriter::create(&path).unwrap();
     assert!(read_results(&path).unwrap().is_empty());
+}
+
+#[test]
+fn the_lenient_reader_keeps_the_rows_it_can_and_names_the_others() {
+    let tmp = TempDir::new().unwrap();
+    let path = tmp.path().join("other_method.csv");
+    let good = "2,8,1,0.9,1 0 0 0 1 0 0 0 1,0 0 600,0.1";
+    fs::write(&path, format!("scene_id,im_id,obj_id,score,R,t,time\n{good}\n2,9,5,0.8,nan 0 0 0 1 0 0 0 1,0 0 600,0.1\n2,9,6,0.7,1 0 0 0 1 0 0 0 1,0 0 inf,0.1\n")).unwrap();
+    let (rows, bad) = bop::read_results_lenient(&path).unwrap();
+    assert_eq!(rows.iter().map(|r| (r.im_id, r.obj_id)).collect::<Vec<_>>(), [(8, 1)]);
+    assert_eq!(bad.iter().map(|b| (b.scene_id, b.im_id, b.obj_id)).collect::<Vec<_>>(), [(2, 9, 5), (2, 9, 6)]);
+    let first = bad[0].error.to_string();
+    assert!(first.contains("other_method.csv") && first.contains("line 3") && first.contains("non-finite"), "{first}");
+    // The strict reader stops at the first of them.
+    let strict = read_results(&path).unwrap_err().to_string();
+    assert_eq!(strict, first);
+    // Ids that do not parse name no target: the file is refused.
+    fs::write(&path, format!("{good}\n2,x,1,0.9,1 0 0 0 1 0 0 0 1,0 0 600,0.1\n")).unwrap();
+    let err = bop::read_results_lenient(&path).unwrap_err().to_string();
+    assert!(err.contains("other_method.csv:2") && err.contains("im_id `x`"), "{err}");
 }
 
 #[test]

@@ -11,6 +11,8 @@ mod render_cmd;
 mod synth_cmd;
 mod templates_cmd;
 
+use std::process::ExitCode;
+
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
@@ -35,6 +37,8 @@ enum Command {
     /// Render and cache the template bank of each 3DGS model of a folder (the coarse stage's hypotheses).
     Templates(templates_cmd::TemplatesArgs),
     /// Estimate the pose of every target of a BOP split into a results CSV.
+    /// Exit status 0: every target estimated; 3: the run finished but some
+    /// targets failed (how many and why: the last lines and the log).
     Run(run_cmd::RunArgs),
     /// Score a BOP results CSV as bop_toolkit does.
     Eval(eval_cmd::EvalArgs),
@@ -44,20 +48,28 @@ enum Command {
     Convert(convert_cmd::ConvertArgs),
 }
 
-fn main() -> anyhow::Result<()> {
+/// `gs2pose run`'s exit status when it went through every image but some
+/// targets failed (their reasons are in the log and the summary).
+const EXIT_SOME_TARGETS_FAILED: u8 = 3;
+
+fn main() -> anyhow::Result<ExitCode> {
     quiet_vulkan_loader();
     match Cli::parse().command {
+        Command::Run(args) => {
+            let summary = run_cmd::run(&args)?;
+            return Ok(if summary.instances_failed > 0 { ExitCode::from(EXIT_SOME_TARGETS_FAILED) } else { ExitCode::SUCCESS });
+        }
         Command::Templates(args) => templates_cmd::run(&args),
         Command::Render(args) => render_cmd::run(&args),
         Command::Synth(args) => synth_cmd::run_synth(&args),
         Command::Masks(args) => synth_cmd::run_masks(&args),
-        Command::Run(args) => run_cmd::run(&args).map(drop),
         Command::Eval(args) => eval_cmd::run(&args).map(drop),
         Command::Demo(args) => demo_cmd::run(&args),
         Command::Convert(args) => convert_cmd::run(&args),
         Command::NocsData(args) => nocs_cmd::run(&args),
         Command::Reconstruct(args) => reconstruct_cmd::run(&args),
     }
+    .map(|()| ExitCode::SUCCESS)
 }
 
 /// Mesa's Vulkan drivers print `error: XDG_RUNTIME_DIR is invalid or not

@@ -185,6 +185,13 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
     })
     .with_context(|| format!("run over {} stopped; finished images are in {}", args.dataset.display(), args.out.display()))?;
     bar.finish();
+    const SHOWN_FAILURES: usize = 5;
+    for (key, reason) in summary.failures.iter().take(SHOWN_FAILURES) {
+        eprintln!("failed: scene {} image {} object {} instance {}: {reason}", key.scene_id, key.im_id, key.obj_id, key.instance);
+    }
+    if summary.failures.len() > SHOWN_FAILURES {
+        eprintln!("failed: … and {} more", summary.failures.len() - SHOWN_FAILURES);
+    }
     eprintln!(
         "run: {} images ({} already done), {} instances estimated, {} failed{}, {:.1} s; results in {}",
         summary.images,

@@ -7,18 +7,19 @@ mod common;
 
 use common::{fresh_dir, gs2pose, lmo_models, path_arg};
 
-fn run(out: &Path, seed: u64) {
+fn run(models: &Path, out: &Path, seed: u64) {
     let seed = seed.to_string();
     gs2pose([
-        "nocs-data", "--models", path_arg(&lmo_models()), "--out", path_arg(out), "--objects", "1,5", "--samples", "3", "--size", "32",
+        "nocs-data", "--models", path_arg(models), "--out", path_arg(out), "--objects", "1,5", "--samples", "3", "--size", "32",
         "--crop-scale", "1.3", "--seed", seed.as_str(),
     ]);
 }
 
 #[test]
 fn nocs_data_writes_masked_nocs_crops_listed_in_the_csv() {
+    let Some(models) = lmo_models() else { return };
     let dir = fresh_dir("nocs_data_crops");
-    run(&dir, 7);
+    run(&models, &dir, 7);
     let csv = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
     let mut lines = csv.lines();
     assert_eq!(lines.next(), Some("rgb,mask,nocs,obj_id,visib_fract"));
@@ -53,9 +54,10 @@ fn nocs_data_writes_masked_nocs_crops_listed_in_the_csv() {
 
 #[test]
 fn the_same_seed_gives_the_same_crops() {
+    let Some(models) = lmo_models() else { return };
     let (a, b) = (fresh_dir("nocs_data_seed_a"), fresh_dir("nocs_data_seed_b"));
-    run(&a, 3);
-    run(&b, 3);
+    run(&models, &a, 3);
+    run(&models, &b, 3);
     let csv = std::fs::read_to_string(a.join("samples.csv")).unwrap();
     assert_eq!(csv, std::fs::read_to_string(b.join("samples.csv")).unwrap());
     for line in csv.lines().skip(1) {

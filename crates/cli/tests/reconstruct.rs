@@ -9,21 +9,23 @@ use std::path::{Path, PathBuf};
 
 use common::{fresh_dir, gs2pose, gs2pose_output, lmo_model_subset, path_arg};
 
-/// One synthetic scene of `frames` frames of LM-O's ape at 160x120, 350–450 mm away, no clutter.
-fn synthetic_ape(dir: &Path, frames: u32, seed: u64) -> PathBuf {
-    let (models, dataset) = (lmo_model_subset(dir, &[1]), dir.join("synthetic"));
+/// One synthetic scene of `frames` frames of LM-O's ape at 160x120, 350–450 mm away, no clutter;
+/// `None` (the test skips) where the LM-O meshes are missing.
+#[track_caller]
+fn synthetic_ape(dir: &Path, frames: u32, seed: u64) -> Option<PathBuf> {
+    let (models, dataset) = (lmo_model_subset(dir, &[1])?, dir.join("synthetic"));
     let (frames, seed) = (frames.to_string(), seed.to_string());
     gs2pose([
         "synth", "--models", path_arg(&models), "--out", path_arg(&dataset), "--objects", "1", "--scenes", "1", "--frames", &frames,
         "--seed", &seed, "--width", "160", "--height", "120", "--distance-mm", "350,450", "--clutter", "0",
     ]);
-    dataset
+    Some(dataset)
 }
 
 #[test]
 fn named_held_out_frames_are_reported_by_id_and_not_trained_on() {
     let dir = fresh_dir("reconstruct_held_out");
-    let dataset = synthetic_ape(&dir, 4, 3);
+    let Some(dataset) = synthetic_ape(&dir, 4, 3) else { return };
     let list = dir.join("held_out.json");
     std::fs::write(&list, r#"[{"scene_id": 0, "im_id": 2}]"#).unwrap();
     let out = dir.join("obj_000001.ply");
@@ -47,7 +49,7 @@ fn named_held_out_frames_are_reported_by_id_and_not_trained_on() {
 #[test]
 fn mesh_views_sample_the_object_as_its_frames_do_unless_told_a_crop() {
     let dir = fresh_dir("reconstruct_mesh_sampling");
-    let dataset = synthetic_ape(&dir, 3, 5);
+    let Some(dataset) = synthetic_ape(&dir, 3, 5) else { return };
     let mesh_views = |crop: &str| {
         let out = dir.join(format!("crop_{crop}.ply"));
         let log = gs2pose([

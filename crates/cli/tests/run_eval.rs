@@ -16,8 +16,8 @@ fn overall(json: &Path) -> serde_json::Value {
 
 #[test]
 fn run_then_eval_on_a_synthetic_dataset() {
+    let Some(models) = lmo_models() else { return };
     let dir = fresh_dir("run_eval");
-    let models = lmo_models();
     let data = dir.join("synth");
     gs2pose(["synth", "--models", s(&models), "--out", s(&data), "--objects", "1", "--frames", "2", "--seed", "3", "--clutter", "0",
         "--distance-mm", "500,700"]);

@@ -28,7 +28,8 @@ fn copy_tree(from: &Path, to: &Path) {
 #[test]
 fn masks_recomputed_from_depth_match_synths_and_come_with_overlays() {
     let dir = fresh_dir("synth_masks");
-    let (models, synthetic, stripped, vis) = (lmo_model_subset(&dir, &[1, 9]), dir.join("synthetic"), dir.join("stripped"), dir.join("vis"));
+    let Some(models) = lmo_model_subset(&dir, &[1, 9]) else { return };
+    let (synthetic, stripped, vis) = (dir.join("synthetic"), dir.join("stripped"), dir.join("vis"));
     let (w, h) = (SIZE.0.to_string(), SIZE.1.to_string());
     // LM-O's ape and duck alone, so that only two small meshes are read; the
     // clutter is then boxes.

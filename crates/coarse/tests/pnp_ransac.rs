@@ -15,7 +15,7 @@ fn unfiltered() -> CoarseOptions {
 
 #[test]
 fn clean_nocs_gives_the_exact_pose() {
-    let scene = ape_scene();
+    let Some(scene) = ape_scene() else { return };
     assert!(scene.mask.count() > 2000, "the object covers {} pixels", scene.mask.count());
     let pose = estimate_coarse(&scene.nocs, &scene.mask, &scene.intrinsics, &scene.model_box, &unfiltered()).expect("pose");
     let (rot_deg, trans_m) = pose_error(&pose.best.cam_from_obj, &scene.cam_from_obj);
@@ -26,7 +26,7 @@ fn clean_nocs_gives_the_exact_pose() {
 
 #[test]
 fn half_outliers_are_rejected() {
-    let mut scene = ape_scene();
+    let Some(mut scene) = ape_scene() else { return };
     let corrupted = corrupt(&mut scene, 0.5, 7);
     let total = scene.mask.count();
     assert!((corrupted as f64 / total as f64 - 0.5).abs() < 0.05);
@@ -45,7 +45,7 @@ fn half_outliers_are_rejected() {
 /// half-corrupted image.
 #[test]
 fn half_outliers_are_rejected_with_the_defaults() {
-    let mut scene = ape_scene();
+    let Some(mut scene) = ape_scene() else { return };
     corrupt(&mut scene, 0.5, 7);
     let pose = estimate_coarse(&scene.nocs, &scene.mask, &scene.intrinsics, &scene.model_box, &CoarseOptions::default()).expect("pose");
     let (rot_deg, trans_m) = pose_error(&pose.best.cam_from_obj, &scene.cam_from_obj);
@@ -56,7 +56,7 @@ fn half_outliers_are_rejected_with_the_defaults() {
 
 #[test]
 fn the_reference_filters_keep_enough_clean_pixels() {
-    let scene = ape_scene();
+    let Some(scene) = ape_scene() else { return };
     let all = CorrespondenceOptions { max_correspondences: usize::MAX, ..unfiltered().correspondences };
     let filtered = CorrespondenceOptions { max_correspondences: usize::MAX, ..CorrespondenceOptions::reference() };
     let count = |options| select_correspondences(&scene.nocs, &scene.mask, &scene.model_box, &options).expect("correspondences").len();
@@ -75,7 +75,7 @@ fn the_reference_filters_keep_enough_clean_pixels() {
 
 #[test]
 fn the_same_seed_gives_the_same_pose() {
-    let mut scene = ape_scene();
+    let Some(mut scene) = ape_scene() else { return };
     corrupt(&mut scene, 0.6, 3);
     let options = unfiltered();
     let a = estimate_coarse(&scene.nocs, &scene.mask, &scene.intrinsics, &scene.model_box, &options).expect("pose");
@@ -85,7 +85,7 @@ fn the_same_seed_gives_the_same_pose() {
 
 #[test]
 fn alternatives_are_distinct_from_the_best() {
-    let mut scene = ape_scene();
+    let Some(mut scene) = ape_scene() else { return };
     corrupt(&mut scene, 0.5, 11);
     let mut options = unfiltered();
     options.ransac.num_hypotheses = 4;
@@ -101,7 +101,7 @@ fn alternatives_are_distinct_from_the_best() {
 
 #[test]
 fn an_empty_mask_is_an_error() {
-    let mut scene = ape_scene();
+    let Some(mut scene) = ape_scene() else { return };
     scene.mask.inside.iter_mut().for_each(|m| *m = false);
     let err = estimate_coarse(&scene.nocs, &scene.mask, &scene.intrinsics, &scene.model_box, &unfiltered()).unwrap_err();
     assert!(matches!(err, CoarseError::EmptyMask), "{err}");
@@ -109,7 +109,7 @@ fn an_empty_mask_is_an_error() {
 
 #[test]
 fn too_few_pixels_is_an_error() {
-    let mut scene = ape_scene();
+    let Some(mut scene) = ape_scene() else { return };
     let first: Vec<usize> = scene.mask.inside.iter().enumerate().filter(|(_, &m)| m).map(|(i, _)| i).take(3).collect();
     scene.mask.inside.iter_mut().for_each(|m| *m = false);
     first.iter().for_each(|&i| scene.mask.inside[i] = true);
@@ -119,7 +119,7 @@ fn too_few_pixels_is_an_error() {
 
 #[test]
 fn pure_noise_fails_ransac() {
-    let mut scene = ape_scene();
+    let Some(mut scene) = ape_scene() else { return };
     corrupt(&mut scene, 1.0, 5);
     let mut options = unfiltered();
     options.ransac.min_inliers = 200;
@@ -130,7 +130,7 @@ fn pure_noise_fails_ransac() {
 
 #[test]
 fn a_mask_of_the_wrong_size_is_an_error() {
-    let mut scene = ape_scene();
+    let Some(mut scene) = ape_scene() else { return };
     scene.mask.width -= 1;
     let err = estimate_coarse(&scene.nocs, &scene.mask, &scene.intrinsics, &scene.model_box, &unfiltered()).unwrap_err();
     assert!(matches!(err, CoarseError::ShapeMismatch { what: "mask", .. }), "{err}");

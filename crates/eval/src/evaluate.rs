@@ -26,7 +26,7 @@ use synth::Model;
 use crate::error::{EvalError, Result};
 use crate::matching::{match_poses, top_estimates, Candidate};
 use crate::pose_error::{
-    rotation_error_deg, sphere_projections_overlap, translation_error_m, ModelPoints,
+    rotation_error_deg, sphere_projections_overlap, translation_error_m, GtPose, ModelPoints,
 };
 use crate::report::{Report, Scores};
 use crate::symmetry::{symmetry_transformations, BOP19_MAX_SYM_DISC_STEP};
@@ -225,11 +225,19 @@ pub fn evaluate(
 
     let models = load_models(dataset, &models_info, targets, options)?;
     let mut tally = Tally::default();
+    let mut first_missing_depth = None;
+    let (mut images_total, mut images_with_depth) = (0, 0);
     for (&scene_id, images) in &targets_by_image {
         let scene = &scenes[&scene_id];
         for (&im_id, im_targets) in images {
             let frame = scene.frame(im_id)?;
             let image = ImageContext::new(frame, im_targets, options)?;
+            images_total += 1;
+            if image.depth_test.is_some() {
+                images_with_depth += 1;
+            } else if options.has(Metric::Vsd) && first_missing_depth.is_none() {
+                first_missing_depth = Some(frame.depth_path());
+            }
             for (&obj_id, &inst_count) in im_targets {
                 let gts: Vec<(usize, &GtInstance)> = frame
                     .gt
@@ -246,6 +254,9 @@ pub fn evaluate(
                 }
                 let valid_count = gts.iter().filter(|(i, _)| image.gt_valid[*i]).count();
                 *tally.targets.entry(obj_id).or_default() += valid_count;
+                if image.depth_test.is_some() {
+                    *tally.vsd_targets.entry(obj_id).or_default() += valid_count;
+                }
                 let rows = estimates
                     .get(&(scene_id, im_id, obj_id))
                     .map_or(&[][..], Vec::as_slice);
@@ -258,8 +269,20 @@ pub fn evaluate(
             }
         }
     }
+    let options = &EvalOptions {
+        metrics: options
+            .metrics
+            .iter()
+            .copied()
+            .filter(|&m| m != Metric::Vsd || images_with_depth > 0)
+            .collect(),
+        ..options.clone()
+    };
     let mut report = tally.report(&targets_by_image, options);
-    report.missing_depth = missing_depth;
+    report.missing_depth = missing_depth.or(first_missing_depth);
+    if options.has(Metric::Vsd) {
+        report.vsd_images = Some((images_with_depth, images_total));
+    }
     Ok(report)
 }
 
@@ -434,7 +457,7 @@ impl ObjectModel {
 
     /// The estimate's centre is at least a diameter from the ground truth's:
     /// bop_toolkit gives such pairs an infinite ADD and MSSD.
-    fn too_far(&self, est: &Se3, gt: &Se3) -> bool {
+    fn too_far(&self, est: &Se3, gt: &GtPose) -> bool {
         translation_error_m(&est.translation, &gt.translation) >= self.diameter_m
     }
 }
@@ -455,10 +478,17 @@ impl<'a> ImageContext<'a> {
         im_targets: &BTreeMap<u32, u32>,
         options: &EvalOptions,
     ) -> Result<Self> {
-        let depth_test = options
-            .has(Metric::Vsd)
-            .then(|| frame.depth_m())
-            .transpose()?;
+        // An image without a depth image is scored on the other metrics;
+        // VSD counts the targets of the images that have one.
+        let depth_test = if options.has(Metric::Vsd) {
+            match frame.depth_m() {
+                Ok(depth) => Some(depth),
+                Err(bop::BopError::MissingFile { .. }) => None,
+                Err(e) => return Err(e.into()),
+            }
+        } else {
+            None
+        };
         Ok(Self {
             frame,
             camera: frame.camera()?,
@@ -480,13 +510,13 @@ impl<'a> ImageContext<'a> {
         options: &EvalOptions,
     ) -> Result<()> {
         let gt_valid = &self.gt_valid;
-        let candidates = |error: &mut dyn FnMut(&Se3, &Se3) -> f64| -> Vec<Candidate<1>> {
+        let candidates = |error: &mut dyn FnMut(&Se3, &GtPose) -> f64| -> Vec<Candidate<1>> {
             top.iter()
                 .map(|row| Candidate {
                     score: row.score,
                     errors: gts
                         .iter()
-                        .map(|(i, g)| (*i, [error(&row.cam_from_obj, &g.cam_from_obj)]))
+                        .map(|(i, g)| (*i, [error(&row.cam_from_obj, &GtPose::of(g))]))
                         .collect(),
                 })
                 .collect()
@@ -511,7 +541,7 @@ impl<'a> ImageContext<'a> {
             tally.add(ScoreKind::Ad, obj_id, count(&cands, &[AD_THRESHOLD]));
         }
         if options.has(Metric::Rete) {
-            let re = candidates(&mut |est, gt| rotation_error_deg(&est.rotation, &gt.rotation));
+            let re = candidates(&mut |est, gt| rotation_error_deg(est.rotation.matrix(), &gt.rotation));
             tally.add(ScoreKind::Re5, obj_id, count(&re, &[RE_THRESHOLD_DEG]));
             let rete: Vec<Candidate<2>> = top
                 .iter()
@@ -520,11 +550,11 @@ impl<'a> ImageContext<'a> {
                     errors: gts
                         .iter()
                         .map(|(i, g)| {
-                            let (est, gt) = (&row.cam_from_obj, &g.cam_from_obj);
+                            let (est, gt) = (&row.cam_from_obj, GtPose::of(g));
                             (
                                 *i,
                                 [
-                                    rotation_error_deg(&est.rotation, &gt.rotation),
+                                    rotation_error_deg(est.rotation.matrix(), &gt.rotation),
                                     translation_error_m(&est.translation, &gt.translation),
                                 ],
                             )
@@ -696,6 +726,8 @@ impl ScoreKind {
 struct Tally {
     /// Valid ground-truth instances per object.
     targets: BTreeMap<u32, usize>,
+    /// Those of images with a depth image, which VSD is scored on.
+    vsd_targets: BTreeMap<u32, usize>,
     /// Matched valid instances per family, object and criterion.
     true_positives: BTreeMap<ScoreKind, BTreeMap<u32, Vec<usize>>>,
 }
@@ -736,6 +768,7 @@ impl Tally {
         for &kind in options.metrics.iter().flat_map(|&m| ScoreKind::of(m)) {
             let none_matched = vec![0; kind.criteria()];
             let mut pooled = none_matched.clone();
+            let mut pooled_targets = 0;
             for (obj_id, scores) in objects.iter_mut() {
                 let tps = self
                     .true_positives
@@ -745,11 +778,14 @@ impl Tally {
                 for (sum, tp) in pooled.iter_mut().zip(tps) {
                     *sum += tp;
                 }
-                let object_recalls = recalls(tps, scores.n);
-                kind.fill(scores, &object_recalls);
+                let n = match kind {
+                    ScoreKind::Vsd => self.vsd_targets.get(obj_id).copied().unwrap_or(0),
+                    _ => scores.n,
+                };
+                pooled_targets += n;
+                kind.fill(scores, &recalls(tps, n));
             }
-            let pooled_recalls = recalls(&pooled, overall.n);
-            kind.fill(&mut overall, &pooled_recalls);
+            kind.fill(&mut overall, &recalls(&pooled, pooled_targets));
         }
         overall.fill_ar();
         for scores in objects.values_mut() {
@@ -759,6 +795,7 @@ impl Tally {
             overall,
             objects,
             missing_depth: None,
+            vsd_images: None,
         }
     }
 }

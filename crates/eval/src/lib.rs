@@ -50,7 +50,7 @@ pub use error::{EvalError, Result};
 pub use evaluate::{evaluate, read_targets, EvalOptions, GtValidity, Metric};
 pub use matching::{match_poses, top_estimates, Candidate};
 pub use pose_error::{
-    rotation_error_deg, sphere_projections_overlap, translation_error_m, ModelPoints,
+    rotation_error_deg, sphere_projections_overlap, translation_error_m, GtPose, ModelPoints,
 };
 pub use report::{Report, Scores};
 pub use symmetry::{symmetry_transformations, BOP19_MAX_SYM_DISC_STEP};

@@ -76,10 +76,15 @@ pub struct Report {
     pub overall: Scores,
     /// Per object of the targets file.
     pub objects: BTreeMap<u32, Scores>,
-    /// VSD was asked for but this folder of the split, a target scene's
-    /// `depth/`, does not exist: VSD (`ar_vsd`, `ar`) was skipped.
+    /// VSD was asked for but this is missing: a target scene's `depth/`
+    /// folder (VSD, `ar_vsd` and `ar`, was skipped), or else the first
+    /// missing depth image of a target image (VSD counts only the targets
+    /// of the images that have one; see `vsd_images`).
     #[serde(skip)]
     pub missing_depth: Option<PathBuf>,
+    /// With VSD asked for: (target images with a depth image, target images).
+    #[serde(skip)]
+    pub vsd_images: Option<(usize, usize)>,
 }
 
 impl Report {
@@ -126,13 +131,21 @@ impl fmt::Display for Report {
             row(f, &obj_id.to_string(), scores)?;
         }
         row(f, "all", &self.overall)?;
-        if let Some(dir) = &self.missing_depth {
-            writeln!(
+        match (&self.missing_depth, self.vsd_images) {
+            (Some(missing), Some((with_depth, images))) if with_depth > 0 => writeln!(
+                f,
+                "VSD on {with_depth} of {images} images: the others have no depth image (first: {}); ar_vsd and ar count those {with_depth} images' targets only.",
+                missing.display()
+            )?,
+            (Some(missing), _) => writeln!(
                 f,
                 "VSD skipped: the split has no depth images ({} does not exist), so no ar_vsd and no ar.",
-                dir.display()
-            )?;
-        } else if self.overall.ar.is_none()
+                missing.display()
+            )?,
+            _ => {}
+        }
+        if self.missing_depth.is_none()
+            && self.overall.ar.is_none()
             && (self.overall.ar_mssd.is_some() || self.overall.ar_mspd.is_some())
         {
             writeln!(f, "ar (AR_BOP19) needs the metrics vsd, mssd and mspd.")?;

@@ -9,10 +9,13 @@ use common::{gt_results, lmo, lmo_root, run, NO_DEPTH};
 use eval::{evaluate, read_targets, EvalError, EvalOptions, Metric};
 use lie::{Se3, So3, Vector3};
 
-fn first_row() -> (common::Lmo, ResultRow) {
-    let lmo = lmo();
+/// LM-O and its first ground-truth row; `None` (the test skips) where LM-O
+/// is missing.
+#[track_caller]
+fn first_row() -> Option<(common::Lmo, ResultRow)> {
+    let lmo = lmo()?;
     let row = gt_results(&lmo, |_, gt| *gt)[0];
-    (lmo, row)
+    Some((lmo, row))
 }
 
 fn eval_err(
@@ -33,7 +36,7 @@ fn eval_err(
 
 #[test]
 fn an_object_the_dataset_lacks() {
-    let (lmo, row) = first_row();
+    let Some((lmo, row)) = first_row() else { return };
     // LM-O has no object 2 (the benchvise is not annotated).
     let err = eval_err(
         &lmo,
@@ -79,7 +82,7 @@ fn an_object_the_dataset_lacks() {
 
 #[test]
 fn non_finite_scores_and_poses() {
-    let (lmo, row) = first_row();
+    let Some((lmo, row)) = first_row() else { return };
     let err = eval_err(
         &lmo,
         &[ResultRow {
@@ -130,7 +133,7 @@ fn a_nan_pose_in_a_csv_is_refused_when_read() {
 
 #[test]
 fn duplicate_rows_are_separate_estimates() {
-    let lmo = lmo();
+    let Some(lmo) = lmo() else { return };
     let mut results = gt_results(&lmo, |_, gt| *gt);
     // Every row twice: with inst_count 1 one of each pair is evaluated and
     // matches; the other cannot add a second match.
@@ -141,7 +144,7 @@ fn duplicate_rows_are_separate_estimates() {
 
 #[test]
 fn results_outside_the_targets_are_ignored() {
-    let (lmo, row) = first_row();
+    let Some((lmo, row)) = first_row() else { return };
     // An image that is no target (LM-O's targets use every 2nd-ish frame).
     let stray = ResultRow {
         im_id: 100_000,
@@ -153,7 +156,7 @@ fn results_outside_the_targets_are_ignored() {
 
 #[test]
 fn duplicate_targets() {
-    let (lmo, row) = first_row();
+    let Some((lmo, row)) = first_row() else { return };
     let mut targets = lmo.targets.clone();
     targets.push(targets[3]);
     let err = eval_err(&lmo, &[row], &targets, &[Metric::Ad]);
@@ -162,7 +165,7 @@ fn duplicate_targets() {
 
 #[test]
 fn a_target_the_ground_truth_does_not_have() {
-    let (lmo, row) = first_row();
+    let Some((lmo, row)) = first_row() else { return };
     let scene = lmo.split.scene(2).unwrap();
     // An image and an object of LM-O that is not annotated in it.
     let (im_id, obj_id) = scene
@@ -196,23 +199,24 @@ fn a_target_the_ground_truth_does_not_have() {
 
 #[test]
 fn vsd_is_skipped_on_a_split_without_depth_images() {
-    let (lmo, row) = first_row();
+    let Some((lmo, row)) = first_row() else { return };
     let report = run(&lmo, &[row], &[Metric::Vsd, Metric::Mssd]);
     assert_eq!(
         report.missing_depth,
-        Some(lmo_root().join("test/000002/depth"))
+        Some(lmo.dataset.root().join("test/000002/depth"))
     );
     assert_eq!((report.overall.ar_vsd, report.overall.ar), (None, None));
     assert!(report.overall.ar_mssd.is_some());
 }
 
 #[test]
-fn vsd_with_a_depth_folder_missing_an_image_names_the_file() {
-    // LM-O with an empty depth/ folder: the split claims depth, so a
-    // missing image is an error rather than a reason to skip VSD.
+fn vsd_with_an_empty_depth_folder_is_skipped_naming_the_first_missing_image() {
+    // LM-O with an empty depth/ folder: VSD is scored on the images that
+    // have depth, here none, and the report names the first one missing
+    // (`crates/cli/tests/faults.rs` has a split with some depth images).
+    let Some(lmo_dir) = lmo_root() else { return };
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
-    let lmo_dir = lmo_root();
     for file in [
         "models",
         "models_eval",
@@ -230,26 +234,30 @@ fn vsd_with_a_depth_folder_missing_an_image_names_the_file() {
     let dataset = Dataset::open(root).unwrap();
     let split = dataset.split("test").unwrap();
     let targets = dataset.targets_bop19().unwrap();
-    let err = evaluate(
+    let report = evaluate(
         &dataset,
         &split,
         &[],
         &targets,
-        &EvalOptions::bop19(&[Metric::Vsd]),
+        &EvalOptions::bop19(&[Metric::Vsd, Metric::Mssd]),
     )
-    .unwrap_err();
+    .unwrap();
     // Images are evaluated in order of their id.
     let first_im_id = targets.iter().map(|t| t.im_id).min().unwrap();
-    let first_image = format!("depth/{first_im_id:06}.png");
-    assert!(err.to_string().contains(&first_image), "{err}");
+    let first_image = root.join(scene).join(format!("depth/{first_im_id:06}.png"));
+    assert_eq!(report.missing_depth, Some(first_image.clone()));
+    assert_eq!((report.overall.ar_vsd, report.overall.ar), (None, None));
+    assert_eq!(report.overall.ar_mssd, Some(0.0), "no estimate: MSSD is scored, all misses");
+    let table = report.to_string();
+    assert!(table.contains("VSD skipped") && table.contains(&first_image.display().to_string()), "{table}");
 }
 
 #[test]
 fn ground_truth_without_scene_gt_info() {
     // LM-O without scene_gt_info.json: the valid instances cannot be chosen.
+    let Some(lmo) = lmo_root() else { return };
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
-    let lmo = lmo_root();
     for folder in ["models", "models_eval"] {
         std::os::unix::fs::symlink(lmo.join(folder), root.join(folder)).unwrap();
     }

@@ -150,7 +150,7 @@ fn add_at_exactly_a_tenth_of_the_diameter_is_wrong() {
     let model = ModelPoints::new(1, &POINTS_M).unwrap();
     let gt = gt_pose();
     let est = Se3::new(gt.rotation, gt.translation + Vector3::x() * tenth);
-    assert_eq!(model.add(&est, &gt), tenth);
+    assert_eq!(model.add(&est, &gt.into()), tenth);
 
     let metrics = [Metric::Ad, Metric::Mssd];
     let at = |shift: f64| evaluate_shift(&dataset, Vector3::x() * shift, &metrics).overall;
@@ -198,7 +198,7 @@ fn mspd_is_scaled_to_an_image_640_pixels_wide() {
             .frame(0)
             .unwrap()
             .intrinsics;
-        let mspd_px = model.mspd(&est, &gt, &frame_intrinsics, &[Se3::identity()]);
+        let mspd_px = model.mspd(&est, &gt.into(), &frame_intrinsics, &[Se3::identity()]);
         assert_relative_eq!(mspd_px, FOCAL_PX * 0.05 / 1.5, epsilon = 1e-9);
         mspds.push(evaluate_shift(&dataset, shift, &[Metric::Mspd]).overall);
     }

@@ -5,7 +5,7 @@
 mod common;
 
 use bop::Target;
-use common::{gt_results, lmo, lmo_root, run, Lmo, NO_DEPTH};
+use common::{gt_results, lmo, run, Lmo, NO_DEPTH};
 use eval::{evaluate, EvalOptions, GtValidity, Metric, ModelPoints, Scores};
 use lie::{Se3, So3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -36,7 +36,7 @@ fn diameter_m(lmo: &Lmo, obj_id: u32) -> f64 {
 /// has no depth images).
 #[test]
 fn ground_truth_poses_from_a_csv_score_one_everywhere() {
-    let lmo = lmo();
+    let Some(lmo) = lmo() else { return };
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("gt_lmo-test.csv");
     bop::write_results(&csv, &gt_results(&lmo, |_, gt| *gt)).unwrap();
@@ -61,13 +61,22 @@ fn ground_truth_poses_from_a_csv_score_one_everywhere() {
         ar_vsd: None,
         ar: None,
     };
-    assert_eq!(report.overall, ones(728));
+    // Rotation errors are bop_toolkit's, against the annotated matrices,
+    // which are up to 9.4e-3 off orthonormal: the annotation projected onto
+    // SO(3), which is what a CSV holds, is ≥ 5° from the annotation as
+    // written for 42 of the 728 targets (bop_toolkit's `re` in numpy gives
+    // the same 42: 31 of the 100 cans, 11 of the 100 holepunchers). Every
+    // other metric is exact.
+    let rough = 686.0 / 728.0;
+    assert_eq!(report.overall, Scores { re5: Some(rough), re5_te1cm: Some(rough), ..ones(728) });
     for (obj_id, scores) in &report.objects {
-        assert_eq!(*scores, ones(scores.n), "object {obj_id}");
+        let exact_but_rotation = Scores { re5: scores.re5, re5_te1cm: scores.re5, ..ones(scores.n) };
+        assert_eq!(*scores, exact_but_rotation, "object {obj_id}");
     }
+    assert_eq!(report.objects[&1].re5, Some(1.0), "the ape's annotations are all within 5°");
     assert_eq!(
         report.missing_depth,
-        Some(lmo_root().join("test/000002/depth"))
+        Some(lmo.dataset.root().join("test/000002/depth"))
     );
 
     // The JSON has exactly the two maps, objects keyed by their id as
@@ -105,7 +114,7 @@ fn ground_truth_poses_from_a_csv_score_one_everywhere() {
 
 #[test]
 fn a_six_degree_rotation_fails_re5_and_four_degrees_passes() {
-    let lmo = lmo();
+    let Some(lmo) = lmo() else { return };
     let mut rng = ChaCha8Rng::seed_from_u64(6);
     let mut turn = |degrees: f64| {
         let delta = So3::exp(&(random_unit(&mut rng) * degrees.to_radians()));
@@ -114,14 +123,18 @@ fn a_six_degree_rotation_fails_re5_and_four_degrees_passes() {
     let six = run(&lmo, &gt_results(&lmo, turn(6.0)), &[Metric::Rete]);
     assert_eq!(six.overall.re5, Some(0.0));
     assert_eq!(six.overall.re5_te1cm, Some(0.0));
+    // 4° from the annotation projected onto SO(3) is 4° ± its distance
+    // (0–6.7°) from the annotation as written: most pass, not all (the
+    // geodesic angle to the projection would pass them all).
     let four = run(&lmo, &gt_results(&lmo, turn(4.0)), &[Metric::Rete]);
-    assert_eq!(four.overall.re5, Some(1.0));
-    assert_eq!(four.overall.re5_te1cm, Some(1.0));
+    let re5 = four.overall.re5.unwrap();
+    assert!((0.8..1.0).contains(&re5), "{re5}");
+    assert_eq!(four.overall.re5_te1cm, Some(re5));
 }
 
 #[test]
 fn shifts_around_a_tenth_of_the_diameter() {
-    let lmo = lmo();
+    let Some(lmo) = lmo() else { return };
     let info = lmo.dataset.models_info().unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     // A pure shift moves every point by its length: ADD = 0.11·d > 0.1·d.
@@ -138,11 +151,14 @@ fn shifts_around_a_tenth_of_the_diameter() {
         }),
         &NO_DEPTH,
     );
+    // A shift leaves the rotation errors what the annotations' roughness
+    // makes them (see the first test).
+    let unshifted = run(&lmo, &gt_results(&lmo, |_, gt| *gt), &NO_DEPTH);
     for (obj_id, scores) in &far.objects {
         if !SYMMETRIC.contains(obj_id) {
             assert_eq!(scores.ad, Some(0.0), "object {obj_id}");
         }
-        assert_eq!(scores.re5, Some(1.0), "object {obj_id}");
+        assert_eq!(scores.re5, unshifted.objects[obj_id].re5, "object {obj_id}");
         assert_eq!(scores.re5_te1cm, Some(0.0), "object {obj_id}");
         assert_eq!(scores.mssd, Some(1.0), "object {obj_id}");
         assert_eq!(scores.ar_mssd, Some(0.8), "object {obj_id}");
@@ -164,7 +180,7 @@ fn shifts_around_a_tenth_of_the_diameter() {
 
 #[test]
 fn a_discrete_symmetry_is_no_error_for_add_s_and_mssd() {
-    let lmo = lmo();
+    let Some(lmo) = lmo() else { return };
     let info = lmo.dataset.models_info().unwrap();
     let frame_gt = {
         let scene = lmo.split.scene(2).unwrap();
@@ -181,6 +197,7 @@ fn a_discrete_symmetry_is_no_error_for_add_s_and_mssd() {
             .unwrap()
             .cam_from_obj;
         let est = gt * sym;
+        let gt = eval::GtPose::from(gt);
         let syms = eval::symmetry_transformations(&info[&obj_id], eval::BOP19_MAX_SYM_DISC_STEP);
         // The symmetry turns the model half round: plain ADD is more than
         // twice its threshold (0.27·d for the glue, 0.62·d for the eggbox)...
@@ -228,7 +245,7 @@ fn a_discrete_symmetry_is_no_error_for_add_s_and_mssd() {
 
 #[test]
 fn a_target_without_an_estimate_is_a_miss() {
-    let lmo = lmo();
+    let Some(lmo) = lmo() else { return };
     // Drop the estimates of the first three can (object 5) targets: their
     // instances stay in the denominators and count as not found.
     let dropped: Vec<(u32, u32)> = lmo
@@ -246,10 +263,11 @@ fn a_target_without_an_estimate_is_a_miss() {
     let n = can.n as f64;
     assert!(can.n > 3);
     let found = Some((n - 3.0) / n);
-    assert_eq!(
-        [can.ad, can.re5, can.re5_te1cm, can.mssd, can.mspd],
-        [found; 5]
-    );
+    assert_eq!([can.ad, can.mssd, can.mspd], [found; 3]);
+    // Rotation errors see the annotations' roughness (see the test above
+    // this file's first): the three are gone from the hits too.
+    let all = run(&lmo, &gt_results(&lmo, |_, gt| *gt), &NO_DEPTH).objects[&5];
+    assert!(can.re5.unwrap() < all.re5.unwrap(), "{:?} vs {:?}", can.re5, all.re5);
     // Every threshold of the AR grids misses the same three.
     for ar in [can.ar_mssd, can.ar_mspd] {
         approx::assert_relative_eq!(ar.unwrap(), (n - 3.0) / n, epsilon = 1e-12);
@@ -261,7 +279,7 @@ fn a_target_without_an_estimate_is_a_miss() {
 
 #[test]
 fn only_the_inst_count_highest_scored_estimates_count() {
-    let lmo = lmo();
+    let Some(lmo) = lmo() else { return };
     let target = *lmo.targets.iter().find(|t| t.obj_id == 1).unwrap();
     let is_target = |r: &bop::ResultRow| {
         (r.scene_id, r.im_id, r.obj_id) == (target.scene_id, target.im_id, target.obj_id)
@@ -317,7 +335,7 @@ fn only_the_inst_count_highest_scored_estimates_count() {
 
 #[test]
 fn instances_below_a_visibility_minimum_drop_out_of_the_targets() {
-    let lmo = lmo();
+    let Some(lmo) = lmo() else { return };
     // BOP19 counts the inst_count most visible instances: all 728. Six
     // targets of this copy have their only instance below 10 % visible in
     // scene_gt_info.json (BOP recomputed visibility after making the targets),

@@ -6,7 +6,7 @@ use std::f64::consts::{FRAC_PI_2, SQRT_2};
 use approx::assert_relative_eq;
 use bop::{ContinuousSymmetry, ModelInfo};
 use eval::{
-    rotation_error_deg, sphere_projections_overlap, symmetry_transformations, translation_error_m,
+    rotation_error_deg, GtPose, sphere_projections_overlap, symmetry_transformations, translation_error_m,
     ModelPoints,
 };
 use lie::{Intrinsics, Se3, So3, Vector3};
@@ -25,8 +25,8 @@ fn tetrahedron() -> ModelPoints {
 }
 
 /// The ground truth: the model 1 m in front of the camera, unrotated.
-fn gt() -> Se3 {
-    Se3::new(So3::identity(), Vector3::new(0.0, 0.0, 1.0))
+fn gt() -> GtPose {
+    Se3::new(So3::identity(), Vector3::new(0.0, 0.0, 1.0)).into()
 }
 
 /// The ground truth turned 90° about the model's z axis:
@@ -70,7 +70,7 @@ fn add_and_adi_of_a_shift() {
         epsilon = 1e-12
     );
     assert_relative_eq!(
-        rotation_error_deg(&shifted.rotation, &gt().rotation),
+        rotation_error_deg(shifted.rotation.matrix(), &gt().rotation),
         0.0,
         epsilon = 1e-12
     );
@@ -130,22 +130,31 @@ fn mspd_of_a_quarter_turn() {
 #[test]
 fn rotation_error_in_degrees() {
     assert_relative_eq!(
-        rotation_error_deg(&turned().rotation, &gt().rotation),
+        rotation_error_deg(turned().rotation.matrix(), &gt().rotation),
         90.0,
         epsilon = 1e-10
     );
     let r = So3::exp(&Vector3::new(0.3, -0.2, 0.5));
     let six = So3::exp(&(Vector3::new(1.0, 2.0, -2.0).normalize() * 6f64.to_radians()));
     // R_e = R_g·Δ: the error is Δ's angle, whichever side Δ is on.
-    assert_relative_eq!(rotation_error_deg(&(r * six), &r), 6.0, epsilon = 1e-9);
-    assert_relative_eq!(rotation_error_deg(&(six * r), &r), 6.0, epsilon = 1e-9);
-    // acos((tr(R_e R_gᵀ) − 1)/2), bop_toolkit's formula, agrees.
-    let m = (r * six).matrix() * r.matrix().transpose();
-    let acos_deg = ((m.trace() - 1.0) / 2.0)
-        .clamp(-1.0, 1.0)
-        .acos()
-        .to_degrees();
-    assert_relative_eq!(rotation_error_deg(&(r * six), &r), acos_deg, epsilon = 1e-6);
+    assert_relative_eq!(rotation_error_deg((r * six).matrix(), r.matrix()), 6.0, epsilon = 1e-9);
+    assert_relative_eq!(rotation_error_deg((six * r).matrix(), r.matrix()), 6.0, epsilon = 1e-9);
+    // The geodesic angle agrees on proper rotations.
+    assert_relative_eq!(
+        rotation_error_deg((r * six).matrix(), r.matrix()),
+        r.angle_to(&(r * six)).to_degrees(),
+        epsilon = 1e-6
+    );
+    // A ground truth off orthonormal (as annotations are) is inverted, not
+    // transposed: R_g = 1.01·R_e gives tr(I/1.01) = 2.9703, 9.887°
+    // (the transpose would give tr(1.01·I) = 3.03, clamped to 0°).
+    let expected = ((3.0 / 1.01 - 1.0) / 2.0f64).acos().to_degrees();
+    assert_relative_eq!(
+        rotation_error_deg(r.matrix(), &(r.matrix() * 1.01)),
+        expected,
+        epsilon = 1e-9
+    );
+    assert!(expected > 9.8);
 }
 
 #[test]

@@ -11,9 +11,11 @@ use synth::{generate, lmo_camera, DepthNoise, SynthConfig};
 const OBJECTS: [u32; 2] = [1, 9];
 
 /// Two frames of the ape and the duck at 320x240 with exact depth, and the
-/// evaluation models copied from LM-O.
-fn synthetic_dataset(root: &std::path::Path) -> Dataset {
-    let lmo = common::lmo_root();
+/// evaluation models copied from LM-O; `None` (the test skips) where LM-O
+/// is missing.
+#[track_caller]
+fn synthetic_dataset(root: &std::path::Path) -> Option<Dataset> {
+    let lmo = common::lmo_root()?;
     let config = SynthConfig {
         objects: OBJECTS.to_vec(),
         frames_per_scene: 2,
@@ -33,7 +35,7 @@ fn synthetic_dataset(root: &std::path::Path) -> Dataset {
         )
         .unwrap();
     }
-    Dataset::open(root).unwrap()
+    Some(Dataset::open(root).unwrap())
 }
 
 /// The ground truth moved by `shift` times each object's diameter.
@@ -75,7 +77,7 @@ fn evaluate_shifted(dataset: &Dataset, shift: Vector3<f64>) -> Report {
 #[test]
 fn ground_truth_has_full_vsd_and_ar_and_a_far_shift_has_none() {
     let dir = tempfile::tempdir().unwrap();
-    let dataset = synthetic_dataset(dir.path());
+    let Some(dataset) = synthetic_dataset(dir.path()) else { return };
 
     // The estimate's depth equals the ground truth's, and both match the
     // measured depth to within the difference of the two meshes (≪ δ):

@@ -79,7 +79,7 @@ fn the_first_density_peak_wins() {
 /// the pixel's ray when mapped back to the camera.
 #[test]
 fn hits_lie_on_their_pixel_rays_at_any_pose() {
-    let object = lmo_object(6, 8_000);
+    let Some(object) = lmo_object(6, 8_000) else { return };
     let camera = synth::lmo_camera(160, 120);
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let raycaster = GaussianRaycaster::new(&object.gaussians, HitRule::default()).unwrap();
@@ -99,7 +99,7 @@ fn hits_lie_on_their_pixel_rays_at_any_pose() {
 /// hit nothing where the renderer draws nothing.
 #[test]
 fn cast_depth_matches_the_reference_renderer() {
-    let object = lmo_object(6, 12_000);
+    let Some(object) = lmo_object(6, 12_000) else { return };
     let camera = synth::lmo_camera(200, 150);
     let pose = Se3::new(So3::exp(&Vector3::new(1.9, -0.4, 0.7)), Vector3::new(0.0, 0.01, 0.35));
     let image = render(&object.gaussians, &pose, &camera, &RenderSettings::default()).unwrap();

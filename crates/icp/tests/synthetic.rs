@@ -23,13 +23,14 @@ struct Trial {
     rmse_m: f64,
 }
 
-fn run_trials(dof: Dof) -> Vec<Trial> {
+/// `None` (the test skips) where the LM-O models are missing.
+fn run_trials(dof: Dof) -> Option<Vec<Trial>> {
     let camera = lmo_camera(640, 480);
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let options = IcpOptions { dof, ..IcpOptions::default() };
     let mut trials = Vec::new();
     for obj_id in OBJECTS {
-        let LmoObject { mesh, gaussians, .. } = lmo_object(obj_id, 15_000);
+        let LmoObject { mesh, gaussians, .. } = lmo_object(obj_id, 15_000)?;
         let raycaster = GaussianRaycaster::new(&gaussians, HitRule::default()).unwrap();
         for _ in 0..TRIALS_PER_OBJECT {
             let gt = random_pose(&mut rng, &camera, [0.6, 1.1], 120.0);
@@ -60,7 +61,7 @@ fn run_trials(dof: Dof) -> Vec<Trial> {
             t.rmse_m * 1e3
         );
     }
-    trials
+    Some(trials)
 }
 
 fn medians(trials: &[Trial]) -> [f64; 4] {
@@ -70,7 +71,7 @@ fn medians(trials: &[Trial]) -> [f64; 4] {
 
 #[test]
 fn full_dof_corrects_depth_and_does_not_worsen_rotation() {
-    let trials = run_trials(Dof::Full);
+    let Some(trials) = run_trials(Dof::Full) else { return };
     let [t_before, t_after, r_before, r_after] = medians(&trials);
     println!("Full: median t {:.1} -> {:.1} mm, median R {:.2} -> {:.2} deg", t_before * 1e3, t_after * 1e3, r_before, r_after);
     assert!(t_after < 0.005, "median translation error {:.1} mm", t_after * 1e3);
@@ -81,7 +82,7 @@ fn full_dof_corrects_depth_and_does_not_worsen_rotation() {
 
 #[test]
 fn translation_only_keeps_the_rotation_and_removes_most_of_the_offset() {
-    let trials = run_trials(Dof::Translation);
+    let Some(trials) = run_trials(Dof::Translation) else { return };
     let [t_before, t_after, r_before, r_after] = medians(&trials);
     println!("Translation: median t {:.1} -> {:.1} mm, median R {:.2} -> {:.2} deg", t_before * 1e3, t_after * 1e3, r_before, r_after);
     assert!(trials.iter().all(|t| (t.after.1 - t.before.1).abs() < 1e-9), "translation-only changed a rotation");
@@ -100,22 +101,22 @@ struct SingleFrame {
     rng: ChaCha8Rng,
 }
 
-fn single_frame(obj_id: u32, seed: u64, distance_m: [f64; 2], spread_px: f64) -> SingleFrame {
+fn single_frame(obj_id: u32, seed: u64, distance_m: [f64; 2], spread_px: f64) -> Option<SingleFrame> {
     let camera = lmo_camera(640, 480);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let LmoObject { mesh, gaussians, .. } = lmo_object(obj_id, 15_000);
+    let LmoObject { mesh, gaussians, .. } = lmo_object(obj_id, 15_000)?;
     let raycaster = GaussianRaycaster::new(&gaussians, HitRule::default()).unwrap();
     let gt: Se3 = random_pose(&mut rng, &camera, distance_m, spread_px);
     let gbuffer = rasterize(&camera, &[Instance { model: &mesh, cam_from_obj: gt }]);
     let mask: Vec<bool> = gbuffer.instance.iter().map(|i| *i == Some(0)).collect();
     let depth = degrade_depth(&camera, &gbuffer, &DepthNoise::default(), &mut rng);
-    SingleFrame { camera, raycaster, gt, depth, mask, rng }
+    Some(SingleFrame { camera, raycaster, gt, depth, mask, rng })
 }
 
 /// GT itself is a fixed point: starting there, ICP stays within the noise.
 #[test]
 fn ground_truth_is_kept() {
-    let SingleFrame { camera, raycaster, gt, depth, mask, .. } = single_frame(6, 3, [0.7, 0.8], 50.0);
+    let Some(SingleFrame { camera, raycaster, gt, depth, mask, .. }) = single_frame(6, 3, [0.7, 0.8], 50.0) else { return };
     let observation = Observation::new(camera, &depth, &mask).unwrap();
     let result = register(&raycaster, &observation, &gt, &IcpOptions::default()).unwrap();
     let (dt, dr) = pose_errors(&result.cam_from_obj, &gt);
@@ -128,7 +129,7 @@ fn ground_truth_is_kept() {
 /// with the same result as building it for each.
 #[test]
 fn a_prepared_target_registers_like_a_fresh_one() {
-    let SingleFrame { camera, raycaster, gt, depth, mask, mut rng } = single_frame(5, 11, [0.7, 0.9], 60.0);
+    let Some(SingleFrame { camera, raycaster, gt, depth, mask, mut rng }) = single_frame(5, 11, [0.7, 0.9], 60.0) else { return };
     let observation = Observation::new(camera, &depth, &mask).unwrap();
     let options = IcpOptions::default();
     let target = TargetCloud::from_observation(&observation, &options.target, options.min_points).unwrap();

@@ -1,4 +1,4 @@
-//! GS-ICP on the real YCB-Video frame `shared/data/ycbv_real/data/000001`:
+//! GS-ICP on the real YCB-Video frame `ycbv_real/data/000001` of the test data folder:
 //! real Kinect depth, the label image as masks, the `points.xyz` models as
 //! small isotropic Gaussians, from GT perturbed as in the synthetic test.
 //!
@@ -6,12 +6,12 @@
 //! `tests/fixtures/ycbv_000001_meta.json` with scipy 1.x (`pip install scipy`):
 //!
 //! ```text
-//! python3 -c "import json, scipy.io as s; m = s.loadmat('/work/shared/data/ycbv_real/data/000001-meta.mat'); json.dump({'cls_indexes': m['cls_indexes'].ravel().tolist(), 'factor_depth': float(m['factor_depth'][0, 0]), 'intrinsic_matrix': m['intrinsic_matrix'].tolist(), 'poses': [m['poses'][:, :, i].tolist() for i in range(m['poses'].shape[2])]}, open('ycbv_000001_meta.json', 'w'), indent=1)"
+//! python3 -c "import json, os, scipy.io as s; m = s.loadmat(os.environ['GS2POSE_DATA'] + '/ycbv_real/data/000001-meta.mat'); json.dump({'cls_indexes': m['cls_indexes'].ravel().tolist(), 'factor_depth': float(m['factor_depth'][0, 0]), 'intrinsic_matrix': m['intrinsic_matrix'].tolist(), 'poses': [m['poses'][:, :, i].tolist() for i in range(m['poses'].shape[2])]}, open('ycbv_000001_meta.json', 'w'), indent=1)"
 //! ```
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use common::{median, opaque_init, perturb, pose_errors};
 use icp::{register, GaussianRaycaster, HitRule, IcpOptions, Observation};
@@ -31,10 +31,6 @@ const CLASSES: [&str; 21] = [
 /// Objects with at least this many mask pixels with depth count as "well
 /// visible" and must register within 1 cm.
 const WELL_VISIBLE_PX: usize = 3_000;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/ycbv_real")
-}
 
 struct Meta {
     classes: Vec<u8>,
@@ -68,8 +64,8 @@ fn meta() -> Meta {
     }
 }
 
-fn point_model(class: &str) -> GaussianModel {
-    let text = std::fs::read_to_string(root().join("models").join(class).join("points.xyz")).unwrap();
+fn point_model(root: &Path, class: &str) -> GaussianModel {
+    let text = std::fs::read_to_string(root.join("models").join(class).join("points.xyz")).unwrap();
     let points: Vec<[f32; 3]> = text
         .lines()
         .filter(|l| !l.trim().is_empty())
@@ -83,9 +79,10 @@ fn point_model(class: &str) -> GaussianModel {
 
 #[test]
 fn real_frame_registers_the_well_visible_objects() {
+    let Some(root) = testdata::require("ycbv_real") else { return };
     let meta = meta();
-    let depth_png = image::open(root().join("data/000001-depth.png")).unwrap().into_luma16();
-    let labels = image::open(root().join("data/000001-label.png")).unwrap().into_luma8();
+    let depth_png = image::open(root.join("data/000001-depth.png")).unwrap().into_luma16();
+    let labels = image::open(root.join("data/000001-label.png")).unwrap().into_luma8();
     let (width, height) = depth_png.dimensions();
     let camera = Camera::new(Intrinsics::from_matrix(&meta.k).unwrap(), width, height);
     let depth_m: Vec<f32> = depth_png.pixels().map(|p| (f64::from(p.0[0]) / meta.factor_depth) as f32).collect();
@@ -96,7 +93,7 @@ fn real_frame_registers_the_well_visible_objects() {
         let name = CLASSES[usize::from(class) - 1];
         let mask: Vec<bool> = labels.pixels().map(|p| p.0[0] == class).collect();
         let with_depth = mask.iter().zip(&depth_m).filter(|&(&m, &z)| m && z > 0.0).count();
-        let raycaster = GaussianRaycaster::new(&point_model(name), HitRule::default()).unwrap();
+        let raycaster = GaussianRaycaster::new(&point_model(&root, name), HitRule::default()).unwrap();
         let observation = Observation::new(camera, &depth_m, &mask).unwrap();
         let mut errors = Vec::new();
         for trial in 0..5 {

@@ -108,23 +108,38 @@ fn mix(seed: u64, key: InstanceKey) -> u64 {
 #[derive(Clone, Debug, Default)]
 pub struct CsvPoses {
     by_target: BTreeMap<(u32, u32, u32), Vec<ResultRow>>,
+    /// Why rows of a target could not be read (a NaN, a rotation that is
+    /// none): that target fails with the reason, the others run.
+    bad_rows: BTreeMap<(u32, u32, u32), Vec<String>>,
 }
 
 impl CsvPoses {
     pub fn read(path: &Path) -> Result<Self> {
+        let (rows, bad) = bop::read_results_lenient(path)?;
         let mut by_target: BTreeMap<(u32, u32, u32), Vec<ResultRow>> = BTreeMap::new();
-        for row in bop::read_results(path)? {
+        for row in rows {
             by_target.entry((row.scene_id, row.im_id, row.obj_id)).or_default().push(row);
         }
         for rows in by_target.values_mut() {
             rows.sort_by(|a, b| b.score.total_cmp(&a.score));
         }
-        Ok(Self { by_target })
+        let mut bad_rows: BTreeMap<(u32, u32, u32), Vec<String>> = BTreeMap::new();
+        for row in bad {
+            bad_rows.entry((row.scene_id, row.im_id, row.obj_id)).or_default().push(row.error.to_string());
+        }
+        Ok(Self { by_target, bad_rows })
     }
 
-    /// The poses for object `obj_id` in image (`scene_id`, `im_id`), best first.
-    pub fn poses(&self, scene_id: u32, im_id: u32, obj_id: u32) -> &[ResultRow] {
-        self.by_target.get(&(scene_id, im_id, obj_id)).map_or(&[], Vec::as_slice)
+    /// The poses for object `obj_id` in image (`scene_id`, `im_id`), best
+    /// first; an error naming the bad lines when it has none but some rows
+    /// could not be read, or when it has no row at all.
+    pub fn poses(&self, scene_id: u32, im_id: u32, obj_id: u32) -> Result<&[ResultRow]> {
+        let key = (scene_id, im_id, obj_id);
+        match (self.by_target.get(&key), self.bad_rows.get(&key)) {
+            (Some(rows), _) => Ok(rows),
+            (None, Some(reasons)) => Err(PipelineError::NoInit(format!("the CSV's rows of object {obj_id} are unusable: {}", reasons.join("; ")))),
+            (None, None) => Err(PipelineError::NoInit(format!("the CSV has no pose of object {obj_id} in this image"))),
+        }
     }
 }
 

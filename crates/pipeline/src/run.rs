@@ -89,6 +89,9 @@ pub struct RunSummary {
     pub images_resumed: usize,
     pub instances_ok: usize,
     pub instances_failed: usize,
+    /// Each failed instance (the first of a target's when the whole target
+    /// failed) with its reason, in run order; also in the log.
+    pub failures: Vec<(InstanceKey, String)>,
     pub seconds: f64,
 }
 
@@ -119,21 +122,19 @@ pub fn run_dataset(
 ) -> Result<RunSummary> {
     let started = Instant::now();
     let split = dataset.split(&config.split)?;
-    let done: BTreeSet<(u32, u32)> = if config.out_csv.is_file() {
-        bop::read_results(&config.out_csv)?.iter().map(|r| (r.scene_id, r.im_id)).collect()
-    } else {
-        BTreeSet::new()
-    };
+    if let Some(parent) = config.out_csv.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| PipelineError::io(parent, e))?;
+    }
+    // The writer's lock comes before reading what is done, so that a second
+    // run on the same output stops here instead of redoing every image.
+    let mut writer = ResultsWriter::append(&config.out_csv)?;
+    let done: BTreeSet<(u32, u32)> = bop::read_results(&config.out_csv)?.iter().map(|r| (r.scene_id, r.im_id)).collect();
     let mut images: BTreeMap<(u32, u32), Vec<&Target>> = BTreeMap::new();
     for t in &config.targets {
         images.entry((t.scene_id, t.im_id)).or_default().push(t);
     }
     let mut summary = RunSummary { images: images.len(), ..Default::default() };
     let mut state = RunProgress { images_total: images.len(), ..Default::default() };
-    if let Some(parent) = config.out_csv.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|e| PipelineError::io(parent, e))?;
-    }
-    let mut writer = ResultsWriter::append(&config.out_csv)?;
     let mut log = config.log.as_deref().map(open_log).transpose()?;
     if let Some(dir) = &config.vis_dir {
         std::fs::create_dir_all(dir).map_err(|e| PipelineError::io(dir, e))?;
@@ -154,7 +155,9 @@ pub fn run_dataset(
         let fail = |key: InstanceKey, reason: String, log: &mut Option<LogFile>, state: &mut RunProgress, summary: &mut RunSummary| -> Result<()> {
             state.instances_failed += 1;
             summary.instances_failed += 1;
-            write_log(log, &failed_record(key, init_name, &reason))
+            write_log(log, &failed_record(key, init_name, &reason))?;
+            summary.failures.push((key, reason));
+            Ok(())
         };
         let scene = match scenes.entry(scene_id) {
             Entry::Occupied(known) => &*known.into_mut(),
@@ -374,10 +377,7 @@ fn make_jobs(
             }
         }
         InitSource::Csv(poses) => {
-            let rows = poses.poses(target.scene_id, target.im_id, obj_id);
-            if rows.is_empty() {
-                return Err(PipelineError::NoInit(format!("the CSV has no pose of object {obj_id} in this image")));
-            }
+            let rows = poses.poses(target.scene_id, target.im_id, obj_id)?;
             for (n, row) in rows.iter().take(wanted).enumerate() {
                 let init = row.cam_from_obj;
                 jobs.push(Job { key: key(n), starts: vec![init], mask: pick_mask(&init, None)?, truth: truth_near(&init) });

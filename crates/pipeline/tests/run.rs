@@ -10,17 +10,16 @@ use pipeline::{
     run_dataset, Estimator, GtNoise, InitSource, MaskSource, ModelLibrary, ModelUnits, PipelineOptions, RunConfig, Stages,
 };
 
-fn lmo_models() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lmo/models")
-}
 
 fn shipped_models() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/lmo")
 }
 
-/// Two frames of objects 1 and 5 with depth, and their 3DGS models (mm).
-fn dataset(dir: &Path) -> (bop::Dataset, PathBuf) {
-    let mut config = synth::SynthConfig::new(lmo_models(), dir.join("synth"));
+/// Two frames of objects 1 and 5 with depth, and their 3DGS models (mm);
+/// `None` (the test skips) where the LM-O meshes are missing.
+fn dataset(dir: &Path) -> Option<(bop::Dataset, PathBuf)> {
+    let lmo_models = testdata::require("lmo/models")?;
+    let mut config = synth::SynthConfig::new(lmo_models, dir.join("synth"));
     config.objects = vec![1, 5];
     config.frames_per_scene = 2;
     config.clutter_per_frame = 0;
@@ -34,7 +33,7 @@ fn dataset(dir: &Path) -> (bop::Dataset, PathBuf) {
         let name = format!("obj_{obj_id:06}.ply");
         std::fs::copy(shipped_models().join(&name), models.join(&name)).unwrap();
     }
-    (bop::Dataset::open(dir.join("synth")).unwrap(), models)
+    Some((bop::Dataset::open(dir.join("synth")).unwrap(), models))
 }
 
 fn config(dataset: &bop::Dataset, out: &Path, log: &Path) -> RunConfig {
@@ -66,7 +65,7 @@ fn log_lines(path: &Path) -> Vec<serde_json::Value> {
 #[test]
 fn run_improves_starts_writes_each_target_once_and_resumes() {
     let dir = tempfile::tempdir().unwrap();
-    let (dataset, models_dir) = dataset(dir.path());
+    let Some((dataset, models_dir)) = dataset(dir.path()) else { return };
     let out = dir.path().join("out/gs2pose_synth-test.csv");
     let log = dir.path().join("out/log.jsonl");
     let mut estimator = Estimator::new(render::GpuContext::new().unwrap());
@@ -139,7 +138,7 @@ fn run_improves_starts_writes_each_target_once_and_resumes() {
 #[test]
 fn a_target_without_a_model_is_logged_and_the_run_goes_on() {
     let dir = tempfile::tempdir().unwrap();
-    let (dataset, models_dir) = dataset(dir.path());
+    let Some((dataset, models_dir)) = dataset(dir.path()) else { return };
     std::fs::remove_file(models_dir.join("obj_000005.ply")).unwrap();
     let out = dir.path().join("res.csv");
     let log = dir.path().join("log.jsonl");

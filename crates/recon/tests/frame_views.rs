@@ -7,15 +7,16 @@ use std::path::{Path, PathBuf};
 use bop::Dataset;
 use recon::{FrameId, FrameViewOptions, ReconError, View};
 
-const LMO_MODELS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/lmo/models");
 const APE: u32 = 1;
 const CAT: u32 = 6;
 
-/// A models folder with LM-O's ape and cat only.
-fn small_models(dir: &Path) -> PathBuf {
+/// A models folder with LM-O's ape and cat only; `None` (the test skips)
+/// where the LM-O meshes are missing.
+#[track_caller]
+fn small_models(dir: &Path) -> Option<PathBuf> {
+    let lmo = testdata::require("lmo/models")?;
     let models = dir.join("models_src");
     std::fs::create_dir_all(&models).expect("models folder");
-    let lmo = Path::new(LMO_MODELS);
     let info: serde_json::Map<String, serde_json::Value> =
         serde_json::from_str(&std::fs::read_to_string(lmo.join("models_info.json")).expect("LM-O models_info.json")).expect("JSON");
     let kept: serde_json::Map<_, _> = info.into_iter().filter(|(k, _)| k == "1" || k == "6").collect();
@@ -24,12 +25,14 @@ fn small_models(dir: &Path) -> PathBuf {
         let name = format!("obj_{id:06}.ply");
         std::fs::copy(lmo.join(&name), models.join(&name)).expect("copy model");
     }
-    models
+    Some(models)
 }
 
 /// Two scenes of four frames, the ape 0.35–0.6 m away, among clutter that
-/// occludes it by different amounts.
-fn synthetic_dataset(dir: &Path) -> Dataset {
+/// occludes it by different amounts; `None` as [`small_models`].
+#[track_caller]
+fn synthetic_dataset(dir: &Path) -> Option<Dataset> {
+    let models = small_models(dir)?;
     let out = dir.join("synthetic");
     let config = synth::SynthConfig {
         objects: vec![APE],
@@ -38,10 +41,10 @@ fn synthetic_dataset(dir: &Path) -> Dataset {
         camera: synth::lmo_camera(160, 120),
         seed: 11,
         poses: synth::PoseRanges { distance_m: [0.35, 0.6], ..Default::default() },
-        ..synth::SynthConfig::new(small_models(dir), &out)
+        ..synth::SynthConfig::new(models, &out)
     };
     synth::generate(&config, |_, _| {}).expect("generate");
-    Dataset::open(&out).expect("open")
+    Some(Dataset::open(&out).expect("open"))
 }
 
 /// A frame that shows the ape, as the test reads it from the dataset itself.
@@ -121,7 +124,7 @@ fn check_crop(view: &View, source: &Candidate, centre: &lie::Vector3<f64>) {
 #[test]
 fn frame_views_follow_visibility_every_and_the_frame_list() {
     let tmp = tempfile::tempdir().expect("temp dir");
-    let dataset = synthetic_dataset(tmp.path());
+    let Some(dataset) = synthetic_dataset(tmp.path()) else { return };
     let all = candidates(&dataset);
     // Between the two least visible instances: the least visible one fails.
     let mut visib: Vec<f64> = all.iter().map(|c| c.visib_fract).collect();
@@ -188,7 +191,7 @@ fn frame_views_follow_visibility_every_and_the_frame_list() {
 #[test]
 fn frame_lists_are_read_from_json_or_targets_files_and_checked() {
     let tmp = tempfile::tempdir().expect("temp dir");
-    let dataset = synthetic_dataset(tmp.path());
+    let Some(dataset) = synthetic_dataset(tmp.path()) else { return };
     let all = candidates(&dataset);
     let list_path = tmp.path().join("frames.json");
     let entries: Vec<serde_json::Value> =

@@ -15,8 +15,9 @@ fn truth() -> Se3 {
 
 #[test]
 fn refuses_bad_input() {
+    let Some(ape) = load_mesh(1) else { return };
     let mut gpu = gpu();
-    let host = model_from_mesh(&load_mesh(1), 500, 1.0, 1);
+    let host = model_from_mesh(&ape, 500, 1.0, 1);
     let model = GpuModel::upload(&gpu.ctx, &host).unwrap();
     let camera = camera();
     let target = render_target(&mut gpu, &model, &truth(), &camera);
@@ -51,7 +52,7 @@ fn refuses_bad_input() {
     let empty = GaussianModel::default();
     assert!(matches!(run(&observed, &model, &empty, truth(), &options), RefineError::EmptyModel));
 
-    let other = model_from_mesh(&load_mesh(1), 400, 1.0, 1);
+    let other = model_from_mesh(&ape, 400, 1.0, 1);
     assert!(matches!(run(&observed, &model, &other, truth(), &options), RefineError::ModelMismatch { .. }));
 
     let short = &target.rgb[1..];
@@ -71,8 +72,9 @@ fn refuses_bad_input() {
 
 #[test]
 fn an_absurd_learning_rate_never_returns_a_worse_pose() {
+    let Some(ape) = load_mesh(1) else { return };
     let mut gpu = gpu();
-    let host = model_from_mesh(&load_mesh(1), 1000, 1.0, 2);
+    let host = model_from_mesh(&ape, 1000, 1.0, 2);
     let model = GpuModel::upload(&gpu.ctx, &host).unwrap();
     let camera = camera();
     let target = render_target(&mut gpu, &model, &truth(), &camera);

@@ -13,8 +13,9 @@ use render::GpuModel;
 
 #[test]
 fn pixels_hidden_by_an_occluder_do_not_pull_the_pose() {
+    let Some(ape) = load_mesh(1) else { return };
     let mut gpu = gpu();
-    let host = model_from_mesh(&load_mesh(1), 2000, 1.0, 7);
+    let host = model_from_mesh(&ape, 2000, 1.0, 7);
     let model = GpuModel::upload(&gpu.ctx, &host).unwrap();
     let camera = camera();
     let truth = pose([2.0, 0.4, -0.3], [0.02, -0.01, 0.8]);

@@ -12,8 +12,8 @@ use render::GpuModel;
 
 #[test]
 fn refines_synthetic_rgbd_from_ten_degrees_and_a_centimetre() {
+    let Some(mesh) = load_mesh(1) else { return };
     let mut gpu = gpu();
-    let mesh = load_mesh(1);
     let camera = camera();
     let mut rng = ChaCha8Rng::seed_from_u64(21);
     let options = short_options(50, 64);

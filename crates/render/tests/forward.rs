@@ -79,9 +79,13 @@ fn framing_pose(model: &GaussianModel, camera: &Camera) -> Se3 {
 
 #[test]
 fn real_models_match_the_reference() {
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/3dgs");
-    for name in ["donut_sh0.ply", "plane_sh3.ply"] {
-        let model = GaussianModel::load_ply(format!("{root}/{name}")).expect("load the PLY");
+    // assets/ ships the donut unchanged, so it is checked without the data
+    // folder too; the SH-3 plane is only there.
+    let donut = std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../assets/models/donut_sh0.ply"));
+    let plane = testdata::require("3dgs/plane_sh3.ply");
+    for (name, path) in [("donut_sh0.ply", Some(donut)), ("plane_sh3.ply", plane)] {
+        let Some(path) = path else { continue };
+        let model = GaussianModel::load_ply(path).expect("load the PLY");
         let camera = Camera::new(Intrinsics::new(150.0, 150.0, 63.5, 63.5).expect("intrinsics"), 128, 128);
         let pose = framing_pose(&model, &camera);
         check_against_reference(&model, &pose, &camera, &RenderSettings::default(), name);

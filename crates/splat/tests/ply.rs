@@ -7,14 +7,18 @@ use ply_rs_bw::ply::{DefaultElement, Property};
 use splat::model::sh_coeffs_for_degree;
 use splat::{GaussianModel, PlyProblem, SplatError};
 
+/// assets/ ships the donut unchanged, so its tests run without the data folder.
 const DONUT: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../shared/data/3dgs/donut_sh0.ply"
+    "/../../assets/models/donut_sh0.ply"
 );
-const PLANE: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../../../shared/data/3dgs/plane_sh3.ply"
-);
+
+/// The SH-3 plane of the test data folder; `None` (the test skips) where it
+/// is missing.
+#[track_caller]
+fn plane() -> Option<PathBuf> {
+    testdata::require("3dgs/plane_sh3.ply")
+}
 
 /// The vertex rows of a PLY file as name → value maps, read without our loader.
 fn raw_vertices(bytes: &[u8]) -> Vec<DefaultElement> {
@@ -158,8 +162,9 @@ fn donut_loads_with_the_file_values_and_round_trips_bit_exact() {
 
 #[test]
 fn plane_sh3_round_trips_to_the_identical_file() {
-    let original = std::fs::read(PLANE).unwrap();
-    let model = GaussianModel::load_ply(PLANE).unwrap();
+    let Some(plane) = plane() else { return };
+    let original = std::fs::read(&plane).unwrap();
+    let model = GaussianModel::load_ply(&plane).unwrap();
     assert_eq!(model.len(), 13_982);
     assert_eq!(model.sh_degree, 3);
     assert_eq!(model.sh.len(), model.len() * 16);
@@ -406,8 +411,9 @@ fn missing_f_rest_index_is_named() {
 
 #[test]
 fn truncated_binary_file_is_reported() {
+    let Some(plane) = plane() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let bytes = std::fs::read(PLANE).unwrap();
+    let bytes = std::fs::read(plane).unwrap();
     let path = write_temp(&dir, "truncated.ply", &bytes[..bytes.len() - 100]);
     let (problem, message) = load_error(&path);
     assert!(

@@ -532,9 +532,10 @@ fn render_output_is_the_f32_copy_of_the_f64_images() {
 /// The trained donut from the INRIA PLY renders a plausible, non-empty image.
 #[test]
 fn real_donut_renders_a_nonempty_image() {
+    // assets/ ships the donut unchanged, so this runs without the data folder.
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/3dgs/donut_sh0.ply"
+        "/../../assets/models/donut_sh0.ply"
     );
     let model = GaussianModel::load_ply(path).unwrap();
     let (lo, hi) = model.bounding_box().unwrap();

@@ -9,11 +9,13 @@ use std::path::{Path, PathBuf};
 use bop::Dataset;
 use synth::{compute_masks, frame_gt, generate, lmo_camera, load_models, models_info, SynthConfig, SynthError};
 
-/// A models folder with LM-O's ape (annotated) and cat (clutter) only.
-fn small_models(dir: &Path) -> PathBuf {
+/// A models folder with LM-O's ape (annotated) and cat (clutter) only;
+/// `None` (the test skips) where LM-O is missing.
+#[track_caller]
+fn small_models(dir: &Path) -> Option<PathBuf> {
     let models = dir.join("models_src");
-    synth::copy_models(&Path::new(common::LMO).join("models"), &[1, 6], &models).expect("copy the LM-O models");
-    models
+    synth::copy_models(&common::lmo()?.join("models"), &[1, 6], &models).expect("copy the LM-O models");
+    Some(models)
 }
 
 fn config(models: &Path, out: PathBuf, seed: u64) -> SynthConfig {
@@ -47,7 +49,7 @@ fn files(root: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 #[test]
 fn a_generated_dataset_reopens_and_its_ground_truth_rerenders_to_its_masks() {
     let tmp = tempfile::tempdir().unwrap();
-    let models_dir = small_models(tmp.path());
+    let Some(models_dir) = small_models(tmp.path()) else { return };
     let out = tmp.path().join("synthetic");
     let mut calls = 0;
     let summary = generate(&config(&models_dir, out.clone(), 7), |done, total| {
@@ -117,7 +119,7 @@ fn rendered_depth(camera: &lie::Camera, model: &synth::Model, pose: &lie::Se3, i
 #[test]
 fn the_same_seed_gives_the_same_bytes_and_another_seed_other_images() {
     let tmp = tempfile::tempdir().unwrap();
-    let models_dir = small_models(tmp.path());
+    let Some(models_dir) = small_models(tmp.path()) else { return };
     let small = |out: PathBuf, seed| SynthConfig { scenes: 1, frames_per_scene: 2, camera: lmo_camera(96, 72), ..config(&models_dir, out, seed) };
     for (name, seed) in [("a", 3), ("b", 3), ("c", 4)] {
         generate(&small(tmp.path().join(name), seed), |_, _| {}).unwrap();
@@ -132,7 +134,7 @@ fn the_same_seed_gives_the_same_bytes_and_another_seed_other_images() {
 #[test]
 fn bad_models_and_settings_are_named_in_the_error() {
     let tmp = tempfile::tempdir().unwrap();
-    let models_dir = small_models(tmp.path());
+    let Some(models_dir) = small_models(tmp.path()) else { return };
     let out = tmp.path().join("out");
     let err = generate(&SynthConfig { objects: vec![3], ..config(&models_dir, out.clone(), 0) }, |_, _| {}).unwrap_err();
     assert!(matches!(&err, SynthError::UnknownObject { obj_id: 3, .. }), "{err}");
@@ -152,8 +154,9 @@ fn bad_models_and_settings_are_named_in_the_error() {
 
 #[test]
 fn copying_an_unlisted_model_names_the_models_info() {
+    let Some(lmo) = common::lmo() else { return };
     let tmp = tempfile::tempdir().unwrap();
-    let err = synth::copy_models(&Path::new(common::LMO).join("models"), &[1, 99], &tmp.path().join("models")).unwrap_err();
+    let err = synth::copy_models(&lmo.join("models"), &[1, 99], &tmp.path().join("models")).unwrap_err();
     assert!(matches!(err, SynthError::UnknownObject { obj_id: 99, .. }), "{err}");
     assert!(err.to_string().contains("models_info.json"), "{err}");
 }

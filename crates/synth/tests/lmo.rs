@@ -3,24 +3,25 @@
 mod common;
 
 use std::collections::BTreeMap;
-use std::path::Path;
 
 use bop::{BBox, Dataset, GtInfo};
 use rayon::prelude::*;
 use synth::{frame_gt, load_models, models_info, object_gt, Model, Visibility};
 
-fn lmo_scene() -> (Dataset, bop::Scene) {
-    let dataset = Dataset::open(common::LMO).unwrap();
+/// `None` (the test skips) where LM-O is missing.
+#[track_caller]
+fn lmo_scene() -> Option<(Dataset, bop::Scene)> {
+    let dataset = Dataset::open(common::lmo()?).unwrap();
     let scene = dataset.split("test").unwrap().scene(2).unwrap();
-    (dataset, scene)
+    Some((dataset, scene))
 }
 
 #[test]
 fn the_ape_at_its_ground_truth_pose_matches_bops_box_and_pixel_count() {
-    let (_, scene) = lmo_scene();
+    let Some((dataset, scene)) = lmo_scene() else { return };
     let frame = &scene.frames()[0];
     let camera = frame.camera().unwrap();
-    let ape = Model::load(&Path::new(common::LMO).join("models/obj_000001.ply")).unwrap();
+    let ape = Model::load(&dataset.root().join("models/obj_000001.ply")).unwrap();
     let gt = frame.gt.iter().find(|g| g.obj_id == 1).unwrap();
     let bop_info = gt.info.unwrap();
     let shared = synth::rasterize(&camera, &[synth::Instance { model: &ape, cam_from_obj: gt.cam_from_obj }]);
@@ -60,7 +61,7 @@ fn distribution(name: &str, mut values: Vec<f64>) -> Vec<f64> {
 /// for the README (`-- --nocapture`).
 #[test]
 fn on_all_frames_silhouettes_match_bop_and_visibility_rarely_falls_below_it() {
-    let (dataset, scene) = lmo_scene();
+    let Some((dataset, scene)) = lmo_scene() else { return };
     let info = models_info(&dataset.root().join("models")).unwrap();
     let frames = scene.frames();
     assert_eq!(frames.len(), 100);

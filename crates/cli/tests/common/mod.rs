@@ -5,9 +5,11 @@ use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// The LM-O meshes of `shared/data`.
-pub fn lmo_models() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lmo/models")
+/// The LM-O meshes of the test data folder; `None` (the test skips) where
+/// they are missing.
+#[track_caller]
+pub fn lmo_models() -> Option<PathBuf> {
+    testdata::require("lmo/models")
 }
 
 /// A fresh folder of this test run (the cli crate has no tempfile).
@@ -19,11 +21,13 @@ pub fn fresh_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// A models folder of `dir` with only these LM-O objects (small meshes read fast).
-pub fn lmo_model_subset(dir: &Path, obj_ids: &[u32]) -> PathBuf {
+/// A models folder of `dir` with only these LM-O objects (small meshes read
+/// fast); `None` as [`lmo_models`].
+#[track_caller]
+pub fn lmo_model_subset(dir: &Path, obj_ids: &[u32]) -> Option<PathBuf> {
     let models = dir.join("models_src");
-    synth::copy_models(&lmo_models(), obj_ids, &models).expect("copy the LM-O models");
-    models
+    synth::copy_models(&lmo_models()?, obj_ids, &models).expect("copy the LM-O models");
+    Some(models)
 }
 
 /// A path as a command-line argument (test paths are UTF-8).

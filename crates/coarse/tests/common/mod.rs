@@ -2,8 +2,6 @@
 //! synth mesh rasterizer: each pixel's NOCS value is the object point its
 //! ray hits, so PnP on clean data must recover the pose exactly.
 
-use std::path::Path;
-
 use coarse::{CropWindow, NocsBox, NocsImage};
 use lie::{Intrinsics, Se3, So3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -19,16 +17,15 @@ pub struct Scene {
     pub mask: bop::Mask,
 }
 
-pub fn lmo_dir() -> &'static Path {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/lmo"))
-}
-
 /// A 160×160 window of the 640×480 LM-O frame around the object at a
-/// tilted pose 0.6 m away, with the window's offset in `nocs.window`.
-pub fn ape_scene() -> Scene {
-    let info = bop::read_models_info(&lmo_dir().join("models/models_info.json")).expect("models_info.json");
+/// tilted pose 0.6 m away, with the window's offset in `nocs.window`;
+/// `None` (the test skips) where the LM-O data is missing.
+#[track_caller]
+pub fn ape_scene() -> Option<Scene> {
+    let lmo_dir = testdata::require("lmo")?;
+    let info = bop::read_models_info(&lmo_dir.join("models/models_info.json")).expect("models_info.json");
     let model_box = NocsBox::from_model_info(&info[&OBJ_ID]).expect("box");
-    let model = synth::Model::load(&lmo_dir().join(format!("models/obj_{OBJ_ID:06}.ply"))).expect("mesh");
+    let model = synth::Model::load(&lmo_dir.join(format!("models/obj_{OBJ_ID:06}.ply"))).expect("mesh");
     let frame = lie::Camera::new(synth::LMO_INTRINSICS, 640, 480);
     let cam_from_obj = Se3::new(So3::exp(&Vector3::new(0.9, -0.6, 0.4)), Vector3::new(0.03, -0.02, 0.6));
     let centre = frame.intrinsics.project(&cam_from_obj.translation);
@@ -48,13 +45,13 @@ pub fn ape_scene() -> Scene {
         nocs[idx] = model_box.nocs(&obj_from_cam.transform(&p_cam));
         inside[idx] = true;
     }
-    Scene {
+    Some(Scene {
         intrinsics: frame.intrinsics,
         cam_from_obj,
         model_box,
         nocs: NocsImage { width: size, height: size, nocs, confidence: None, window: CropWindow { x0: x0 as f64, y0: y0 as f64, scale: 1.0 } },
         mask: bop::Mask { width: size, height: size, inside },
-    }
+    })
 }
 
 /// Replaces the NOCS value of `fraction` of the mask's pixels with uniform noise.

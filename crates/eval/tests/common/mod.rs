@@ -10,8 +10,11 @@ use bop::{Dataset, ResultRow, Scene, Split, Target};
 use eval::{evaluate, EvalOptions, Metric, Report};
 use lie::Se3;
 
-pub fn lmo_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lmo")
+/// The LM-O copy of the test data folder; `None` (the test skips) where it
+/// is missing.
+#[track_caller]
+pub fn lmo_root() -> Option<PathBuf> {
+    testdata::require("lmo")
 }
 
 pub struct Lmo {
@@ -20,17 +23,19 @@ pub struct Lmo {
     pub targets: Vec<Target>,
 }
 
-pub fn lmo() -> Lmo {
-    let dataset = Dataset::open(lmo_root()).expect("LM-O opens");
+/// LM-O opened; `None` as [`lmo_root`].
+#[track_caller]
+pub fn lmo() -> Option<Lmo> {
+    let dataset = Dataset::open(lmo_root()?).expect("LM-O opens");
     let split = dataset.split("test").expect("LM-O has a test split");
     let targets = dataset
         .targets_bop19()
         .expect("LM-O has test_targets_bop19.json");
-    Lmo {
+    Some(Lmo {
         dataset,
         split,
         targets,
-    }
+    })
 }
 
 /// One row per ground-truth instance of every target object, score 1,

@@ -10,8 +10,11 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use splat::{GaussianModel, InitOptions};
 
-pub fn lmo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lmo")
+/// The LM-O copy of the test data folder; `None` (the test skips) where it
+/// is missing.
+#[track_caller]
+pub fn lmo_root() -> Option<PathBuf> {
+    testdata::require("lmo")
 }
 
 /// An opaque Gaussian model of a mesh: `n` surface samples as thin discs in
@@ -34,11 +37,13 @@ pub struct LmoObject {
     pub gaussians: GaussianModel,
 }
 
-pub fn lmo_object(obj_id: u32, gaussians: usize) -> LmoObject {
-    let dataset = bop::Dataset::open(lmo_root()).unwrap();
+/// `None` as [`lmo_root`].
+#[track_caller]
+pub fn lmo_object(obj_id: u32, gaussians: usize) -> Option<LmoObject> {
+    let dataset = bop::Dataset::open(lmo_root()?).unwrap();
     let mesh = dataset.model(obj_id).unwrap();
     let drawable = synth::Model::from_mesh(&mesh, Path::new("lmo")).unwrap();
-    LmoObject { obj_id, mesh: drawable, gaussians: gaussians_from_mesh(&mesh, gaussians, u64::from(obj_id)) }
+    Some(LmoObject { obj_id, mesh: drawable, gaussians: gaussians_from_mesh(&mesh, gaussians, u64::from(obj_id)) })
 }
 
 /// A uniformly random rotation.

@@ -2,7 +2,7 @@
 //! Gaussian model of an LM-O mesh, pose noise and pose errors.
 #![allow(dead_code)] // each test binary uses a different subset
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard, OnceLock};
 
 use lie::{Camera, Se3, So3, Vector3, Vector6};
@@ -32,12 +32,17 @@ pub fn gpu() -> MutexGuard<'static, Gpu> {
     .unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
-pub fn lmo_model_path(obj_id: u32) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("../../../shared/data/lmo/models/obj_{obj_id:06}.ply"))
+/// The LM-O mesh of `obj_id` in the test data folder; `None` (the test
+/// skips) where it is missing.
+#[track_caller]
+pub fn lmo_model_path(obj_id: u32) -> Option<PathBuf> {
+    testdata::require(&format!("lmo/models/obj_{obj_id:06}.ply"))
 }
 
-pub fn load_mesh(obj_id: u32) -> bop::Mesh {
-    bop::Mesh::from_ply(&lmo_model_path(obj_id)).expect("the LM-O models in ../shared/data/lmo")
+/// `None` as [`lmo_model_path`].
+#[track_caller]
+pub fn load_mesh(obj_id: u32) -> Option<bop::Mesh> {
+    Some(bop::Mesh::from_ply(&lmo_model_path(obj_id)?).expect("the LM-O models of the test data folder"))
 }
 
 /// The sRGB transfer function inverted, as `synth` applies it to vertex
@@ -150,7 +155,8 @@ pub fn pose(axis_angle: [f64; 3], translation: [f64; 3]) -> Se3 {
 /// A frame of the mesh drawn by `synth` (not by the splatting renderer)
 /// under `light`, on black: linear colour, depth in metres, the object's mask.
 pub fn synth_target(mesh: &bop::Mesh, cam_from_obj: &Se3, camera: &Camera, light: &synth::Light) -> Target {
-    let model = synth::Model::from_mesh(mesh, &lmo_model_path(1)).unwrap();
+    // The path only names the mesh in errors; `mesh` is already loaded.
+    let model = synth::Model::from_mesh(mesh, Path::new("lmo/models/obj_000001.ply")).unwrap();
     let gbuffer = synth::rasterize(camera, &[synth::Instance { model: &model, cam_from_obj: *cam_from_obj }]);
     let background = vec![[0.0; 3]; gbuffer.depth_m.len()];
     Target {

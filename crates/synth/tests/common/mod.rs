@@ -1,7 +1,7 @@
 //! Small meshes and cameras shared by the tests.
 #![allow(dead_code)]
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use bop::Mesh;
 use lie::{Camera, Intrinsics};
@@ -38,4 +38,9 @@ pub fn cube(side: f32) -> Model {
     model(vertices, triangles, None)
 }
 
-pub const LMO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/lmo");
+/// The LM-O copy of the test data folder; `None` (the test skips) where it
+/// is missing.
+#[track_caller]
+pub fn lmo() -> Option<PathBuf> {
+    testdata::require("lmo")
+}
