@@ -123,7 +123,7 @@ impl PyPoseNet {
                     "bbox {b:?} has no area (width and height must be positive)"
                 )))
             }
-            None => pipeline::mask_bbox(&mask).ok_or_else(|| {
+            None => mask.bbox().ok_or_else(|| {
                 PyValueError::new_err(
                     "the mask is empty: give a bbox, or a mask with the object in it",
                 )

@@ -41,6 +41,15 @@ impl Mask {
     pub fn count(&self) -> usize {
         self.inside.iter().filter(|&&v| v).count()
     }
+
+    /// BOP's box of the pixels inside (`bbox_visib` of a visibility mask);
+    /// `None` for an empty mask.
+    pub fn bbox(&self) -> Option<crate::BBox> {
+        let width = self.width as usize;
+        crate::BBox::of_pixels(
+            self.inside.iter().enumerate().filter(|(_, &v)| v).map(|(i, _)| ((i % width) as i64, (i / width) as i64)),
+        )
+    }
 }
 
 pub(crate) fn decode(path: &Path) -> Result<DynamicImage> {

@@ -88,6 +88,24 @@ pub struct BBox {
     pub height: i32,
 }
 
+impl BBox {
+    /// bop_toolkit's `calc_2d_bbox` of some pixels: `[x_min, y_min, x_max −
+    /// x_min, y_max − y_min]` (so one pixel has width 0), unclipped, as BOP
+    /// writes `bbox_obj` and `bbox_visib`; `None` without pixels.
+    pub fn of_pixels(pixels: impl IntoIterator<Item = (i64, i64)>) -> Option<Self> {
+        let mut bounds: Option<(i64, i64, i64, i64)> = None;
+        for (x, y) in pixels {
+            bounds = Some(match bounds {
+                None => (x, y, x, y),
+                Some((x0, y0, x1, y1)) => (x0.min(x), y0.min(y), x1.max(x), y1.max(y)),
+            });
+        }
+        let (x0, y0, x1, y1) = bounds?;
+        let int = |v: i64| v.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+        Some(Self { x: int(x0), y: int(y0), width: int(x1 - x0), height: int(y1 - y0) })
+    }
+}
+
 impl From<[i32; 4]> for BBox {
     fn from([x, y, width, height]: [i32; 4]) -> Self {
         Self {

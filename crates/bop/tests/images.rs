@@ -113,3 +113,14 @@ fn gray_images_and_camera_without_camera_json() {
         .transform(&nalgebra::Vector3::new(0.1, 0.0, 0.0));
     assert_relative_eq!(p, nalgebra::Vector3::new(0.005, 0.1, 0.7), epsilon = 1e-12);
 }
+
+#[test]
+fn a_mask_box_is_bop_toolkits_calc_2d_bbox() {
+    let mut mask = bop::Mask { width: 6, height: 5, inside: vec![false; 30] };
+    assert!(mask.bbox().is_none());
+    mask.inside[6 + 2] = true;
+    // One pixel: width and height 0, as bop_toolkit writes it.
+    assert_eq!(mask.bbox(), Some(bop::BBox { x: 2, y: 1, width: 0, height: 0 }));
+    mask.inside[3 * 6 + 4] = true;
+    assert_eq!(mask.bbox(), Some(bop::BBox { x: 2, y: 1, width: 2, height: 2 }));
+}

@@ -5,6 +5,7 @@ mod demo_cmd;
 mod eval_cmd;
 mod nocs_cmd;
 mod parse;
+mod progress;
 mod reconstruct_cmd;
 mod run_cmd;
 mod render_cmd;

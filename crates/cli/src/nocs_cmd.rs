@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
+use crate::progress::Progress;
 
 #[derive(Args)]
 pub struct NocsDataArgs {
@@ -73,14 +73,6 @@ pub fn run(args: &NocsDataArgs) -> Result<()> {
     Ok(())
 }
 
-fn progress_bar(template: &str) -> ProgressBar {
-    let bar = ProgressBar::new(0);
-    if let Ok(style) = ProgressStyle::with_template(template) {
-        bar.set_style(style);
-    }
-    bar
-}
-
 fn real(args: &NocsDataArgs, dataset_dir: &Path) -> Result<synth::NocsDataSummary> {
     let dataset = bop::Dataset::open(dataset_dir).with_context(|| format!("opening the BOP dataset {}", dataset_dir.display()))?;
     let list = |path: &Option<PathBuf>| -> Result<Option<BTreeSet<bop::FrameId>>> {
@@ -99,25 +91,19 @@ fn real(args: &NocsDataArgs, dataset_dir: &Path) -> Result<synth::NocsDataSummar
         seed: args.seed,
         out_dir: args.out.clone(),
     };
-    let bar = progress_bar("{bar:40} {pos}/{len} frames, {eta} left");
-    let summary = synth::generate_real_nocs_data(&dataset, &config, |done, total| {
-        bar.set_length(total as u64);
-        bar.set_position(done as u64);
-    })
+    let bar = Progress::new("nocs-data", "frames", None);
+    let summary = synth::generate_real_nocs_data(&dataset, &config, |done, total| bar.update(done as u64, total as u64, ""))
     .with_context(|| format!("writing NOCS crops of {} to {}", dataset_dir.display(), args.out.display()))?;
-    bar.finish_and_clear();
+    bar.finish();
     Ok(summary)
 }
 
 fn synthetic(args: &NocsDataArgs, models: &Path) -> Result<synth::NocsDataSummary> {
     let scene = synth::SynthConfig { objects: args.objects.clone(), seed: args.seed, light_variation: args.light_variation, ..synth::SynthConfig::new(models, &args.out) };
     let config = synth::NocsDataConfig { scene, samples_per_object: args.samples, size: args.size, crop_scale: args.crop_scale, min_visib_fract: args.min_visib_fract };
-    let bar = progress_bar("{bar:40} {pos}/{len} frames at most, {eta} left");
-    let summary = synth::generate_nocs_data(&config, |done, budget| {
-        bar.set_length(budget as u64);
-        bar.set_position(done as u64);
-    })
+    let bar = Progress::new("nocs-data", "frames at most", None);
+    let summary = synth::generate_nocs_data(&config, |done, budget| bar.update(done as u64, budget as u64, ""))
     .with_context(|| format!("writing NOCS crops to {}", args.out.display()))?;
-    bar.finish_and_clear();
+    bar.finish();
     Ok(summary)
 }

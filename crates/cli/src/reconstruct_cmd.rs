@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use indicatif::{ProgressBar, ProgressStyle};
+use crate::progress::Progress;
 use recon::{FrameViewOptions, MeshViewOptions, ReconOptions, ViewSampling};
 
 #[derive(clap::Args)]
@@ -136,14 +136,10 @@ pub fn run(args: &ReconstructArgs) -> anyhow::Result<()> {
         ReconOptions { seed: args.seed, isotropic_weight: args.isotropic_weight, ..ReconOptions::new(args.iters) };
 
     let ctx = render::GpuContext::new()?;
-    let bar = ProgressBar::new(args.iters as u64);
-    if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} {msg} {eta} left") {
-        bar.set_style(style);
-    }
+    let bar = Progress::new("reconstruct", "iterations", None);
     let (model, report) = recon::reconstruct_on(&ctx, &train, init, &options, |p| {
-        bar.set_position(p.iteration as u64);
         let psnr = p.psnr.map_or(String::new(), |v| format!(" PSNR {v:.1} dB"));
-        bar.set_message(format!("loss {:.4}{psnr} {} Gaussians", p.loss, p.gaussians));
+        bar.update(p.iteration as u64, args.iters as u64, &format!("loss {:.4}{psnr} {} Gaussians", p.loss, p.gaussians));
     })?;
     bar.finish();
 

@@ -5,7 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::progress::Progress;
 use pipeline::{
     CoarseInit, CoarseSource, CoarseStage, CsvPoses, Detections, Estimator, GtNoise, IcpStarts, InitSource, MaskSource, ModelLibrary, ModelUnits, PipelineOptions,
     RunConfig, RunSummary, Stages, TemplateInit, MatchOptions, TemplateOptions,
@@ -166,22 +167,12 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
         vis_dir: args.vis.clone(),
         log: args.log.clone(),
     };
-    let bar = ProgressBar::new(0);
-    if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} images {msg} [{per_sec}, {eta} left]") {
-        bar.set_style(style);
-    }
+    let bar = Progress::new("run", "images", Some(1));
     let summary = pipeline::run_dataset(&dataset, &mut models, &mut estimator, &mut config, |p| {
         if let Some(note) = &p.note {
-            // A hidden bar (stderr not a terminal) drops what it is asked to print.
-            if bar.is_hidden() {
-                eprintln!("{note}");
-            } else {
-                bar.println(note);
-            }
+            bar.note(note);
         }
-        bar.set_length(p.images_total as u64);
-        bar.set_position(p.images_done as u64);
-        bar.set_message(format!("{} ok, {} failed", p.instances_ok, p.instances_failed));
+        bar.update(p.images_done as u64, p.images_total as u64, &format!("{} ok, {} failed", p.instances_ok, p.instances_failed));
     })
     .with_context(|| format!("run over {} stopped; finished images are in {}", args.dataset.display(), args.out.display()))?;
     bar.finish();

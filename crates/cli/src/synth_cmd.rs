@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
+use crate::progress::Progress;
 
 #[derive(Args)]
 pub struct SynthArgs {
@@ -71,9 +71,9 @@ pub fn run_synth(args: &SynthArgs) -> Result<()> {
         let [lo, hi] = crate::parse::numbers::<2>(range, "--distance-mm")?;
         config.poses.distance_m = [lo * 1e-3, hi * 1e-3];
     }
-    let bar = frame_bar();
+    let bar = frame_bar("synth");
     let summary = synth::generate(&config, |done, total| advance(&bar, done, total))?;
-    bar.finish_and_clear();
+    bar.finish();
     eprintln!("synth: {} frames, {} annotated instances in {}", summary.frames, summary.instances, args.out.display());
     if let Some(vis) = &args.vis {
         write_overlays(&bop::Dataset::open(&args.out)?, &config.split, vis)?;
@@ -83,10 +83,10 @@ pub fn run_synth(args: &SynthArgs) -> Result<()> {
 
 pub fn run_masks(args: &MasksArgs) -> Result<()> {
     let dataset = bop::Dataset::open(&args.dataset)?;
-    let bar = frame_bar();
+    let bar = frame_bar("masks");
     let summary = synth::compute_masks(&dataset, &args.split, |done, total| advance(&bar, done, total))
         .with_context(|| format!("computing masks of {} ({})", args.dataset.display(), args.split))?;
-    bar.finish_and_clear();
+    bar.finish();
     eprintln!(
         "masks: {} instances in {} frames ({} with depth; the others know only the annotated occluders)",
         summary.instances, summary.frames, summary.frames_with_depth
@@ -98,23 +98,18 @@ pub fn run_masks(args: &MasksArgs) -> Result<()> {
 }
 
 fn write_overlays(dataset: &bop::Dataset, split: &str, vis: &Path) -> Result<()> {
-    let bar = frame_bar();
+    let bar = frame_bar("overlays");
     let written = synth::write_overlays(dataset, split, vis, |done, total| advance(&bar, done, total))
         .with_context(|| format!("drawing overlays into {}", vis.display()))?;
-    bar.finish_and_clear();
+    bar.finish();
     eprintln!("overlays: {written} images in {}", vis.display());
     Ok(())
 }
 
-fn frame_bar() -> ProgressBar {
-    let bar = ProgressBar::new(0);
-    if let Ok(style) = ProgressStyle::with_template("{bar:40} {pos}/{len} frames, {eta} left") {
-        bar.set_style(style);
-    }
-    bar
+fn frame_bar(name: &'static str) -> Progress {
+    Progress::new(name, "frames", None)
 }
 
-fn advance(bar: &ProgressBar, done: usize, total: usize) {
-    bar.set_length(total as u64);
-    bar.set_position(done as u64);
+fn advance(bar: &Progress, done: usize, total: usize) {
+    bar.update(done as u64, total as u64, "");
 }

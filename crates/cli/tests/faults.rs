@@ -61,6 +61,8 @@ fn a_nan_row_of_an_init_csv_fails_its_target_alone_and_the_exit_status_says_so()
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(3), "some targets failed: exit status 3\n{stderr}");
     assert!(stderr.contains("1 instances estimated, 1 failed"), "{stderr}");
+    // No terminal here: a line per image instead of the bar.
+    assert!(stderr.contains("run: 1/2 images") && stderr.contains("run: 2/2 images 1 ok, 1 failed"), "{stderr}");
     assert!(stderr.contains(&format!("image {} object 1", bad.im_id)) && stderr.contains("non-finite"), "{stderr}");
     let written = bop::read_results(&out).unwrap();
     assert_eq!(written.len(), 1, "the good row's target was estimated");

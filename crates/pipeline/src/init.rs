@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::str::FromStr;
 
-use bop::{BBox, Mask, ResultRow};
+use bop::{Mask, ResultRow};
 use coarse::{CoarseOptions, CoarsePose, PoseNet};
 use lie::{Intrinsics, Se3, So3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -157,7 +157,7 @@ impl CoarseInit {
 
     /// The coarse pose of `obj_id` inside `mask` (frame-sized) of `rgb`.
     pub fn estimate(&mut self, rgb: &image::RgbImage, mask: &Mask, intrinsics: &Intrinsics, obj_id: u32) -> Result<CoarsePose> {
-        let bbox = mask_bbox(mask).ok_or_else(|| PipelineError::NoMask("the object mask is empty".into()))?;
+        let bbox = mask.bbox().ok_or_else(|| PipelineError::NoMask("the object mask is empty".into()))?;
         let model_box = *self.net.nocs_box(obj_id).ok_or_else(|| {
             PipelineError::NoInit(format!("the Pose-Unet knows objects {:?}, not {obj_id}", self.net.object_ids()))
         })?;
@@ -265,19 +265,6 @@ pub fn coarse_starts(
     Ok(starts)
 }
 
-/// The tight box of a mask's pixels (BOP's `bbox_visib` of the mask).
-pub fn mask_bbox(mask: &Mask) -> Option<BBox> {
-    let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
-    for y in 0..mask.height {
-        for x in 0..mask.width {
-            if mask.get(x, y) {
-                (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
-            }
-        }
-    }
-    (x0 <= x1).then(|| BBox { x: x0 as i32, y: y0 as i32, width: (x1 - x0 + 1) as i32, height: (y1 - y0 + 1) as i32 })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -301,13 +288,4 @@ mod tests {
         assert!("ten,1".parse::<GtNoise>().unwrap_err().contains("ten"));
     }
 
-    #[test]
-    fn mask_bbox_is_tight() {
-        let mut mask = Mask { width: 6, height: 5, inside: vec![false; 30] };
-        assert!(mask_bbox(&mask).is_none());
-        mask.inside[6 + 2] = true;
-        mask.inside[3 * 6 + 4] = true;
-        let b = mask_bbox(&mask).unwrap();
-        assert_eq!((b.x, b.y, b.width, b.height), (2, 1, 3, 3));
-    }
 }

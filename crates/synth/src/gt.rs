@@ -72,7 +72,7 @@ pub fn object_gt(camera: &Camera, model: &Model, cam_from_obj: &Se3, visibility:
             (alone.x0 + (j % ww) as i64, alone.y0 + (j / ww) as i64)
         });
         let visible = mask_visib.iter().enumerate().filter(|(_, &v)| v).map(|(i, _)| ((i % w) as i64, (i / w) as i64));
-        (bop_bbox(window).unwrap_or(empty), bop_bbox(visible).unwrap_or(empty))
+        (BBox::of_pixels(window).unwrap_or(empty), BBox::of_pixels(visible).unwrap_or(empty))
     } else {
         (empty, empty)
     };
@@ -85,20 +85,6 @@ pub fn object_gt(camera: &Camera, model: &Model, cam_from_obj: &Se3, visibility:
     }
 }
 
-/// bop_toolkit's `calc_2d_bbox`: `[x_min, y_min, x_max − x_min, y_max − y_min]`
-/// (so a single pixel has width 0), unclipped.
-fn bop_bbox(pixels: impl Iterator<Item = (i64, i64)>) -> Option<BBox> {
-    let mut bounds: Option<(i64, i64, i64, i64)> = None;
-    for (x, y) in pixels {
-        bounds = Some(match bounds {
-            None => (x, y, x, y),
-            Some((x0, y0, x1, y1)) => (x0.min(x), y0.min(y), x1.max(x), y1.max(y)),
-        });
-    }
-    let (x0, y0, x1, y1) = bounds?;
-    let int = |v: i64| v.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
-    Some(BBox { x: int(x0), y: int(y0), width: int(x1 - x0), height: int(y1 - y0) })
-}
 
 /// One object drawn alone on the part of bop_toolkit's enlarged canvas
 /// (the image extended by its own size on every side, so that truncated
