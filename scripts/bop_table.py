@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The README's per-object accuracy tables from a `gs2pose run` CSV and log.
 
-Scores only the images that are in the CSV (a run carried across sessions is
+Scores only the images that are in the CSV (a run resumed over several invocations is
 scored as far as it has got), optionally only those in a frames file (a list
 of {"scene_id", "im_id"}) or only those not in it (`--exclude`). The
 recalls come from `gs2pose eval` itself, so they are bop_toolkit's; this

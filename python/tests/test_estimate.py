@@ -110,9 +110,9 @@ def test_refine_occluders_leaves_hidden_pixels_out_of_the_loss(estimator, ape, f
     occluders (no align stage here reads them), up to the order of the
     GPU's float atomics, and refine_occluders=True another pose.
 
-    Whether being told helps depends on the model: with the session-12 ape
+    Whether being told helps depends on the model: with the ape shipped at 2f31e23
     (30 iterations, 64 px crop, lavapipe) blind 1.08° 0.37 mm, told 0.54°
-    0.29 mm; with the session-13 ape blind 0.02° 0.50 mm (the plate's
+    0.29 mm; with the ape shipped at ff374d1 blind 0.02° 0.50 mm (the plate's
     residual holds it where it started), told 2.75° 0.84 mm (its loss
     0.0410 → 0.0408: the visible half, 45 px across, hardly pins the
     rotation), and from START blind 1.68° 0.83 mm, told 2.21° 1.17 mm. What

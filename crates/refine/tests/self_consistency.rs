@@ -52,10 +52,10 @@ fn recovers_a_perturbed_pose_of_a_rendered_model() {
 /// camera when it is rendered as if its pixels were native (the default).
 /// The error is ADD (mean displacement of the model's Gaussian centres),
 /// since the plain run's error goes into rotation as well as translation.
-/// Measured with the session-13 ape (30 iterations, lavapipe): at 3.6×
+/// Measured with the ape shipped at ff374d1 (30 iterations, lavapipe): at 3.6×
 /// 2.45° / 6.5 mm (ADD 6.8 mm) with, 22.9° / 8.7 mm (ADD 15.7 mm)
 /// without; at 2.4× 1.42° / 5.1 mm (ADD 5.1 mm) with, 5.24° / 17.5 mm
-/// (ADD 18.3 mm) without. (The session-12 ape: 3.7 and 4.4 mm
+/// (ADD 18.3 mm) without. (The ape shipped at 2f31e23: 3.7 and 4.4 mm
 /// with, 13.0 and 12.9 mm without.)
 #[test]
 fn a_downscaled_crop_keeps_the_true_pose() {

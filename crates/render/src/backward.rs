@@ -25,7 +25,7 @@ use crate::error::RenderError;
 use crate::forward::GpuFrame;
 use crate::model::GpuModel;
 use crate::scan::{bind_group, compute_pipeline, params_buffer, DispatchGrid};
-use crate::shaders::{self, Kernel};
+use crate::shaders::{self, Kernel, SUBGROUP_BUILTINS, SUBGROUP_SHUFFLE, THREAD_SHUFFLE};
 
 /// List entries of each tile one backward rasterizer dispatch walks;
 /// `BACKWARD_CHUNK_LEN` in `shaders/backward_rasterize.wgsl`.
@@ -74,16 +74,10 @@ const SUBGROUP_SUM: &str = "fn group_sum(v: vec4<f32>) -> vec4<f32> { return sub
 const SUBGROUP_LEADER: &str = "fn leads_group(thread: u32) -> bool { return subgroupBroadcastFirst(thread) == thread; }";
 const SUBGROUP_ANY: &str = "fn group_any(v: bool) -> bool { return subgroupAny(v); }";
 const SUBGROUP_MAX: &str = "fn group_max(v: u32) -> u32 { return subgroupMax(v); }";
-const SUBGROUP_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return subgroupShuffle(v, j); }";
-const SUBGROUP_BUILTINS: &str =
-    "    @builtin(subgroup_size) subgroup_size: u32,\n    @builtin(subgroup_invocation_id) lane: u32,\n";
 const THREAD_SUM: &str = "fn group_sum(v: vec4<f32>) -> vec4<f32> { return v; }";
 const THREAD_LEADER: &str = "fn leads_group(thread: u32) -> bool { return true; }";
 const THREAD_ANY: &str = "fn group_any(v: bool) -> bool { return v; }";
 const THREAD_MAX: &str = "fn group_max(v: u32) -> u32 { return v; }";
-const THREAD_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return v; }
-const subgroup_size = 1u;
-const lane = 0u;";
 
 /// How the rasterizer's backward is compiled for a device.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -39,12 +39,12 @@ pub(crate) fn tile_ranges() -> Kernel {
 /// The lines of render_rasterize.wgsl that a device without subgroups
 /// compiles differently: each thread walks its tile's list alone, one entry
 /// per batch (see the shader's note).
-const SUBGROUP_BUILTINS: &str =
+pub(crate) const SUBGROUP_BUILTINS: &str =
     "    @builtin(subgroup_size) subgroup_size: u32,\n    @builtin(subgroup_invocation_id) lane: u32,\n";
-const SUBGROUP_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return subgroupShuffle(v, j); }";
+pub(crate) const SUBGROUP_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return subgroupShuffle(v, j); }";
 const SUBGROUP_ALL: &str = "fn all_in_group(v: bool) -> bool { return subgroupAll(v); }";
 const SUBGROUP_ANY: &str = "fn any_in_group(v: bool) -> bool { return subgroupAny(v); }";
-const THREAD_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return v; }
+pub(crate) const THREAD_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return v; }
 const subgroup_size = 1u;
 const lane = 0u;";
 const THREAD_ALL: &str = "fn all_in_group(v: bool) -> bool { return v; }";
