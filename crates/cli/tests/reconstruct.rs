@@ -37,7 +37,9 @@ fn named_held_out_frames_are_reported_by_id_and_not_trained_on() {
     let views = report["held_out"]["views"].as_array().unwrap();
     assert_eq!(views.len(), 1, "{report}");
     assert_eq!(views[0]["frame"], serde_json::json!({ "scene_id": 0, "im_id": 2 }), "{report}");
-    assert!(views[0]["silhouette_iou"].as_f64().unwrap() > 0.0, "{report}");
+    // A model of the held-out frame's object, not just a score: 20
+    // iterations from the mesh's samples gave IoU 0.86 (lavapipe).
+    assert!(views[0]["silhouette_iou"].as_f64().unwrap() > 0.7, "{report}");
 
     std::fs::write(&list, r#"[{"scene_id": 0, "im_id": 7}]"#).unwrap();
     let failed = gs2pose_output(base.iter().copied().chain(["--out", path_arg(&dir.join("bad.ply")), "--held-out-frames", path_arg(&list)]));

@@ -26,6 +26,7 @@ fn refines_synthetic_rgbd_from_ten_degrees_and_a_centimetre() {
     ];
     let mut successes = 0;
     let (mut rotation_before, mut rotation_after) = (0.0, 0.0);
+    let (mut translation_before, mut translation_after) = (0.0, 0.0);
     for (trial, truth) in poses.iter().enumerate() {
         // The model's colours carry the diffuse shading of this view (no
         // highlight, no shadow): what a reconstruction from nearby views bakes in.
@@ -42,7 +43,9 @@ fn refines_synthetic_rgbd_from_ten_degrees_and_a_centimetre() {
         let ok = r < 5.0 && t < 0.01;
         rotation_before += r0 / poses.len() as f64;
         rotation_after += r / poses.len() as f64;
-        assert!(t < 0.02, "trial {trial}: translation error {} mm: the refinement ran away", t * 1e3);
+        translation_before += t0 / poses.len() as f64;
+        translation_after += t / poses.len() as f64;
+        assert!(t < 1.5 * t0, "trial {trial}: translation error {:.1} → {:.1} mm: the refinement ran away", t0 * 1e3, t * 1e3);
         successes += usize::from(ok);
         eprintln!(
             "trial {trial}: {r0:.1}° {:.1} mm → {r:.2}° {:.2} mm ({}), loss {:.4} → {:.4}, {} px rejected, {:?}",
@@ -59,10 +62,17 @@ fn refines_synthetic_rgbd_from_ten_degrees_and_a_centimetre() {
     eprintln!("R < 5° and t < 1 cm: {successes}/{} = {fraction:.2}", poses.len());
     eprintln!("mean rotation error {rotation_before:.2}° → {rotation_after:.2}°");
     // Measured with this schedule (50 iterations, 64 px, lavapipe): 1 of 4
-    // within 5° and 1 cm, mean rotation error 10° → 6.1° (−39 %). The bar is
-    // that the refinement helps, with margin: at least −15 %.
+    // within 5° and 1 cm, mean rotation error 10° → 6.2° (−38 %), mean
+    // translation error 10 → 5.1 mm (−49 %; one trial ends at 10.2 mm).
+    // The bar is that the refinement helps both, with margin.
     assert!(
         rotation_after < 0.85 * rotation_before,
         "mean rotation error {rotation_before:.2}° → {rotation_after:.2}°: not improved by 15 %"
+    );
+    assert!(
+        translation_after < 0.7 * translation_before,
+        "mean translation error {:.1} → {:.1} mm: not improved by 30 %",
+        translation_before * 1e3,
+        translation_after * 1e3
     );
 }
