@@ -6,19 +6,12 @@ use std::path::{Path, PathBuf};
 
 mod common;
 
-use common::{fresh_dir, gs2pose, gs2pose_output, lmo_models, path_arg as s};
+use common::{fresh_dir, gs2pose, gs2pose_output, path_arg as s, two_frame_ape};
 
-/// A two-frame synthetic split of the ape with its shipped 3DGS model.
+/// [`two_frame_ape`] in a fresh folder `name`.
 fn dataset(name: &str) -> Option<(PathBuf, PathBuf, PathBuf)> {
-    let models = lmo_models()?;
     let dir = fresh_dir(name);
-    let data = dir.join("synth");
-    gs2pose(["synth", "--models", s(&models), "--out", s(&data), "--objects", "1", "--frames", "2", "--seed", "5", "--clutter", "0",
-        "--distance-mm", "500,700"]);
-    let gs = dir.join("gs");
-    std::fs::create_dir_all(&gs).unwrap();
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/lmo/obj_000001.ply");
-    std::fs::copy(shipped, gs.join("obj_000001.ply")).unwrap();
+    let (data, gs) = two_frame_ape(&dir, 5)?;
     Some((dir, data, gs))
 }
 

@@ -6,7 +6,7 @@ use std::path::Path;
 
 mod common;
 
-use common::{fresh_dir, gs2pose, lmo_models, path_arg as s};
+use common::{fresh_dir, gs2pose, path_arg as s, two_frame_ape};
 
 fn overall(json: &Path) -> serde_json::Value {
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
@@ -16,15 +16,8 @@ fn overall(json: &Path) -> serde_json::Value {
 
 #[test]
 fn run_then_eval_on_a_synthetic_dataset() {
-    let Some(models) = lmo_models() else { return };
     let dir = fresh_dir("run_eval");
-    let data = dir.join("synth");
-    gs2pose(["synth", "--models", s(&models), "--out", s(&data), "--objects", "1", "--frames", "2", "--seed", "3", "--clutter", "0",
-        "--distance-mm", "500,700"]);
-    let gs = dir.join("gs");
-    std::fs::create_dir_all(&gs).unwrap();
-    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/lmo/obj_000001.ply");
-    std::fs::copy(shipped, gs.join("obj_000001.ply")).unwrap();
+    let Some((data, gs)) = two_frame_ape(&dir, 3) else { return };
 
     let mut scores = Vec::new();
     for stages in ["icp", "none"] {

@@ -48,3 +48,20 @@ pub fn gs2pose<S: AsRef<OsStr> + std::fmt::Debug>(args: impl IntoIterator<Item =
     assert!(output.status.success(), "gs2pose {shown:?} failed:\n{stderr}");
     String::from_utf8_lossy(&output.stdout).into_owned() + &stderr
 }
+
+/// A two-frame synthetic split of the ape (`synth`, seed `seed`, 500–700 mm
+/// away, no clutter) in `dir/synth`, and a models folder `dir/gs` with its
+/// shipped 3DGS model; `None` as [`lmo_models`].
+#[track_caller]
+pub fn two_frame_ape(dir: &Path, seed: u64) -> Option<(PathBuf, PathBuf)> {
+    let models = lmo_models()?;
+    let data = dir.join("synth");
+    let seed = seed.to_string();
+    gs2pose(["synth", "--models", path_arg(&models), "--out", path_arg(&data), "--objects", "1", "--frames", "2", "--seed", &seed,
+        "--clutter", "0", "--distance-mm", "500,700"]);
+    let gs = dir.join("gs");
+    std::fs::create_dir_all(&gs).unwrap();
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/lmo/obj_000001.ply");
+    std::fs::copy(shipped, gs.join("obj_000001.ply")).unwrap();
+    Some((data, gs))
+}
