@@ -77,20 +77,20 @@ fn options() -> PipelineOptions {
     options
 }
 
+/// Every pose within 1° and 2 mm of its truth.
+fn assert_converges(depth: bool) {
+    let errors = run(depth, &options());
+    assert!(errors.iter().all(|&(re, te)| re < 1.0 && te < 2.0), "{errors:.2?}");
+}
+
 #[test]
 #[ignore = "fails at today's defaults (#31): 17–20 mm RGB-only, 2–4 mm with depth; 14 min on lavapipe"]
 fn rgb_only_from_ten_degrees_and_ten_millimetres() {
-    let errors = run(false, &options());
-    for (re, te) in &errors {
-        assert!(*re < 1.0 && *te < 2.0, "{errors:.2?}");
-    }
+    assert_converges(false);
 }
 
 #[test]
 #[ignore = "fails at today's defaults (#31): 17–20 mm RGB-only, 2–4 mm with depth; 14 min on lavapipe"]
 fn with_depth_from_ten_degrees_and_ten_millimetres() {
-    let errors = run(true, &options());
-    for (re, te) in &errors {
-        assert!(*re < 1.0 && *te < 2.0, "{errors:.2?}");
-    }
+    assert_converges(true);
 }
