@@ -85,7 +85,7 @@ impl PyEstimator {
     /// ``stages``: "none" or a comma list of ``align`` (fit the start's
     /// translation to the mask's silhouette), ``icp``, ``camera``,
     /// ``object``, ``light``, ``realign`` (``align`` after the refiner).
-    /// ``iters``: the refiner's whole schedule (175 iterations by default)
+    /// ``iters``: the refiner's whole schedule (30 iterations by default, as ``gs2pose run``)
     /// scaled to this many, each phase keeping its share; phases of stages
     /// that are off do not run.
     /// ``crop_side``: the longer side in pixels of the crop the refiner
@@ -415,7 +415,7 @@ fn pipeline_options(
                 "iters must be at least 1 (use stages=\"none\" to skip the refiner)",
             ));
         }
-        options.refine = options.refine.with_total_iterations(iters);
+        options = options.with_refine_iterations(iters);
     }
     options.refine.max_crop_side = crop_side;
     options.refine.filter_downscaled = filter_downscale;

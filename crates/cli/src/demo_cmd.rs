@@ -21,8 +21,9 @@ pub struct DemoArgs {
     /// Results, logs and overlays go here (replaced).
     #[arg(long, default_value = "out/demo")]
     out: PathBuf,
-    /// Refiner iterations per target (the reference's 175 schedule, scaled).
-    #[arg(long, default_value_t = 30)]
+    /// Refiner iterations per target (the reference's 175-iteration schedule
+    /// shrunk to this).
+    #[arg(long, default_value_t = pipeline::REFINE_ITERATIONS, value_parser = clap::value_parser!(u32).range(1..))]
     iters: u32,
     /// Longer side of the refiner's crop, pixels (at 64 the smallest LM-O
     /// objects, ape and duck, get ≈ 40 px crops and refine worse).
@@ -58,7 +59,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             init: init.into(),
             masks: "mask_visib".into(),
             stages: None,
-            iters: Some(args.iters),
+            iters: args.iters,
             crop_side: args.crop_side,
             filter_downscale: false,
             translation_lr_scale: pipeline::TRANSLATION_LR_SCALE,

@@ -66,9 +66,10 @@ pub struct RunArgs {
     /// the refiner), else icp,camera,object,light.
     #[arg(long)]
     pub stages: Option<Stages>,
-    /// Refiner iterations in all (the reference schedule, 175, scaled to this).
-    #[arg(long)]
-    pub iters: Option<u32>,
+    /// Refiner iterations in all (the reference's 175-iteration schedule
+    /// shrunk to this; what the README's tables use).
+    #[arg(long, default_value_t = pipeline::REFINE_ITERATIONS, value_parser = clap::value_parser!(u32).range(1..))]
+    pub iters: u32,
     /// Multiplies the refiner's translation learning rates (1: the reference's
     /// 0.005/0.01/0.01/0.01 read as metres per step, which let translations
     /// run off on real frames).
@@ -142,10 +143,7 @@ pub fn run(args: &RunArgs) -> Result<RunSummary> {
         },
     };
     let stages = args.stages.unwrap_or(if matches!(init, InitSource::Coarse(_)) { Stages::from_coarse() } else { Stages::all() });
-    let mut options = PipelineOptions { stages, ..PipelineOptions::with_translation_lr_scale(args.translation_lr_scale) };
-    if let Some(iters) = args.iters {
-        options.refine = options.refine.with_total_iterations(iters);
-    }
+    let mut options = PipelineOptions { stages, ..PipelineOptions::with_translation_lr_scale(args.translation_lr_scale) }.with_refine_iterations(args.iters);
     options.refine.max_crop_side = args.crop_side;
     options.refine.filter_downscaled = args.filter_downscale;
     options.icp_starts = args.icp_starts.clone();

@@ -199,6 +199,11 @@ pub const TRANSLATION_LR_SCALE: f64 = 0.1;
 /// "GS-light under a changed light"): it is `--light-schedule object`.
 pub const LIGHT_SCHEDULE: LightSchedule = LightSchedule::Reference;
 
+/// The refiner's iterations in all, the reference's 175-iteration schedule
+/// shrunk to this ([`PipelineOptions::with_refine_iterations`]): what every
+/// table of the README is made with, at a sixth of the reference's time.
+pub const REFINE_ITERATIONS: u32 = 30;
+
 impl PipelineOptions {
     /// The defaults, but with the reference's translation learning rates
     /// scaled by `scale` instead of [`TRANSLATION_LR_SCALE`].
@@ -217,6 +222,18 @@ impl PipelineOptions {
             max_icp_fit_loss: Some(0.02),
             refine_occluders: false,
         }
+        .with_refine_iterations(REFINE_ITERATIONS)
+    }
+
+    /// The refiner's schedule at `total` iterations, each phase its share of
+    /// the reference's 175 (so that the count alone decides it, whatever it
+    /// was before); the rest of the options as they are.
+    pub fn with_refine_iterations(mut self, total: u32) -> Self {
+        let reference = RefineOptions::default().with_total_iterations(total);
+        for (phase, scaled) in self.refine.phases.iter_mut().zip(&reference.phases) {
+            phase.iterations = scaled.iterations;
+        }
+        self
     }
 }
 

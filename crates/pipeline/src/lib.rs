@@ -26,7 +26,7 @@ pub mod templates;
 pub mod vis;
 
 pub use error::{PipelineError, Result};
-pub use estimator::{Estimate, Estimator, IcpStarts, PipelineOptions, ScoredStart, Stage, StageRecord, TargetImage, DEPTH_WEIGHT_PER_M, LIGHT_SCHEDULE, TRANSLATION_LR_SCALE};
+pub use estimator::{Estimate, Estimator, IcpStarts, PipelineOptions, ScoredStart, Stage, StageRecord, TargetImage, DEPTH_WEIGHT_PER_M, LIGHT_SCHEDULE, REFINE_ITERATIONS, TRANSLATION_LR_SCALE};
 pub use init::{coarse_starts, DEFAULT_COARSE_STARTS, CoarseInit, CoarseSource, CoarseSources, CoarseStage, CsvPoses, GtNoise, InstanceKey};
 pub use masks::{nearest_to_pose, CandidateMask, Detections};
 pub use models::{ModelLibrary, ModelUnits, ObjectModel, ICP_HIT_RULE};

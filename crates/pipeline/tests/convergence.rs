@@ -10,10 +10,10 @@
 //!
 //! | settings                                  | pose 0     | pose 1     | pose 2     | pose 3     |
 //! |-------------------------------------------|------------|------------|------------|------------|
-//! | defaults (175 iterations), RGB            | 1.28 / 17.5 | 1.41 / 20.5 | 0.78 / 17.5 | 0.65 / 17.2 |
-//! | defaults (175 iterations), RGB-D          | 2.10 / 3.13 | 2.28 / 2.03 | 0.72 / 1.58 | 2.18 / 3.72 |
-//! | 30 iterations, RGB                        | 2.67 / 8.37 | 4.26 / 3.93 | 1.32 / 5.76 | 7.87 / 7.73 |
-//! | 30 iterations, `filter_downscaled`, RGB   | 2.55 / 5.29 | 0.84 / 1.97 | 0.84 / 2.84 | 9.08 / 0.75 |
+//! | defaults (30 iterations), RGB             | 2.67 / 8.37 | 4.26 / 3.93 | 1.32 / 5.76 | 7.87 / 7.73 |
+//! | defaults, `filter_downscaled`, RGB        | 2.55 / 5.29 | 0.84 / 1.97 | 0.84 / 2.84 | 9.08 / 0.75 |
+//! | 175 iterations, RGB                       | 1.28 / 17.5 | 1.41 / 20.5 | 0.78 / 17.5 | 0.65 / 17.2 |
+//! | 175 iterations, RGB-D                     | 2.10 / 3.13 | 2.28 / 2.03 | 0.72 / 1.58 | 2.18 / 3.72 |
 //! | 175 iterations, `filter_downscaled`, RGB  | 1.14 / 6.59 | 0.34 / 5.13 | 0.22 / 1.53 | 0.41 / 4.51 |
 //!
 //! `GS2POSE_CONVERGENCE_ITERS=N` and `GS2POSE_CONVERGENCE_FILTER_DOWNSCALE=1`
@@ -69,7 +69,7 @@ fn run(depth: bool, options: &PipelineOptions) -> Vec<(f64, f64)> {
 fn options() -> PipelineOptions {
     let mut options = PipelineOptions { stages: "camera,object".parse::<Stages>().unwrap(), ..PipelineOptions::default() };
     if let Ok(v) = std::env::var("GS2POSE_CONVERGENCE_ITERS") {
-        options.refine = options.refine.with_total_iterations(v.parse().unwrap());
+        options = options.with_refine_iterations(v.parse().unwrap());
     }
     if std::env::var("GS2POSE_CONVERGENCE_FILTER_DOWNSCALE").is_ok() {
         options.refine.filter_downscaled = true;

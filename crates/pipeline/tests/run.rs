@@ -38,7 +38,7 @@ fn dataset(dir: &Path) -> Option<(bop::Dataset, PathBuf)> {
 
 fn config(dataset: &bop::Dataset, out: &Path, log: &Path) -> RunConfig {
     let mut options = PipelineOptions { stages: "icp,camera,object".parse::<Stages>().unwrap(), ..Default::default() };
-    options.refine = options.refine.with_total_iterations(24);
+    options = options.with_refine_iterations(24);
     // The CLI's default crop. At 64² the can's crop is rendered at about a
     // quarter of these frames' resolution (≈ 0.25 px/mm; its model was
     // fitted at 0.61), where a model's splats outgrow the mesh they were
