@@ -271,7 +271,7 @@ class Estimator:
         stages: str = "icp,camera,object,light",
         iters: Optional[int] = None,
         crop_side: int = 128,
-        filter_downscale: bool = False,
+        filter_downscale: bool = True,
         obj_id: int = 0,
     ) -> EstimateResult:
         """Refines the pose of ``model`` in one image, starting from ``init``.
@@ -302,7 +302,7 @@ class Estimator:
         renders (larger crops are downscaled).
         ``filter_downscale``: render a downscaled crop as the frame's pixels
         averaged down (``Renderer.render``'s ``pixel_scale``), as ``gs2pose run
-        --filter-downscale`` does; off by default.
+        --filter-downscale true`` does; on by default.
         ``obj_id``: names the object in error messages.
 
         Raises ValueError for bad input (shapes, dtypes, an empty mask, a
@@ -325,7 +325,7 @@ class Estimator:
         stages: str = "align,icp,camera,object,light,realign",
         iters: Optional[int] = None,
         crop_side: int = 128,
-        filter_downscale: bool = False,
+        filter_downscale: bool = True,
         starts: int = 8,
     ) -> EstimateResult:
         """Estimates the pose of object ``obj_id`` (its ``model``) in one

@@ -92,7 +92,7 @@ impl PyEstimator {
     /// renders (larger crops are downscaled).
     /// ``filter_downscale``: render a downscaled crop as the frame's pixels
     /// averaged down (``Renderer.render``'s ``pixel_scale``), as ``gs2pose
-    /// run --filter-downscale`` does; off by default.
+    /// run --filter-downscale true`` does; on by default.
     /// ``obj_id``: names the object in error messages.
     ///
     /// Returns a dict: ``cam_from_obj`` (4, 4) float64, t in mm; ``score``,
@@ -108,7 +108,7 @@ impl PyEstimator {
     /// None when it did not run; ``coarse``, None, and ``starts``, [] (see
     /// ``estimate``).
     /// ValueError for bad input. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, refine_occluders=false, stages="icp,camera,object,light", iters=None, crop_side=128, filter_downscale=false, obj_id=0))]
+    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, refine_occluders=false, stages="icp,camera,object,light", iters=None, crop_side=128, filter_downscale=true, obj_id=0))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn refine<'py>(
         &mut self,
@@ -160,7 +160,7 @@ impl PyEstimator {
     /// NoPoseError when no source yields a pose, ValueError for bad input
     /// or an object the net does not know. The GIL is released while it
     /// runs.
-    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=false, starts=8))]
+    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, starts=8))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,

@@ -61,7 +61,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             stages: None,
             iters: args.iters,
             crop_side: args.crop_side,
-            filter_downscale: false,
+            filter_downscale: true,
             translation_lr_scale: pipeline::TRANSLATION_LR_SCALE,
             no_depth: false,
             icp_starts: pipeline::PipelineOptions::default().icp_starts,

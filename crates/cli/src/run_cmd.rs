@@ -81,8 +81,8 @@ pub struct RunArgs {
     /// Render a downscaled refiner crop as the frame's pixels averaged down
     /// (`RenderSettings::pixel_scale`, and the masked colour averaged into
     /// it), not as if its pixels were native, where the splats grow
-    /// (`refine::RefineOptions::filter_downscaled`). Off by default.
-    #[arg(long)]
+    /// (`refine::RefineOptions::filter_downscaled`). On by default.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, value_name = "BOOL")]
     pub filter_downscale: bool,
     /// Ignore depth images (RGB-only: no GS-ICP, no depth loss).
     #[arg(long)]

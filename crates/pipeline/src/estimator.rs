@@ -8,10 +8,11 @@ use icp::{IcpOptions, Observation};
 use lie::{Camera, Se3, Vector6};
 use refine::{LightSchedule, ObservedFrame, RefineOptions, RefineResult, Refiner, StageKind};
 use render::GpuContext;
-use splat::{RenderOutput, RenderSettings};
+use splat::RenderOutput;
 use serde::Serialize;
 
 use crate::error::{PipelineError, Result};
+use crate::fit::FitWindow;
 use crate::models::ObjectModel;
 use crate::stages::Stages;
 
@@ -36,7 +37,7 @@ impl TargetImage<'_> {
     /// Whether another object may hide the object at pixel `p`: one of the
     /// occluders and not the object's own (the mask wins where a caller's
     /// occluders overlap it).
-    fn may_hide(&self, p: usize) -> bool {
+    pub(crate) fn may_hide(&self, p: usize) -> bool {
         !self.mask[p] && self.occluders.is_some_and(|o| o[p])
     }
 }
@@ -174,10 +175,6 @@ impl std::fmt::Display for IcpStarts {
         }
     }
 }
-
-/// Rendered depth within this of the observed one counts as agreeing in the
-/// fit score, metres.
-const FIT_DEPTH_TOLERANCE_M: f32 = 0.01;
 
 /// Weight of the depth L1 per metre of depth error. The reference's β =
 /// 2e-5 is the weight of a depth in its own units and, with depth in metres,
@@ -340,7 +337,6 @@ impl Estimator {
             return Err(PipelineError::Invalid("the initial pose has a non-finite entry".into()));
         }
         let window = FitWindow::around_mask(image)?;
-        let silhouette = TargetImage { depth_m: None, ..*image };
         let mut scored = Vec::new();
         let mut chosen: Option<(usize, Vec<StageRecord>)> = None;
         for (k, &init) in starts.iter().enumerate() {
@@ -351,8 +347,8 @@ impl Estimator {
             if starts.len() > 1 {
                 let aligned = stages.last().expect("init is there").cam_from_obj;
                 let rendered = self.render_window(model, &window, &aligned)?;
-                let fit = overlap(&silhouette, &window, &rendered);
-                let colour = colour_distance(image, &window, &rendered);
+                let fit = window.overlap(&rendered, false);
+                let colour = window.colour_distance(&rendered);
                 scored.push(ScoredStart { init, aligned, fit, colour });
                 if chosen.as_ref().is_some_and(|(best, _)| scored[*best].rank() >= scored[k].rank()) {
                     continue;
@@ -394,7 +390,7 @@ impl Estimator {
         // The realignment scored its result with the same fit already.
         let fit = match stages.last() {
             Some(StageRecord { stage: Stage::Realign, loss: Some(loss), .. }) => 1.0 - loss,
-            _ => self.fit_score(model, image, &window, &pose)?,
+            _ => self.fit_score(model, &window, &pose, true)?,
         };
         Ok(Estimate { cam_from_obj: pose, stages, refine, refine_seconds, fit, starts: scored })
     }
@@ -425,12 +421,12 @@ impl Estimator {
                     if scored.iter().any(|(_, seen)| same_pose(&seen.cam_from_obj, &registration.cam_from_obj)) {
                         continue;
                     }
-                    scored.push((self.fit_score(model, image, &window, &registration.cam_from_obj)?, registration));
+                    scored.push((self.fit_score(model, &window, &registration.cam_from_obj, true)?, registration));
                 }
                 let (fit, best) = scored.into_iter().max_by(|a, b| a.0.total_cmp(&b.0)).expect("one at least");
                 match max_loss {
                     Some(max_loss) => {
-                        let before = self.fit_score(model, image, &window, &init)?;
+                        let before = self.fit_score(model, &window, &init, true)?;
                         if fit < before - max_loss {
                             record.note = Some(format!("rejected: fit {fit:.3} < {before:.3} before ICP"));
                             None
@@ -466,39 +462,25 @@ impl Estimator {
         let started = Instant::now();
         let mut record = StageRecord { stage, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None };
         let window = FitWindow::around_mask(image)?;
-        let width = image.camera.width as usize;
-        let mask_pixels: Vec<(f64, f64)> =
-            image.mask.iter().enumerate().filter(|(_, &m)| m).map(|(i, _)| ((i % width) as f64, (i / width) as f64)).collect();
-        let mask_area = mask_pixels.len() as f64;
-        let mask_centroid = mask_pixels.iter().fold((0.0, 0.0), |(u, v), p| (u + p.0 / mask_area, v + p.1 / mask_area));
         // Before ICP the depth of a coarse start is off by more than the fit
         // score's tolerance everywhere, so only the silhouette can judge.
-        let judged = if stage == Stage::Realign { *image } else { TargetImage { depth_m: None, ..*image } };
+        let with_depth = stage == Stage::Realign;
         let mut pose = init;
         let mut before = None;
         for _ in 0..ALIGN_STEPS {
-            let rendered = self.refiner.renderer().render(&self.ctx, &model.gpu, &pose, &window.camera, &RenderSettings::default())?.read(&self.ctx)?;
-            before.get_or_insert_with(|| overlap(&judged, &window, &rendered));
+            let rendered = self.render_window(model, &window, &pose)?;
+            before.get_or_insert_with(|| window.overlap(&rendered, with_depth));
             // The silhouette as the fit score and the masks draw it: alpha ≥ 0.5,
             // where no other object may hide it.
-            let (mut area, mut su, mut sv) = (0.0, 0.0, 0.0);
-            for (k, _) in rendered.alpha.iter().enumerate().filter(|(_, &alpha)| alpha >= 0.5) {
-                let (u, v) = (window.x0 + k % window.camera.width as usize, window.y0 + k / window.camera.width as usize);
-                if !image.may_hide(v * width + u) {
-                    area += 1.0;
-                    su += u as f64;
-                    sv += v as f64;
-                }
-            }
-            if area == 0.0 {
+            let [Some((mask_area, mask_centroid)), Some((area, centroid))] = window.areas_and_centroids(&rendered) else {
                 record.note = Some("skipped: the model is not seen around the mask".into());
                 return Ok(record);
-            }
+            };
             // Along the ray the silhouette scales and its centroid stays put.
             let mut t = pose.translation * (area / mask_area).sqrt();
             let intrinsics = &image.camera.intrinsics;
-            t.x += (mask_centroid.0 - su / area) * t.z / intrinsics.fx;
-            t.y += (mask_centroid.1 - sv / area) * t.z / intrinsics.fy;
+            t.x += (mask_centroid[0] - centroid[0]) * t.z / intrinsics.fx;
+            t.y += (mask_centroid[1] - centroid[1]) * t.z / intrinsics.fy;
             pose = Se3::new(pose.rotation, t);
             record.iterations += 1;
         }
@@ -514,7 +496,7 @@ impl Estimator {
             record.seconds = Some(started.elapsed().as_secs_f64());
             return Ok(record);
         }
-        let after = self.fit_score(model, &judged, &window, &pose)?;
+        let after = self.fit_score(model, &window, &pose, with_depth)?;
         record.loss = Some(1.0 - after.max(before));
         if after > before {
             record.cam_from_obj = pose;
@@ -525,76 +507,16 @@ impl Estimator {
         Ok(record)
     }
 
-    /// How well the model at `cam_from_obj` explains the mask and the depth
-    /// over `window`: the IoU of its silhouette (alpha ≥ 0.5) with the mask,
-    /// where a pixel of both counts only if its rendered depth is within
-    /// [`FIT_DEPTH_TOLERANCE_M`] of the observed one (or nothing was
-    /// observed there). Rendered at frame resolution inside the window only.
-    fn fit_score(&mut self, model: &ObjectModel, image: &TargetImage, window: &FitWindow, cam_from_obj: &Se3) -> Result<f64> {
+    /// How well the model at `cam_from_obj` explains the mask (and the depth
+    /// if `with_depth`) over `window` ([`FitWindow::overlap`]).
+    fn fit_score(&mut self, model: &ObjectModel, window: &FitWindow, cam_from_obj: &Se3, with_depth: bool) -> Result<f64> {
         let rendered = self.render_window(model, window, cam_from_obj)?;
-        Ok(overlap(image, window, &rendered))
+        Ok(window.overlap(&rendered, with_depth))
     }
 
     fn render_window(&mut self, model: &ObjectModel, window: &FitWindow, cam_from_obj: &Se3) -> Result<RenderOutput> {
-        Ok(self.refiner.renderer().render(&self.ctx, &model.gpu, cam_from_obj, &window.camera, &RenderSettings::default())?.read(&self.ctx)?)
+        Ok(self.refiner.renderer().render(&self.ctx, &model.gpu, cam_from_obj, &window.camera, &window.render_settings())?.read(&self.ctx)?)
     }
-}
-
-/// [`Estimator::fit_score`] of a render over `window`. Pixels of the
-/// occluders outside the mask count for neither side.
-fn overlap(image: &TargetImage, window: &FitWindow, rendered: &RenderOutput) -> f64 {
-    let crop = &window.camera;
-    let width = image.camera.width as usize;
-    let (mut both, mut either) = (0usize, 0usize);
-    for (k, &alpha) in rendered.alpha.iter().enumerate() {
-        let p = (window.y0 + k / crop.width as usize) * width + window.x0 + k % crop.width as usize;
-        if image.may_hide(p) {
-            continue;
-        }
-        let (ours, theirs) = (alpha >= 0.5, image.mask[p]);
-        either += usize::from(ours || theirs);
-        if ours && theirs {
-            let observed = image.depth_m.map_or(0.0, |depth| depth[p]);
-            both += usize::from(observed <= 0.0 || (rendered.depth[k] / alpha - observed).abs() < FIT_DEPTH_TOLERANCE_M);
-        }
-    }
-    both as f64 / either.max(1) as f64
-}
-
-/// The mean absolute difference, in standard deviations, of the rendered
-/// and the observed colours over the pixels of both the mask and the
-/// silhouette, each channel normalised by its mean and deviation there (a
-/// change of exposure or white balance moves neither); 1 where they share
-/// fewer than 16 pixels.
-fn colour_distance(image: &TargetImage, window: &FitWindow, rendered: &RenderOutput) -> f64 {
-    let crop = &window.camera;
-    let width = image.camera.width as usize;
-    let pairs: Vec<([f32; 3], [f32; 3])> = rendered
-        .alpha
-        .iter()
-        .enumerate()
-        .filter(|(_, &alpha)| alpha >= 0.5)
-        .filter_map(|(k, &alpha)| {
-            let p = (window.y0 + k / crop.width as usize) * width + window.x0 + k % crop.width as usize;
-            image.mask[p].then(|| (rendered.rgb[k].map(|c| c / alpha), image.rgb[p]))
-        })
-        .collect();
-    if pairs.len() < 16 {
-        return 1.0;
-    }
-    let n = pairs.len() as f64;
-    let mut sum = 0.0;
-    for c in 0..3 {
-        let stats = |pick: &dyn Fn(&([f32; 3], [f32; 3])) -> f32| {
-            let mean = pairs.iter().map(|p| f64::from(pick(p))).sum::<f64>() / n;
-            let std = (pairs.iter().map(|p| (f64::from(pick(p)) - mean).powi(2)).sum::<f64>() / n).sqrt().max(0.02);
-            (mean, std)
-        };
-        let (rm, rs) = stats(&|p| p.0[c]);
-        let (om, os) = stats(&|p| p.1[c]);
-        sum += pairs.iter().map(|p| ((f64::from(p.0[c]) - rm) / rs - (f64::from(p.1[c]) - om) / os).abs()).sum::<f64>() / n;
-    }
-    sum / 3.0
 }
 
 /// Updates of [`Estimator::align_stage`]; each costs one render of the fit window.
@@ -672,33 +594,6 @@ fn icp_starts(init: &Se3, options: &PipelineOptions) -> Vec<(Se3, IcpOptions)> {
     starts
 }
 
-/// Where the fit score renders: the mask's bounding box grown by half
-/// its size on each side, clipped to the frame.
-struct FitWindow {
-    x0: usize,
-    y0: usize,
-    camera: Camera,
-}
-
-impl FitWindow {
-    fn around_mask(image: &TargetImage) -> Result<Self> {
-        let (width, height) = (image.camera.width as usize, image.camera.height as usize);
-        let (mut x0, mut y0, mut x1, mut y1) = (width, height, 0, 0);
-        for (i, _) in image.mask.iter().enumerate().filter(|(_, &m)| m) {
-            let (x, y) = (i % width, i / width);
-            (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x + 1), y1.max(y + 1));
-        }
-        let (grow_x, grow_y) = ((x1 - x0) / 2, (y1 - y0) / 2);
-        let (x0, y0) = (x0.saturating_sub(grow_x), y0.saturating_sub(grow_y));
-        let (x1, y1) = ((x1 + grow_x).min(width), (y1 + grow_y).min(height));
-        let camera = image
-            .camera
-            .crop(x0 as i64, y0 as i64, (x1 - x0) as u32, (y1 - y0) as u32)
-            .map_err(|e| PipelineError::Invalid(format!("silhouette crop: {e}")))?;
-        Ok(Self { x0, y0, camera })
-    }
-}
-
 /// One record per run of consecutive iterations of one refiner stage; the
 /// pose after a stage is where the next one started, and the refined pose
 /// after the last.
@@ -760,7 +655,7 @@ fn check_image(image: &TargetImage) -> Result<()> {
 mod tests {
     use super::*;
     use lie::{Intrinsics, So3, Vector3};
-    use splat::{GaussianModel, InitOptions};
+    use splat::{GaussianModel, InitOptions, RenderSettings};
 
     #[test]
     fn icp_starts_parse_and_round_trip() {
@@ -815,19 +710,53 @@ mod tests {
         for depth_m in [None, Some(depth.as_slice())] {
             let image = TargetImage { rgb: &rgb, depth_m, mask: &mask, occluders: None, camera };
             let window = FitWindow::around_mask(&image).unwrap();
-            let in_place = estimator.fit_score(&model, &image, &window, &pose).unwrap();
+            let in_place = estimator.fit_score(&model, &window, &pose, true).unwrap();
             assert!(in_place > 0.999, "{in_place}");
             // A quarter of the plate's width to the side: IoU (3/4)/(5/4) = 0.6.
             let moved = Se3::new(pose.rotation, pose.translation + Vector3::new(0.025, 0.0, 0.0));
-            let off = estimator.fit_score(&model, &image, &window, &moved).unwrap();
+            let off = estimator.fit_score(&model, &window, &moved, true).unwrap();
             assert!((off - 0.6).abs() < 0.05, "{off}");
             // 2 cm farther: the silhouette shrinks by 4 %, but no depth agrees.
             let back = Se3::new(pose.rotation, pose.translation + Vector3::new(0.0, 0.0, 0.02));
-            let behind = estimator.fit_score(&model, &image, &window, &back).unwrap();
+            let behind = estimator.fit_score(&model, &window, &back, true).unwrap();
             match depth_m {
                 None => assert!(behind > 0.85, "{behind}"),
                 Some(_) => assert!(behind < 0.05, "{behind}"),
             }
+        }
+    }
+
+    /// A mask 250 px across is scored in blocks (its window's longer side at
+    /// most 160 render pixels): the fits, areas and centroids agree with
+    /// those at frame resolution.
+    #[test]
+    fn a_large_mask_is_scored_in_blocks_as_at_frame_resolution() {
+        let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
+        let (model, _, pose, _) = plate_scene(&mut estimator);
+        // Turned, so that its edges do not run along the blocks' rows and columns.
+        let pose = Se3::new(So3::exp(&Vector3::new(0.3, 0.2, 0.35)), pose.translation);
+        let camera = Camera::new(Intrinsics::new(1200.0, 1200.0, 255.5, 191.5).unwrap(), 512, 384);
+        let native = |estimator: &mut Estimator, at: &Se3| render_alpha(estimator, &model, at, &camera);
+        let mask: Vec<bool> = native(&mut estimator, &pose).iter().map(|&a| a >= 0.5).collect();
+        let rgb = vec![[0.0; 3]; mask.len()];
+        let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, occluders: None, camera };
+        let window = FitWindow::around_mask(&image).unwrap();
+        assert!(window.camera.width.max(window.camera.height) <= 160, "{:?}", window.camera);
+        for moved in [pose, Se3::new(pose.rotation, pose.translation + Vector3::new(0.02, 0.0, 0.0)), Se3::new(pose.rotation, pose.translation * 1.05)] {
+            let ours: Vec<bool> = native(&mut estimator, &moved).iter().map(|&a| a >= 0.5).collect();
+            let both = ours.iter().zip(&mask).filter(|(&a, &b)| a && b).count();
+            let exact = both as f64 / ours.iter().zip(&mask).filter(|(&a, &b)| a || b).count() as f64;
+            let blocks = estimator.fit_score(&model, &window, &moved, false).unwrap();
+            assert!((blocks - exact).abs() < 0.01, "{blocks} vs {exact} at frame resolution");
+        }
+        let rendered = estimator.render_window(&model, &window, &pose).unwrap();
+        let [Some((mask_area, mask_centre)), Some((area, centre))] = window.areas_and_centroids(&rendered) else { panic!("empty") };
+        let exact_area = mask.iter().filter(|&&m| m).count() as f64;
+        assert!((mask_area / exact_area - 1.0).abs() < 0.01 && (area / exact_area - 1.0).abs() < 0.01, "{mask_area} {area} vs {exact_area}");
+        let sum = mask.iter().enumerate().filter(|(_, &m)| m).fold([0.0, 0.0], |[u, v], (i, _)| [u + (i % 512) as f64, v + (i / 512) as f64]);
+        let exact_centre = sum.map(|c| c / exact_area);
+        for (c, exact) in mask_centre.iter().chain(&centre).zip(exact_centre.iter().cycle()) {
+            assert!((c - exact).abs() < 0.5, "{mask_centre:?} {centre:?} vs {exact_centre:?}");
         }
     }
 
@@ -937,10 +866,10 @@ mod tests {
         // In place, and a quarter of the plate's width to the side.
         for start in [pose, Se3::new(pose.rotation, pose.translation + Vector3::new(0.025, 0.0, 0.0))] {
             let plain = estimator.estimate(&model, &image, start, &none).unwrap();
-            assert_eq!(plain.score(), estimator.fit_score(&model, &image, &window, &start).unwrap());
+            assert_eq!(plain.score(), estimator.fit_score(&model, &window, &start, true).unwrap());
             // Realigned, the score is its answer's fit, which it computed itself.
             let realigned = estimator.estimate(&model, &image, start, &realign_only).unwrap();
-            let fit = estimator.fit_score(&model, &image, &window, &realigned.cam_from_obj).unwrap();
+            let fit = estimator.fit_score(&model, &window, &realigned.cam_from_obj, true).unwrap();
             assert!((realigned.score() - fit).abs() < 1e-12, "{} vs {fit}", realigned.score());
         }
         let in_place = estimator.estimate(&model, &image, pose, &none).unwrap().score();

@@ -17,6 +17,7 @@
 
 pub mod error;
 pub mod estimator;
+mod fit;
 pub mod init;
 pub mod masks;
 pub mod models;

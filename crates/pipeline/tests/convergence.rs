@@ -4,20 +4,33 @@
 //! downscaled, RGB only and with depth, stages camera and object; every
 //! pose must end within 1° and 2 mm (issue #31's acceptance test).
 //!
-//! It fails today, so it is ignored: run it with `cargo test --release -p
-//! pipeline --test convergence -- --ignored --nocapture`. On lavapipe
-//! (2 cores, shared), errors per pose (° / mm):
+//! It fails at the defaults, so it is ignored: run it with `cargo test
+//! --release -p pipeline --test convergence -- --ignored --nocapture`. On
+//! lavapipe (2 cores, shared), errors per pose (° / mm), RGB only unless
+//! said; "outliers after" is the phase after which the refiner drops the
+//! mask's unexplained pixels, "filter" `filter_downscaled`:
 //!
-//! | settings                                  | pose 0     | pose 1     | pose 2     | pose 3     |
-//! |-------------------------------------------|------------|------------|------------|------------|
-//! | defaults (30 iterations), RGB             | 2.67 / 8.37 | 4.26 / 3.93 | 1.32 / 5.76 | 7.87 / 7.73 |
-//! | defaults, `filter_downscaled`, RGB        | 2.55 / 5.29 | 0.84 / 1.97 | 0.84 / 2.84 | 9.08 / 0.75 |
-//! | 175 iterations, RGB                       | 1.28 / 17.5 | 1.41 / 20.5 | 0.78 / 17.5 | 0.65 / 17.2 |
-//! | 175 iterations, RGB-D                     | 2.10 / 3.13 | 2.28 / 2.03 | 0.72 / 1.58 | 2.18 / 3.72 |
-//! | 175 iterations, `filter_downscaled`, RGB  | 1.14 / 6.59 | 0.34 / 5.13 | 0.22 / 1.53 | 0.41 / 4.51 |
+//! | settings (30 iterations unless said)       | pose 0      | pose 1      | pose 2      | pose 3      |
+//! |--------------------------------------------|-------------|-------------|-------------|-------------|
+//! | **defaults**: filter, outliers after 1     | 1.00 / 3.87 | 1.91 / 2.11 | 0.85 / 3.63 | 1.20 / 0.99 |
+//! | filter, outliers after 2                   | 1.00 / 3.87 | 1.14 / 1.12 | 0.85 / 3.76 | 1.20 / 0.99 |
+//! | filter, no outlier rejection               | 1.00 / 3.87 | 0.99 / 2.37 | 0.85 / 3.76 | 1.20 / 0.99 |
+//! | filter, outliers after 0 (before a5b48fc)  | 2.55 / 5.29 | 0.84 / 1.97 | 0.84 / 2.84 | 9.08 / 0.75 |
+//! | no filter, outliers after 0                | 2.67 / 8.37 | 4.26 / 3.93 | 1.32 / 5.76 | 7.87 / 7.73 |
+//! | no filter, no outlier rejection            | 1.28 / 11.1 | 2.26 / 2.36 | 0.91 / 5.90 | 1.42 / 13.4 |
+//! | 175 iterations, no filter, after 0         | 1.28 / 17.5 | 1.41 / 20.5 | 0.78 / 17.5 | 0.65 / 17.2 |
+//! | the same, RGB-D                            | 2.10 / 3.13 | 2.28 / 2.03 | 0.72 / 1.58 | 2.18 / 3.72 |
+//! | 175 iterations, filter, after 0            | 1.14 / 6.59 | 0.34 / 5.13 | 0.22 / 1.53 | 0.41 / 4.51 |
 //!
-//! `GS2POSE_CONVERGENCE_ITERS=N` and `GS2POSE_CONVERGENCE_FILTER_DOWNSCALE=1`
-//! change those two settings for such studies.
+//! Also tried at 30 iterations and found no better: the pose's learning
+//! rates decaying to 10 % or 3 % over the schedule (1.6–2.8° / 2.8–3.7 mm,
+//! 2.7–4.6° / 3.7–5.9 mm: too short a reach from 10°), and the colour L1
+//! on every pixel instead of those rendered opaque (0.4–1.5° / 0.8–3.3 mm).
+//! The translations still move by about a millimetre per step at the end:
+//! the schedule is too short to settle at the translation rates that bring
+//! a coarse start home. `GS2POSE_CONVERGENCE_ITERS=N`,
+//! `GS2POSE_CONVERGENCE_FILTER_DOWNSCALE=0|1` and
+//! `GS2POSE_CONVERGENCE_OUTLIERS_AFTER=PHASE|none` change those settings.
 
 use std::path::PathBuf;
 
@@ -71,8 +84,14 @@ fn options() -> PipelineOptions {
     if let Ok(v) = std::env::var("GS2POSE_CONVERGENCE_ITERS") {
         options = options.with_refine_iterations(v.parse().unwrap());
     }
-    if std::env::var("GS2POSE_CONVERGENCE_FILTER_DOWNSCALE").is_ok() {
-        options.refine.filter_downscaled = true;
+    if let Ok(v) = std::env::var("GS2POSE_CONVERGENCE_FILTER_DOWNSCALE") {
+        options.refine.filter_downscaled = v == "1";
+    }
+    if let Ok(v) = std::env::var("GS2POSE_CONVERGENCE_OUTLIERS_AFTER") {
+        options.refine.outliers = match v.as_str() {
+            "none" => None,
+            phase => Some(refine::OutlierRejection { after_phase: phase.parse().unwrap(), ..Default::default() }),
+        };
     }
     options
 }
@@ -84,13 +103,13 @@ fn assert_converges(depth: bool) {
 }
 
 #[test]
-#[ignore = "fails at today's defaults (#31): 17–20 mm RGB-only, 2–4 mm with depth; 14 min on lavapipe"]
+#[ignore = "fails at the defaults (#31): 0.85–1.91° / 0.99–3.87 mm; 2 min on lavapipe"]
 fn rgb_only_from_ten_degrees_and_ten_millimetres() {
     assert_converges(false);
 }
 
 #[test]
-#[ignore = "fails at today's defaults (#31): 17–20 mm RGB-only, 2–4 mm with depth; 14 min on lavapipe"]
+#[ignore = "fails at 175 iterations (#31): 0.72–2.28° / 1.6–3.7 mm; not measured at the defaults"]
 fn with_depth_from_ten_degrees_and_ten_millimetres() {
     assert_converges(true);
 }

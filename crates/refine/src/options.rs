@@ -142,7 +142,11 @@ impl Default for LightOptions {
 }
 
 /// Pixels the mask claims but the render cannot explain (occluders without
-/// ground truth) are dropped from the mask once, after a phase.
+/// ground truth) are dropped from the mask once, after a phase. By default
+/// after the first object phase: after the camera phase the pose is still
+/// off, and the object's own edges, misaligned, were what it dropped (a
+/// clean render of the donut from 10°/10 mm ended 7.9° off rather than
+/// 1.4°; `pipeline/tests/convergence.rs`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OutlierRejection {
     /// Index into [`RefineOptions::phases`] after which the rejection runs.
@@ -160,7 +164,7 @@ pub struct OutlierRejection {
 
 impl Default for OutlierRejection {
     fn default() -> Self {
-        Self { after_phase: 0, quantile: 0.9, min_residual: 0.15, depth_ahead_m: 0.02 }
+        Self { after_phase: 1, quantile: 0.9, min_residual: 0.15, depth_ahead_m: 0.02 }
     }
 }
 
@@ -187,9 +191,10 @@ pub struct RefineOptions {
     /// colour averaged (else a silhouette pixel is all or nothing, and the
     /// observed silhouette shrinks). Both pull the pose away from the
     /// camera otherwise (`tests/self_consistency.rs`: from the truth at a
-    /// 2.4–3.7× downscale, 4 mm of drift with it, 13 mm without). Off by
-    /// default until it is measured on real frames: at 128 px crops few
-    /// LM-O windows are downscaled, and on the demo's two it was mixed.
+    /// 2.4–3.7× downscale, 4 mm of drift with it, 13 mm without). On by
+    /// default: with it, and the outlier rejection after the object phase,
+    /// the demo's real frames gained R<5° 0.56 → 0.75 (refiner alone) and
+    /// 0.62 → 0.69 (full pipeline), no column lost (README).
     pub filter_downscaled: bool,
     pub outliers: Option<OutlierRejection>,
     /// Iterations (global, from 0) whose render goes into the trace; the
@@ -221,7 +226,7 @@ impl Default for RefineOptions {
             min_step: 1e-4,
             crop_margin: 0.15,
             max_crop_side: 128,
-            filter_downscaled: false,
+            filter_downscaled: true,
             outliers: Some(OutlierRejection::default()),
             trace_iterations: Vec::new(),
         }
