@@ -18,6 +18,7 @@
 pub mod error;
 pub mod estimator;
 mod fit;
+mod icp_stage;
 pub mod init;
 pub mod masks;
 pub mod models;
