@@ -278,12 +278,18 @@ impl Estimator {
         let mut chosen: Option<(usize, Vec<StageRecord>)> = None;
         for (k, &init) in starts.iter().enumerate() {
             let mut stages = vec![StageRecord { stage: Stage::Init, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None }];
+            let mut rendered = None;
             if options.stages.align {
-                stages.push(self.align_stage(model, image, init, Stage::Align)?);
+                let (record, render) = self.align_and_render(model, image, init, Stage::Align)?;
+                stages.push(record);
+                rendered = render;
             }
             if starts.len() > 1 {
                 let aligned = stages.last().expect("init is there").cam_from_obj;
-                let rendered = self.render_window(model, &window, &aligned)?;
+                let rendered = match rendered {
+                    Some(rendered) => rendered,
+                    None => self.render_window(model, &window, &aligned)?,
+                };
                 let fit = window.overlap(&rendered, false);
                 let colour = window.colour_distance(&rendered);
                 scored.push(ScoredStart { init, aligned, fit, colour });
@@ -345,6 +351,13 @@ impl Estimator {
     /// only if the [`Estimator::fit_score`] with depth does, and the depth
     /// moves by at most [`REALIGN_MAX_DEPTH_CHANGE`].
     fn align_stage(&mut self, model: &ObjectModel, image: &TargetImage, init: Se3, stage: Stage) -> Result<StageRecord> {
+        Ok(self.align_and_render(model, image, init, stage)?.0)
+    }
+
+    /// [`Self::align_stage`], and the fit window's render at the pose it
+    /// ends with where it made one: ranking the coarse hypotheses needs
+    /// that render, which would otherwise be drawn twice.
+    fn align_and_render(&mut self, model: &ObjectModel, image: &TargetImage, init: Se3, stage: Stage) -> Result<(StageRecord, Option<RenderOutput>)> {
         let started = Instant::now();
         let mut record = StageRecord { stage, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None };
         let window = FitWindow::around_mask(image)?;
@@ -353,6 +366,7 @@ impl Estimator {
         let with_depth = stage == Stage::Realign;
         let mut pose = init;
         let mut before = None;
+        let mut at_init = None;
         for _ in 0..ALIGN_STEPS {
             let rendered = self.render_window(model, &window, &pose)?;
             before.get_or_insert_with(|| window.overlap(&rendered, with_depth));
@@ -360,7 +374,7 @@ impl Estimator {
             // where no other object may hide it.
             let [Some((mask_area, mask_centroid)), Some((area, centroid))] = window.areas_and_centroids(&rendered) else {
                 record.note = Some("skipped: the model is not seen around the mask".into());
-                return Ok(record);
+                return Ok((record, None));
             };
             // Along the ray the silhouette scales and its centroid stays put.
             let mut t = pose.translation * (area / mask_area).sqrt();
@@ -369,6 +383,7 @@ impl Estimator {
             t.y += (mask_centroid[1] - centroid[1]) * t.z / intrinsics.fy;
             pose = Se3::new(pose.rotation, t);
             record.iterations += 1;
+            at_init.get_or_insert(rendered);
         }
         let before = before.expect("the loop ran");
         let depth_change = pose.translation.z / init.translation.z - 1.0;
@@ -380,17 +395,20 @@ impl Estimator {
                 100.0 * REALIGN_MAX_DEPTH_CHANGE
             ));
             record.seconds = Some(started.elapsed().as_secs_f64());
-            return Ok(record);
+            return Ok((record, at_init));
         }
-        let after = self.fit_score(model, &window, &pose, with_depth)?;
+        let rendered = self.render_window(model, &window, &pose)?;
+        let after = window.overlap(&rendered, with_depth);
         record.loss = Some(1.0 - after.max(before));
-        if after > before {
+        let kept = if after > before {
             record.cam_from_obj = pose;
+            Some(rendered)
         } else {
             record.note = Some(format!("rejected: fit {after:.3} ≤ {before:.3} at the start"));
-        }
+            at_init
+        };
         record.seconds = Some(started.elapsed().as_secs_f64());
-        Ok(record)
+        Ok((record, kept))
     }
 
     /// How well the model at `cam_from_obj` explains the mask (and the depth
@@ -727,6 +745,11 @@ mod tests {
         assert_eq!(estimate.stages[0].note.as_deref(), Some("start 2 of 3: the best fit"));
         let fits: Vec<f64> = estimate.starts.iter().map(|s| s.fit).collect();
         assert!(fits[1] > 0.95 && fits[0] < 0.6 && fits[2] < 0.7, "{fits:?}");
+        // Each fit is that of its aligned pose (the alignment's last render, reused).
+        let window = FitWindow::around_mask(&image).unwrap();
+        for start in &estimate.starts {
+            assert_eq!(start.fit, estimator.fit_score(&model, &window, &start.aligned, false).unwrap());
+        }
         // The chosen start went on from its alignment, which fixed the shift.
         assert_eq!(estimate.cam_from_obj, estimate.starts[1].aligned);
         assert!((estimate.cam_from_obj.translation - pose.translation).norm() < 2e-3, "{:?}", estimate.cam_from_obj);

@@ -15,10 +15,11 @@ const FIT_DEPTH_TOLERANCE_M: f32 = 0.01;
 
 /// The fit window is rendered with its longer side at most this many
 /// pixels: blocks of `stride × stride` frame pixels are one render pixel.
-/// A target's eight hypotheses cost ~48 renders of it; a large object's
-/// window at frame resolution (the driller's is ≈ 400² on LM-O) costs up to
-/// ten times a 128² one, and its silhouette's area, what the fits measure,
-/// is known to well under 1 % from ~3,000 pixels already.
+/// A target's eight hypotheses cost 40 renders of it; a large object's
+/// window at frame resolution (up to ≈ 400² on LM-O) has six times the
+/// pixels to sort and rasterize of a 160² one, while the silhouette's area
+/// and centroid, what the fits measure, come out within 1 % and half a
+/// pixel from its blocks (`a_large_mask_is_scored_in_blocks_…`).
 const MAX_FIT_SIDE: usize = 160;
 
 /// Where the fit scores render: the mask's bounding box grown by half its
