@@ -40,7 +40,7 @@ enum Command {
     /// Estimate the pose of every target of a BOP split into a results CSV.
     /// Exit status 0: every target estimated; 3: the run finished but some
     /// targets failed (how many and why: the last lines and the log).
-    Run(run_cmd::RunArgs),
+    Run(pipeline::RunCommand),
     /// Score a BOP results CSV as bop_toolkit does.
     Eval(eval_cmd::EvalArgs),
     /// The whole pipeline on the LM-O frames and models shipped in assets/.
@@ -57,7 +57,7 @@ fn main() -> anyhow::Result<ExitCode> {
     quiet_vulkan_loader();
     match Cli::parse().command {
         Command::Run(args) => {
-            let summary = run_cmd::run(&args)?;
+            let summary = run_cmd::run_command(&args)?;
             return Ok(if summary.instances_failed > 0 { ExitCode::from(EXIT_SOME_TARGETS_FAILED) } else { ExitCode::SUCCESS });
         }
         Command::Templates(args) => templates_cmd::run(&args),

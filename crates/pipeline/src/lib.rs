@@ -1,8 +1,9 @@
 //! GS2POSE end to end: for each target, an initial pose ([`init`]: the
 //! Pose-Unet and PnP, ground truth plus exact noise, or another method's
 //! CSV), a mask ([`masks`]), GS-ICP against the depth and the GS-refiner
-//! ([`Estimator`]); over a BOP split with resume ([`run_dataset`]). The CLI's
-//! `gs2pose run` and the Python module are thin shells over this crate.
+//! ([`Estimator`]); over a BOP split with resume ([`run_dataset`]), its options
+//! as the command line spells them ([`RunCommand`]). The CLI's `gs2pose run`
+//! and the Python module are thin shells over this crate.
 //!
 //! ```text
 //! let mut estimator = Estimator::new(GpuContext::new()?);
@@ -15,6 +16,7 @@
 //! Units: metres and `cam_from_obj: Se3` inside; millimetres only in BOP
 //! files and the JSON log.
 
+pub mod args;
 pub mod error;
 pub mod estimator;
 pub mod init;
@@ -25,6 +27,7 @@ pub mod stages;
 pub mod templates;
 pub mod vis;
 
+pub use args::{images_of, ImageKey, ImageList, ImageSelection, RunArgs, RunCommand, Shard};
 pub use error::{PipelineError, Result};
 pub use estimator::{Estimate, Estimator, IcpStarts, PipelineOptions, ScoredStart, Stage, StageRecord, TargetImage, DEPTH_WEIGHT_PER_M, LIGHT_SCHEDULE, REFINE_ITERATIONS, TRANSLATION_LR_SCALE};
 pub use init::{coarse_starts, DEFAULT_COARSE_STARTS, CoarseInit, CoarseSource, CoarseSources, CoarseStage, CsvPoses, GtNoise, InstanceKey};
