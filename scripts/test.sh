@@ -27,6 +27,9 @@ fi
 python3 -m maturin build --locked --strip --manifest-path python/Cargo.toml --interpreter python3 --out target/python/wheels
 python3 -m venv --system-site-packages target/python/venv
 target/python/venv/bin/python -m pip install -q --no-index --find-links target/python/wheels gs2pose
+# Ray for gs2pose.distributed's tests: the wheel's `ray` extra (about 80 MB),
+# in this venv only; gs2pose itself is the wheel just installed.
+target/python/venv/bin/python -m pip install -q --find-links target/python/wheels "gs2pose[ray]"
 # The Pose-Unet's training code (python/training) needs torch, in this venv
 # only: setup.sh leaves it out, so the demo never waits for it. PyPI's Linux
 # torch is the CUDA build (about 5 GiB installed with its nvidia-* wheels,

@@ -5,7 +5,9 @@ PoseNet: the Pose-Unet of the coarse stage (ONNX), Estimator: the pose of one
 target, from the coarse stage (estimate: template hypotheses, a PoseNet, or both) or a given one (refine),
 through GS-ICP and the GS-refiner (millimetres), NoPoseError: the coarse stage
 found no pose, BopDataset: BOP frames, ground truth and targets (depth and
-translations in millimetres), evaluate: BOP scores of a results CSV.
+translations in millimetres), evaluate: BOP scores of a results CSV,
+DatasetRunner: ``gs2pose run`` in this process over chosen images of a split
+(``gs2pose.distributed`` runs one in each Ray worker).
 """
 
 import os
@@ -450,3 +452,41 @@ def evaluate(
     ``{"overall": scores, "objects": {obj_id: scores}}``, scores being
     ``{"n": ground-truth instances, name: recall in [0, 1], ...}``.
     """
+
+class RunSummary(TypedDict):
+    images: int
+    images_resumed: int
+    instances_ok: int
+    instances_failed: int
+    failures: list[Tuple[int, int, int, int, str]]
+    seconds: float
+
+class DatasetRunner:
+    """``gs2pose run`` over chosen images of a BOP split, in this process.
+
+    Made once, it keeps the GPU context, the loaded models and the template
+    banks, and each ``run`` goes through the images it is given.
+    """
+
+    def __init__(self, dataset: _Path, models: _Path, **options: object) -> None:
+        """``options`` are ``gs2pose run``'s flags as keywords (``crop_side=32``
+        for ``--crop-side 32``, ``no_depth=True`` for ``--no-depth``, a list
+        for a comma list), but ``out`` and ``log``, which each ``run`` gets.
+        ValueError for a bad option, with ``gs2pose run``'s message."""
+    @staticmethod
+    def from_args(args: Sequence[str]) -> "DatasetRunner":
+        """A runner from a ``gs2pose run`` command line (without ``run``); its
+        ``--out`` and ``--log`` are left to each ``run``."""
+    def run(self, images: Sequence[Tuple[int, int]], out: _Path, log: Optional[_Path] = None) -> RunSummary:
+        """Runs the targets of ``images`` (``(scene_id, im_id)`` tuples, each an
+        image of the options' targets), appending to the results CSV ``out``
+        and the log ``log`` as ``gs2pose run --out OUT --log LOG`` does: image
+        by image, synced, skipping images ``out`` already has, holding
+        ``out``'s lock while it runs. ``failures``: ``(scene_id, im_id,
+        obj_id, instance, reason)``. The GIL is released while it runs."""
+    @property
+    def images(self) -> list[Tuple[int, int]]:
+        """Every image of the options' targets, in scene/image order."""
+    @property
+    def adapter(self) -> str:
+        """The GPU in use."""

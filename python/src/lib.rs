@@ -13,6 +13,7 @@ mod evaluate;
 mod model;
 mod posenet;
 mod renderer;
+mod runner;
 
 /// 6D object pose estimation with 3D Gaussian Splatting models.
 ///
@@ -22,8 +23,14 @@ mod renderer;
 /// given one (refine), through GS-ICP and the GS-refiner (millimetres),
 /// NoPoseError: the coarse stage found no pose, BopDataset: BOP frames,
 /// ground truth and targets (depth and translations in millimetres),
-/// evaluate: BOP scores of a results CSV.
+/// evaluate: BOP scores of a results CSV, DatasetRunner: `gs2pose run` in
+/// this process over chosen images of a split (what `gs2pose.distributed`
+/// runs in each worker).
+///
+/// The native part of the `gs2pose` package, which re-exports it
+/// (python/gs2pose/__init__.py).
 #[pymodule]
+#[pyo3(name = "_gs2pose")]
 fn gs2pose(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<model::PyGaussianModel>()?;
@@ -37,5 +44,9 @@ fn gs2pose(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<dataset::PyTarget>()?;
     m.add_class::<dataset::FrameIterator>()?;
     m.add_function(wrap_pyfunction!(evaluate::evaluate, m)?)?;
+    m.add_class::<runner::PyDatasetRunner>()?;
+    m.add_function(wrap_pyfunction!(runner::run_plan, m)?)?;
+    m.add_function(wrap_pyfunction!(runner::run_flags, m)?)?;
+    m.add_function(wrap_pyfunction!(runner::run_help, m)?)?;
     Ok(())
 }
