@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import fcntl
 import json
 import os
@@ -35,7 +36,7 @@ import shutil
 import sys
 import time
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Set, Tuple
+from typing import Any, Dict, Iterator, List, Optional, Sequence, Set, TextIO, Tuple
 
 from . import _gs2pose
 
@@ -163,7 +164,7 @@ def _dispatch(
         runtime_env={"env_vars": env} if env else None,
     )
     actors = [worker_class.remote(args, os.fspath(parts), has_log) for _ in range(min(workers, len(todo)))]
-    progress = _Progress(len(todo), summary["images_resumed"], summary["images"])
+    progress = _Progress(summary["images_resumed"], summary["images"])
     queue = collections.deque(todo)
     idle = list(range(len(actors)))
     handed_out: collections.Counter = collections.Counter()
@@ -254,8 +255,8 @@ class _Worker:
 class _Progress:
     """Images done / total and the rate, on the driver's stderr."""
 
-    def __init__(self, todo: int, resumed: int, total: int) -> None:
-        self._todo, self._done, self._total = todo, resumed, total
+    def __init__(self, resumed: int, total: int) -> None:
+        self._done, self._total = resumed, total
         self._ran = 0
         self._started = time.monotonic()
 
@@ -275,24 +276,16 @@ class _Progress:
         print(text, file=sys.stderr, flush=True)
 
 
-class _locked:
-    """``path`` opened for appending under its exclusive lock (what
-    ``gs2pose run``'s results writer takes: flock), without waiting."""
-
-    def __init__(self, path: Path) -> None:
-        self._path = path
-
-    def __enter__(self):
-        self._file = open(self._path, "a+")
+@contextlib.contextmanager
+def _locked(path: Path) -> Iterator[TextIO]:
+    """``path`` opened for appending under its exclusive lock, the one
+    ``gs2pose run``'s results writer takes (flock), without waiting."""
+    with open(path, "a+") as file:
         try:
-            fcntl.flock(self._file.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(file.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            self._file.close()
-            raise RuntimeError(f"{self._path}: another run is writing it (its lock is held)") from None
-        return self._file
-
-    def __exit__(self, *exc: object) -> None:
-        self._file.close()
+            raise RuntimeError(f"{path}: another run is writing it (its lock is held)") from None
+        yield file
 
 
 def _image_of_row(line: str) -> Image:
@@ -339,7 +332,7 @@ def _resumable(parts: Path) -> Set[Image]:
     }
 
 
-def _merge(out_file, log: Optional[Path], parts: Path) -> None:
+def _merge(out_file: TextIO, log: Optional[Path], parts: Path) -> None:
     """Appends the parts' finished images to ``OUT`` and ``LOG`` in
     scene/image order, then removes the parts. An image's rows come from the
     first part that finished it; its log lines from each part that finished
