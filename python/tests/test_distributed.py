@@ -66,13 +66,14 @@ def test_two_workers_write_the_rows_and_log_of_a_single_run_and_a_rerun_resumes(
     assert [row[0] for row in got] == [row[0] for row in expected], "the same targets in the same order"
     assert len(got) == 16
     for (key, score, r, t), (_, score_1, r_1, t_1) in zip(got, expected):
-        # Float noise only: a wrong pose is degrees and millimetres off.
-        assert abs(score - score_1) < 1e-3 and np.abs(r - r_1).max() < 1e-4 and np.abs(t - t_1).max() < 0.05, key
+        # Float noise only (the wheel and the binary are compiled apart): a
+        # wrong pose is degrees (0.017 in R per degree) and millimetres off.
+        assert abs(score - score_1) < 1e-3 and np.abs(r - r_1).max() < 1e-3 and np.abs(t - t_1).max() < 0.1, key
     records, records_1 = log_records(log), log_records(tmp_path / "single.jsonl")
     identity = lambda r: (r["scene_id"], r["im_id"], r["obj_id"], r["instance"], r["status"], [s["stage"] for s in r["stages"]])  # noqa: E731
     assert [identity(r) for r in records] == [identity(r) for r in records_1]
     for r, r_1 in zip(records, records_1):
-        assert np.abs(np.subtract(r["final"]["t_mm"], r_1["final"]["t_mm"])).max() < 0.05
+        assert np.abs(np.subtract(r["final"]["t_mm"], r_1["final"]["t_mm"])).max() < 0.1
 
     text = out.read_text()
     again = distributed.run(LMO, MODELS, out, log=log, workers=2, **FAST)

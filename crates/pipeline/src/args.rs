@@ -140,7 +140,8 @@ pub struct ImageSelection {
     pub shard: Option<Shard>,
 }
 
-/// `gs2pose run`'s whole command line.
+/// `gs2pose run`: the pose of every target of a BOP split into a BOP results
+/// CSV (its whole command line).
 #[derive(Parser, Clone, Debug)]
 #[command(name = "gs2pose run")]
 pub struct RunCommand {
