@@ -20,6 +20,7 @@ from conftest import REPO
 
 ray = pytest.importorskip("ray", reason="gs2pose.distributed needs Ray (pip install 'gs2pose[ray]'); scripts/test.sh installs it")
 
+import gs2pose  # noqa: E402
 from gs2pose import distributed  # noqa: E402  (after the skip: it is for Ray users)
 
 LMO = REPO / "assets" / "lmo"
@@ -156,3 +157,38 @@ def test_the_console_entry_takes_gs2pose_runs_flags_and_says_what_is_wrong(capsy
     assert code == 1 and "image 2:999 has no target" in capsys.readouterr().err
     assert not (tmp_path / "o.csv").exists(), "nothing started"
     assert distributed.main(["walk"]) == 2
+
+
+def test_the_merge_takes_each_finished_image_once_in_order_and_leaves_out_the_rest(tmp_path):
+    """The merge alone, on parts as workers leave them: one died inside an
+    image another then finished, one died after syncing an image's rows but
+    before listing it as finished, in the middle of a row."""
+    header = "scene_id,im_id,obj_id,score,R,t,time\n"
+    row = lambda s, i, o: f"{s},{i},{o},0.5,1 0 0 0 1 0 0 0 1,0 0 500,1.0\n"  # noqa: E731
+    line = lambda s, i, o: json.dumps({"scene_id": s, "im_id": i, "obj_id": o, "instance": 0, "status": "ok"}) + "\n"  # noqa: E731
+    parts = tmp_path / "out.csv.parts"
+    parts.mkdir()
+    part_files = {
+        "100-1": (row(2, 773, 1) + row(2, 773, 5), line(2, 773, 1) + line(2, 773, 5) + line(3, 1, 1), "2:773\n"),
+        "200-2": (row(3, 1, 1) + row(2, 402, 1), line(3, 1, 1) + line(2, 402, 1), "3:1\n2:402\n"),
+        "300-3": (row(2, 9, 1) + "2,9,5,0.5,1 0", line(2, 9, 1), ""),
+    }
+    for stem, (csv, log_lines, done) in part_files.items():
+        (parts / f"{stem}.csv").write_text(header + csv)
+        (parts / f"{stem}.jsonl").write_text(log_lines)
+        (parts / f"{stem}.done").write_text(done)
+    assert distributed._resumable(parts) == {(2, 773), (3, 1), (2, 402)}, "2:9 was never listed as finished"
+    out, log = tmp_path / "out.csv", tmp_path / "log.jsonl"
+    out.write_text(header + row(1, 1, 1).rstrip("\n"))  # a row from before, no newline after it (as bop_toolkit writes)
+    with distributed._locked(out) as out_file:
+        with pytest.raises(RuntimeError, match="another run is writing it"):
+            with distributed._locked(out):
+                pass
+        # The lock is gs2pose run's: its results writer stops too.
+        runner = gs2pose.DatasetRunner(LMO, MODELS, init="gt-noise:10,10,0", stages="none")
+        with pytest.raises(ValueError, match="another process is writing this file"):
+            runner.run([(2, 402)], out)
+        distributed._merge(out_file, log, parts)
+    assert out.read_text() == header + row(1, 1, 1) + row(2, 402, 1) + row(2, 773, 1) + row(2, 773, 5) + row(3, 1, 1)
+    assert log.read_text() == line(2, 402, 1) + line(2, 773, 1) + line(2, 773, 5) + line(3, 1, 1), "3:1's lines from the part that finished it"
+    assert not parts.exists()
