@@ -295,11 +295,8 @@ def _image_of_row(line: str) -> Image:
 
 def _csv_lines(path: Path) -> List[str]:
     """The rows of a results CSV, without the header and without a last line
-    a worker's death cut short (it has no newline)."""
-    if not path.exists():
-        return []
-    lines = path.read_text().splitlines(keepends=True)
-    return [line for line in lines if line.endswith("\n") and line.strip() and not line.startswith("scene_id")]
+    a worker's death cut short."""
+    return [line for line in _complete_lines(path) if line.strip() and not line.startswith("scene_id")]
 
 
 def _csv_images(path: Path) -> Set[Image]:
@@ -311,25 +308,28 @@ def _parts(parts: Path) -> List[Path]:
     return sorted((p.with_suffix("") for p in parts.glob("*.done")), key=lambda p: int(p.name.split("-")[0]))
 
 
+def _done_images(part: Path) -> List[Image]:
+    """The images the part ``part`` (a stem) lists as finished."""
+    lines = part.with_suffix(".done").read_text().splitlines()
+    return [(int(scene), int(im)) for scene, im in (line.split(":") for line in lines if line.strip())]
+
+
 def _finished(parts: Path) -> Dict[Image, List[Path]]:
     """Each image the parts list as finished, with the parts that finished it."""
     finished: Dict[Image, List[Path]] = collections.defaultdict(list)
     for part in _parts(parts):
-        for line in part.with_suffix(".done").read_text().splitlines():
-            if line.strip():
-                scene, im = line.split(":")
-                finished[(int(scene), int(im))].append(part)
+        for image in _done_images(part):
+            finished[image].append(part)
     return finished
 
 
 def _resumable(parts: Path) -> Set[Image]:
     """The images a rerun skips: finished in a part, with rows there. Like
     ``gs2pose run``, a rerun tries again an image whose every target failed."""
-    return {
-        image
-        for image, finishers in _finished(parts).items()
-        if any(image in _csv_images(part.with_suffix(".csv")) for part in finishers)
-    }
+    resumable: Set[Image] = set()
+    for part in _parts(parts):
+        resumable |= set(_done_images(part)) & _csv_images(part.with_suffix(".csv"))
+    return resumable
 
 
 def _merge(out_file: TextIO, log: Optional[Path], parts: Path) -> None:
@@ -340,22 +340,21 @@ def _merge(out_file: TextIO, log: Optional[Path], parts: Path) -> None:
     ``gs2pose run``'s log would have both). Lines of an image a worker died
     in are left out. The log is written first: a merge cut short then leaves
     the log with lines twice at worst, never the CSV with rows whose log
-    lines are lost."""
+    lines are lost. Each part's files are read once."""
     if not parts.exists():
         return
-    finished = _finished(parts)
     in_out = _csv_images(Path(out_file.name))
     rows: Dict[Image, List[str]] = {}
     log_lines: Dict[Image, List[str]] = collections.defaultdict(list)
-    for image, finishers in sorted(finished.items()):
-        if image in in_out:
-            continue
-        for part in finishers:
-            image_rows = [line for line in _csv_lines(part.with_suffix(".csv")) if _image_of_row(line) == image]
-            if image_rows and image not in rows:
-                rows[image] = image_rows
-            if log is not None:
-                log_lines[image] += _log_lines(part.with_suffix(".jsonl"), image)
+    for part in _parts(parts):  # oldest first
+        part_rows = _by_image(_csv_lines(part.with_suffix(".csv")), _image_of_row)
+        part_log = _by_image(_complete_lines(part.with_suffix(".jsonl")), _image_of_record) if log is not None else {}
+        for image in _done_images(part):
+            if image in in_out:
+                continue
+            if part_rows.get(image) and image not in rows:
+                rows[image] = part_rows[image]
+            log_lines[image] += part_log.get(image, [])
     if log is not None:
         with open(log, "a") as log_file:
             log_file.writelines(line for image in sorted(log_lines) for line in log_lines[image])
@@ -374,17 +373,23 @@ def _merge(out_file: TextIO, log: Optional[Path], parts: Path) -> None:
     shutil.rmtree(parts)
 
 
-def _log_lines(path: Path, image: Image) -> List[str]:
+def _by_image(lines: List[str], image_of) -> Dict[Image, List[str]]:
+    grouped: Dict[Image, List[str]] = collections.defaultdict(list)
+    for line in lines:
+        grouped[image_of(line)].append(line)
+    return grouped
+
+
+def _image_of_record(line: str) -> Image:
+    record = json.loads(line)
+    return record["scene_id"], record["im_id"]
+
+
+def _complete_lines(path: Path) -> List[str]:
+    """The lines of ``path`` but a last one a worker's death cut short."""
     if not path.exists():
         return []
-    lines = []
-    for line in path.read_text().splitlines(keepends=True):
-        if not line.endswith("\n"):
-            continue
-        record = json.loads(line)
-        if (record["scene_id"], record["im_id"]) == image:
-            lines.append(line)
-    return lines
+    return [line for line in path.read_text().splitlines(keepends=True) if line.endswith("\n")]
 
 
 def _import_ray():
