@@ -108,7 +108,7 @@ def run_args(
     plan = _gs2pose.run_plan(args)  # checks the options here, before any worker starts
     out = Path(plan["out"])
     log = Path(plan["log"]) if plan["log"] is not None else None
-    images: List[Image] = [tuple(image) for image in plan["images"]]  # type: ignore[misc]
+    images: List[Image] = [(scene, im) for scene, im in plan["images"]]
     parts = out.with_name(out.name + ".parts")
     started = time.monotonic()
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -176,9 +176,9 @@ def _dispatch(
         while queue or in_flight:
             while queue and idle:
                 actor = idle.pop()
-                image = queue.popleft()
-                handed_out[image] += 1
-                in_flight[actors[actor].run.remote(image)] = (actor, image)
+                next_image = queue.popleft()
+                handed_out[next_image] += 1
+                in_flight[actors[actor].run.remote(next_image)] = (actor, next_image)
             if not in_flight:
                 raise RuntimeError(
                     f"gs2pose-ray: every worker died and was restarted max_retries={max_retries} times; "
@@ -243,7 +243,7 @@ class _Worker:
 
     def run(self, image: Image) -> Dict[str, Any]:
         log = self._part.with_suffix(".jsonl") if self._has_log else None
-        summary = self._runner.run([tuple(image)], self._part.with_suffix(".csv"), log)
+        summary = self._runner.run([(image[0], image[1])], self._part.with_suffix(".csv"), log)
         # Only now is the image finished: its rows and log lines are synced.
         with open(self._part.with_suffix(".done"), "a") as done:
             done.write(f"{image[0]}:{image[1]}\n")
