@@ -13,6 +13,7 @@
 //! | settings (30 iterations unless said)       | pose 0      | pose 1      | pose 2      | pose 3      |
 //! |--------------------------------------------|-------------|-------------|-------------|-------------|
 //! | **defaults**: filter, outliers after 1     | 1.00 / 3.87 | 1.91 / 2.11 | 0.85 / 3.63 | 1.20 / 0.99 |
+//! | **defaults**, RGB-D                        | 3.01 / 1.15 | 0.28 / 0.78 | 3.75 / 2.72 | 0.50 / 1.14 |
 //! | filter, outliers after 2                   | 1.00 / 3.87 | 1.14 / 1.12 | 0.85 / 3.76 | 1.20 / 0.99 |
 //! | filter, no outlier rejection               | 1.00 / 3.87 | 0.99 / 2.37 | 0.85 / 3.76 | 1.20 / 0.99 |
 //! | filter, outliers after 0 (before a5b48fc)  | 2.55 / 5.29 | 0.84 / 1.97 | 0.84 / 2.84 | 9.08 / 0.75 |
@@ -109,7 +110,7 @@ fn rgb_only_from_ten_degrees_and_ten_millimetres() {
 }
 
 #[test]
-#[ignore = "fails at 175 iterations (#31): 0.72–2.28° / 1.6–3.7 mm; not measured at the defaults"]
+#[ignore = "fails at the defaults (#31): 0.28–3.75° / 0.78–2.72 mm; 1 min on lavapipe"]
 fn with_depth_from_ten_degrees_and_ten_millimetres() {
     assert_converges(true);
 }
