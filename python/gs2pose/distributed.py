@@ -44,6 +44,9 @@ Image = Tuple[int, int]
 
 _HEADER = "scene_id,im_id,obj_id,score,R,t,time"
 
+# ``run``'s keywords that are ``run_args``' rather than ``gs2pose run``'s flags.
+_CLUSTER_OPTIONS = ("address", "workers", "gpus_per_worker", "cpus_per_worker", "max_retries")
+
 
 def run(
     dataset: "os.PathLike[str] | str",
@@ -51,43 +54,25 @@ def run(
     out: "os.PathLike[str] | str",
     *,
     log: "os.PathLike[str] | str | None" = None,
-    address: Optional[str] = None,
-    workers: int = 2,
-    gpus_per_worker: float = 0.0,
-    cpus_per_worker: float = 1.0,
-    max_retries: int = 3,
-    **pipeline_options: Any,
+    **options: Any,
 ) -> Dict[str, Any]:
     """Runs every target of ``dataset`` (as ``gs2pose run`` picks them) over
-    ``workers`` Ray actors into the BOP results CSV ``out`` and the log
-    ``log``, with the rows a single ``gs2pose run`` of the same options writes.
+    Ray actors into the BOP results CSV ``out`` and the log ``log``, with the
+    rows a single ``gs2pose run`` of the same options writes.
 
-    ``pipeline_options``: ``gs2pose run``'s other flags as keywords
-    (``init="gt-noise:10,10,0"``, ``crop_side=32``, ``no_depth=True``,
-    ``objects=[1, 5]``). ``address``: the Ray cluster (``ray.init``'s; None
-    joins the one this process is connected to, else starts a local one).
-    ``gpus_per_worker``, ``cpus_per_worker``: what each actor reserves.
-    ``max_retries``: how often an image is handed out again after the
-    worker running it died, and how often each worker is restarted.
+    ``options``: ``run_args``' keywords (``address``, ``workers``,
+    ``gpus_per_worker``, ``cpus_per_worker``, ``max_retries``) and
+    ``gs2pose run``'s other flags as keywords (``init="gt-noise:10,10,0"``,
+    ``crop_side=32``, ``no_depth=True``, ``objects=[1, 5]``).
 
-    Returns a dict: ``images``, ``images_resumed`` (finished before this run),
-    ``instances_ok``, ``instances_failed``, ``failures`` (``(scene_id, im_id,
-    obj_id, instance, reason)``), ``runs`` (one dict per image a worker
-    finished in this run: ``image``, ``pid``, ``seconds``), ``retried`` (the
-    images handed out again after a worker died) and ``seconds``.
+    Returns ``run_args``' summary.
     """
+    cluster = {name: options.pop(name) for name in _CLUSTER_OPTIONS if name in options}
     args = ["--dataset", os.fspath(dataset), "--models", os.fspath(models), "--out", os.fspath(out)]
     if log is not None:
         args += ["--log", os.fspath(log)]
-    args += _gs2pose.run_flags(**pipeline_options)
-    return run_args(
-        args,
-        address=address,
-        workers=workers,
-        gpus_per_worker=gpus_per_worker,
-        cpus_per_worker=cpus_per_worker,
-        max_retries=max_retries,
-    )
+    args += _gs2pose.run_flags(**options)
+    return run_args(args, **cluster)
 
 
 def run_args(
@@ -99,7 +84,20 @@ def run_args(
     cpus_per_worker: float = 1.0,
     max_retries: int = 3,
 ) -> Dict[str, Any]:
-    """``run`` for a ``gs2pose run`` command line (``args``, without ``run``)."""
+    """``run`` for a ``gs2pose run`` command line (``args``, without ``run``).
+
+    ``address``: the Ray cluster (``ray.init``'s; None joins the one this
+    process is connected to, else starts a local one). ``workers``: how many
+    actors. ``gpus_per_worker``, ``cpus_per_worker``: what each actor
+    reserves. ``max_retries``: how often an image is handed out again after
+    the worker running it died, and how often each worker is restarted.
+
+    Returns a dict: ``images``, ``images_resumed`` (finished before this run),
+    ``instances_ok``, ``instances_failed``, ``failures`` (``(scene_id, im_id,
+    obj_id, instance, reason)``), ``runs`` (one dict per image a worker
+    finished in this run: ``image``, ``pid``, ``seconds``), ``retried`` (the
+    images handed out again after a worker died) and ``seconds``.
+    """
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
     if max_retries < 0:
