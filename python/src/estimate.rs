@@ -1,6 +1,6 @@
 //! `gs2pose.Estimator`: one target through the GS2POSE pipeline. `refine`
 //! starts from a given pose; `estimate` starts from the coarse stage's
-//! hypotheses (`pipeline::coarse_starts`: the model's template bank, a
+//! hypotheses (`pipeline::Init::Coarse`: the model's template bank, a
 //! Pose-Unet, or both). Both then run GS-ICP (with depth) and the
 //! GS-refiner.
 //!
@@ -11,9 +11,9 @@
 use std::path::PathBuf;
 
 use image::RgbImage;
-use lie::{Camera, Intrinsics, Matrix3, Se3};
+use lie::{Camera, Intrinsics, Matrix3};
 use pipeline::{
-    CoarseSource, CoarseSources, Estimate, Estimator, ObjectModel, PipelineOptions, Stage, Stages,
+    CoarseSource, CoarseSources, Estimate, Estimator, Init, ObjectModel, PipelineOptions, Stage, Stages,
     TargetImage, TemplateInit,
 };
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -133,7 +133,7 @@ impl PyEstimator {
             pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale)?;
         let model = model.get();
         let estimate = py
-            .detach(|| self.run(model, obj_id, &target.image(), &[init], &options))
+            .detach(|| self.run(model, obj_id, &target.image(), Init::Pose(init), &options))
             .py()?;
         estimate_dict(py, &estimate)
     }
@@ -195,30 +195,19 @@ impl PyEstimator {
                 return Err(PyValueError::new_err(format!("coarse=\"{coarse}\" needs posenet=PoseNet")))
             }
         };
-        let frame = target.rgb8()?;
         let model = model.get();
         let net = net.as_mut().map(|n| &mut n.coarse);
         let estimate = py
             .detach(|| {
+                // `self.run`'s steps, for the borrow of `self.templates` beside `self.estimator`.
                 let object = self.object(model, obj_id)?;
                 let sources = CoarseSources {
                     templates: (source != CoarseSource::Posenet).then_some(&mut self.templates),
                     posenet: net,
                     starts,
+                    notes: &mut |_| {},
                 };
-                let image = target.image();
-                let found = pipeline::coarse_starts(
-                    &mut self.estimator,
-                    sources,
-                    &object,
-                    &frame,
-                    image.rgb,
-                    &target.mask,
-                    image.occluders,
-                    &target.camera.intrinsics,
-                    &mut |_| {},
-                );
-                let estimate = found.and_then(|found| self.estimator.estimate_from_starts(&object, &image, &found, &options));
+                let estimate = self.estimator.estimate(&object, &target.image(), Init::Coarse(sources), &options);
                 self.loaded = Some((model.id, obj_id, object));
                 estimate
             })
@@ -237,13 +226,11 @@ impl PyEstimator {
         model: &PyGaussianModel,
         obj_id: u32,
         image: &TargetImage,
-        starts: &[Se3],
+        init: Init,
         options: &PipelineOptions,
     ) -> pipeline::Result<Estimate> {
         let object = self.object(model, obj_id)?;
-        let estimate = self
-            .estimator
-            .estimate_from_starts(&object, image, starts, options);
+        let estimate = self.estimator.estimate(&object, image, init, options);
         self.loaded = Some((model.id, obj_id, object));
         estimate
     }
@@ -316,25 +303,12 @@ impl TargetArgs {
             camera: self.camera,
         }
     }
-
-    fn rgb8(&self) -> PyResult<RgbImage> {
-        rgb8(
-            &self.rgb,
-            self.camera.width as usize,
-            self.camera.height as usize,
-        )
-    }
 }
 
 /// The colour as 8-bit sRGB, what the Pose-Unet reads (exactly the caller's
 /// bytes when rgb was uint8).
 pub(crate) fn rgb8(rgb: &[[f32; 3]], width: usize, height: usize) -> PyResult<RgbImage> {
-    let bytes = rgb
-        .iter()
-        .flatten()
-        .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
-        .collect();
-    RgbImage::from_raw(image_side(width)?, image_side(height)?, bytes)
+    bop::rgb8_from_unit(rgb, image_side(width)?, image_side(height)?)
         .ok_or_else(|| PyRuntimeError::new_err("internal: rgb buffer of the wrong size"))
 }
 

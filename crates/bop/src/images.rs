@@ -121,6 +121,13 @@ pub fn unit_rgb(rgb: &image::RgbImage) -> Vec<[f32; 3]> {
     rgb.pixels().map(|p| p.0.map(|v| f32::from(v) / 255.0)).collect()
 }
 
+/// The 8-bit image of `width`×`height` colours in [0, 1] (clamped), the
+/// inverse of [`unit_rgb`] to the byte; `None` when the sizes disagree.
+pub fn rgb8_from_unit(rgb: &[[f32; 3]], width: u32, height: u32) -> Option<image::RgbImage> {
+    let bytes = rgb.iter().flatten().map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
+    image::RgbImage::from_raw(width, height, bytes)
+}
+
 /// An 8-bit RGB image sampled bilinearly at frame point (u, v), pixel centres
 /// at integers, as sRGB values in [0, 1]; texels outside the image count as
 /// black. Crops for the Pose-Unet are cut with it, at training

@@ -34,7 +34,7 @@ mod scene;
 
 pub use dataset::{read_targets, Dataset, DatasetCamera, Split, Target};
 pub use error::{BopError, Result};
-pub use images::{sample_rgb_bilinear, unit_rgb, DepthMap, Mask};
+pub use images::{sample_rgb_bilinear, rgb8_from_unit, unit_rgb, DepthMap, Mask};
 pub use json::{read_json, ROTATION_TOLERANCE};
 pub use mesh::Mesh;
 pub use models_info::{read_models_info, ContinuousSymmetry, ModelInfo};

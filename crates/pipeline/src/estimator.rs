@@ -15,6 +15,7 @@ use crate::error::{PipelineError, Result};
 use crate::fit::FitWindow;
 pub use crate::icp_stage::IcpStarts;
 use crate::models::ObjectModel;
+use crate::init::Init;
 use crate::stages::Stages;
 
 /// The observation of one target: the full frame and the object's mask.
@@ -191,7 +192,7 @@ pub struct Estimate {
     /// image has depth: the IoU of the model's silhouette with the mask,
     /// 0 to 1.
     pub fit: f64,
-    /// With several starts ([`Estimator::estimate_from_starts`]), each one
+    /// With several starts ([`Init::Starts`], [`Init::Coarse`]), each one
     /// in the order given and how it fitted; empty with one start.
     pub starts: Vec<ScoredStart>,
 }
@@ -254,19 +255,23 @@ impl Estimator {
         (&self.ctx, self.refiner.renderer())
     }
 
-    /// Runs the stages of `options` on `image` from `init` (metres).
-    pub fn estimate(&mut self, model: &ObjectModel, image: &TargetImage, init: Se3, options: &PipelineOptions) -> Result<Estimate> {
-        self.estimate_from_starts(model, image, &[init], options)
+    /// Runs the stages of `options` on `image` from `init`. With several
+    /// starts (the coarse stage's hypotheses, or [`Init::Starts`]) each is
+    /// aligned (when the stages align) and ranked by its silhouette fit to
+    /// the mask less a little of its colour distance ([`ScoredStart::rank`]);
+    /// the other stages run from the best one only. No depth, because a
+    /// coarse start's depth is too far off for the depth to judge it.
+    pub fn estimate(&mut self, model: &ObjectModel, image: &TargetImage, init: Init, options: &PipelineOptions) -> Result<Estimate> {
+        check_image(image)?;
+        let starts = match init {
+            Init::Pose(pose) => vec![pose],
+            Init::Starts(starts) => starts,
+            Init::Coarse(sources) => sources.starts(self, model, image)?,
+        };
+        self.estimate_from_starts(model, image, &starts, options)
     }
 
-    /// [`Self::estimate`] from the best of several starts (metres), such as
-    /// the coarse stage's hypotheses: each is aligned (when the stages
-    /// align) and ranked by its silhouette fit to the mask less a little of
-    /// its colour distance ([`ScoredStart::rank`]); the other stages run
-    /// from the best one only. No depth, because a coarse start's depth is
-    /// too far off for the depth to judge it.
-    pub fn estimate_from_starts(&mut self, model: &ObjectModel, image: &TargetImage, starts: &[Se3], options: &PipelineOptions) -> Result<Estimate> {
-        check_image(image)?;
+    fn estimate_from_starts(&mut self, model: &ObjectModel, image: &TargetImage, starts: &[Se3], options: &PipelineOptions) -> Result<Estimate> {
         if starts.is_empty() {
             return Err(PipelineError::Invalid("no initial pose".into()));
         }
@@ -685,15 +690,15 @@ mod tests {
         let realign_only = PipelineOptions { stages: Stages { realign: true, ..Stages::none() }, ..PipelineOptions::default() };
         // In place, and a quarter of the plate's width to the side.
         for start in [pose, Se3::new(pose.rotation, pose.translation + Vector3::new(0.025, 0.0, 0.0))] {
-            let plain = estimator.estimate(&model, &image, start, &none).unwrap();
+            let plain = estimator.estimate(&model, &image, Init::Pose(start), &none).unwrap();
             assert_eq!(plain.score(), estimator.fit_score(&model, &window, &start, true).unwrap());
             // Realigned, the score is its answer's fit, which it computed itself.
-            let realigned = estimator.estimate(&model, &image, start, &realign_only).unwrap();
+            let realigned = estimator.estimate(&model, &image, Init::Pose(start), &realign_only).unwrap();
             let fit = estimator.fit_score(&model, &window, &realigned.cam_from_obj, true).unwrap();
             assert!((realigned.score() - fit).abs() < 1e-12, "{} vs {fit}", realigned.score());
         }
-        let in_place = estimator.estimate(&model, &image, pose, &none).unwrap().score();
-        let aside = estimator.estimate(&model, &image, Se3::new(pose.rotation, pose.translation + Vector3::new(0.025, 0.0, 0.0)), &none).unwrap().score();
+        let in_place = estimator.estimate(&model, &image, Init::Pose(pose), &none).unwrap().score();
+        let aside = estimator.estimate(&model, &image, Init::Pose(Se3::new(pose.rotation, pose.translation + Vector3::new(0.025, 0.0, 0.0))), &none).unwrap().score();
         assert!(in_place > 0.999 && (aside - 0.6).abs() < 0.05, "{in_place} {aside}");
     }
 
@@ -717,7 +722,7 @@ mod tests {
         let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, occluders: None, camera };
         let options = PipelineOptions { stages: Stages::none(), ..PipelineOptions::default() };
         let flipped = Se3::new(pose.rotation * So3::exp(&Vector3::new(0.0, std::f64::consts::PI, 0.0)), pose.translation);
-        let estimate = estimator.estimate_from_starts(&model, &image, &[flipped, pose], &options).unwrap();
+        let estimate = estimator.estimate(&model, &image, Init::Starts(vec![flipped, pose]), &options).unwrap();
         let (twin, right) = (&estimate.starts[0], &estimate.starts[1]);
         assert!((twin.fit - right.fit).abs() < 0.02, "the silhouettes should fit alike: {} {}", twin.fit, right.fit);
         assert!(right.colour < 0.1 && twin.colour > 0.8, "colour distances {} (right) {} (mirrored)", right.colour, twin.colour);
@@ -740,7 +745,7 @@ mod tests {
             Se3::new(rotation, pose.translation + Vector3::new(0.01, 0.0, 0.0))
         };
         let starts = [turned(70.0), turned(5.0), turned(-60.0)];
-        let estimate = estimator.estimate_from_starts(&model, &image, &starts, &options).unwrap();
+        let estimate = estimator.estimate(&model, &image, Init::Starts(starts.to_vec()), &options).unwrap();
         assert_eq!(estimate.stages[0].cam_from_obj, starts[1], "{:?}", estimate.stages[0]);
         assert_eq!(estimate.stages[0].note.as_deref(), Some("start 2 of 3: the best fit"));
         let fits: Vec<f64> = estimate.starts.iter().map(|s| s.fit).collect();
@@ -754,10 +759,10 @@ mod tests {
         assert_eq!(estimate.cam_from_obj, estimate.starts[1].aligned);
         assert!((estimate.cam_from_obj.translation - pose.translation).norm() < 2e-3, "{:?}", estimate.cam_from_obj);
         // One start is `estimate`, with nothing to choose; none is an error.
-        let single = estimator.estimate_from_starts(&model, &image, &starts[..1], &options).unwrap();
+        let single = estimator.estimate(&model, &image, Init::Starts(starts[..1].to_vec()), &options).unwrap();
         assert!(single.starts.is_empty() && single.stages[0].note.is_none());
-        assert_eq!(single.cam_from_obj, estimator.estimate(&model, &image, starts[0], &options).unwrap().cam_from_obj);
-        assert!(matches!(estimator.estimate_from_starts(&model, &image, &[], &options), Err(PipelineError::Invalid(_))));
+        assert_eq!(single.cam_from_obj, estimator.estimate(&model, &image, Init::Pose(starts[0]), &options).unwrap().cam_from_obj);
+        assert!(matches!(estimator.estimate(&model, &image, Init::Starts(Vec::new()), &options), Err(PipelineError::Invalid(_))));
     }
 
     fn render_alpha(estimator: &mut Estimator, model: &ObjectModel, pose: &Se3, camera: &Camera) -> Vec<f32> {

@@ -14,7 +14,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{PipelineError, Result};
-use crate::estimator::Estimator;
+use crate::estimator::{Estimator, TargetImage};
 use crate::models::ObjectModel;
 use crate::templates::TemplateInit;
 
@@ -155,6 +155,16 @@ impl CoarseInit {
         Ok(Self { net: PoseNet::load(path)?, options: CoarseOptions::default() })
     }
 
+    /// The coarse pose of `obj_id` inside the image's mask.
+    fn estimate_in(&mut self, image: &TargetImage, obj_id: u32) -> Result<CoarsePose> {
+        let (width, height) = (image.camera.width, image.camera.height);
+        // The net reads the 8-bit sRGB that `TargetImage::rgb` holds over 255.
+        let rgb = bop::rgb8_from_unit(image.rgb, width, height)
+            .ok_or_else(|| PipelineError::Invalid(format!("the colour image is not {width}×{height}")))?;
+        let mask = Mask { width, height, inside: image.mask.to_vec() };
+        self.estimate(&rgb, &mask, &image.camera.intrinsics, obj_id)
+    }
+
     /// The coarse pose of `obj_id` inside `mask` (frame-sized) of `rgb`.
     pub fn estimate(&mut self, rgb: &image::RgbImage, mask: &Mask, intrinsics: &Intrinsics, obj_id: u32) -> Result<CoarsePose> {
         let bbox = mask.bbox().ok_or_else(|| PipelineError::NoMask("the object mask is empty".into()))?;
@@ -194,7 +204,8 @@ pub const DEFAULT_COARSE_STARTS: usize = 8;
 
 /// The coarse stage: the distinct starts of a target, from the template
 /// bank, the Pose-Unet, or both (each up to `starts`); the estimator
-/// aligns each to the mask and goes on from the one that fits best.
+/// aligns each to the mask and goes on from the one that fits best
+/// ([`Init::Coarse`]).
 pub struct CoarseStage {
     pub posenet: Option<CoarseInit>,
     pub templates: Option<TemplateInit>,
@@ -203,66 +214,70 @@ pub struct CoarseStage {
 }
 
 impl CoarseStage {
-    /// This stage's sources, for [`coarse_starts`].
-    pub fn sources(&mut self) -> CoarseSources<'_> {
-        CoarseSources { templates: self.templates.as_mut(), posenet: self.posenet.as_mut(), starts: self.starts }
+    /// This stage's sources, for [`Init::Coarse`].
+    pub fn sources<'a>(&'a mut self, notes: &'a mut dyn FnMut(&str)) -> CoarseSources<'a> {
+        CoarseSources { templates: self.templates.as_mut(), posenet: self.posenet.as_mut(), starts: self.starts, notes }
     }
 }
 
-/// The sources of [`coarse_starts`], borrowed from wherever their owner keeps them.
+/// The sources of [`Init::Coarse`], borrowed from wherever their owner keeps them.
 pub struct CoarseSources<'a> {
     pub templates: Option<&'a mut TemplateInit>,
     pub posenet: Option<&'a mut CoarseInit>,
     /// Hypotheses each source contributes at most.
     pub starts: usize,
+    /// Hears what a user waits for (a bank being rendered).
+    pub notes: &'a mut dyn FnMut(&str),
 }
 
-/// The starts of object `model` inside `mask` (frame-sized; `hidden`: the
-/// pixels where other objects may hide it), best first: the templates'
-/// then the net's. With both sources, one that finds nothing is passed
-/// over; `notes` hears what a user waits for (a bank being rendered).
-#[allow(clippy::too_many_arguments)]
-pub fn coarse_starts(
-    estimator: &mut Estimator,
-    sources: CoarseSources,
-    model: &ObjectModel,
-    rgb8: &image::RgbImage,
-    rgb: &[[f32; 3]],
-    mask: &Mask,
-    hidden: Option<&[bool]>,
-    intrinsics: &Intrinsics,
-    notes: &mut dyn FnMut(&str),
-) -> Result<Vec<Se3>> {
-    if sources.starts == 0 {
-        return Err(PipelineError::Invalid("the coarse stage needs at least one start".into()));
-    }
-    let mut starts = Vec::new();
-    let mut failures: Vec<(&str, PipelineError)> = Vec::new();
-    if let Some(templates) = sources.templates {
-        templates.matching.hypotheses = sources.starts;
-        let camera = lie::Camera::new(*intrinsics, mask.width, mask.height);
-        let (ctx, renderer) = estimator.gpu();
-        match templates.hypotheses(ctx, renderer, model, &camera, rgb, &mask.inside, hidden, notes) {
-            Ok(found) => starts.extend(found.iter().map(|h| h.cam_from_obj)),
-            Err(e) => failures.push(("templates", e)),
+/// Where [`Estimator::estimate`] starts from.
+pub enum Init<'a> {
+    /// One pose (metres): a perturbed ground truth, another method's.
+    Pose(Se3),
+    /// Several poses (metres): each is aligned and ranked by its fit, the
+    /// best goes on ([`Estimator::estimate`]).
+    Starts(Vec<Se3>),
+    /// The coarse stage's hypotheses of the object inside the image's mask,
+    /// ranked as [`Init::Starts`] are.
+    Coarse(CoarseSources<'a>),
+}
+
+impl CoarseSources<'_> {
+    /// The starts of object `model` inside `image.mask`, best first: the
+    /// templates' then the net's (`image.occluders`: the pixels where other
+    /// objects may hide it). With both sources, one that finds nothing is
+    /// passed over.
+    pub(crate) fn starts(self, estimator: &mut Estimator, model: &ObjectModel, image: &TargetImage) -> Result<Vec<Se3>> {
+        if self.starts == 0 {
+            return Err(PipelineError::Invalid("the coarse stage needs at least one start".into()));
         }
-    }
-    if let Some(posenet) = sources.posenet {
-        posenet.options.ransac.num_hypotheses = sources.starts;
-        match posenet.estimate(rgb8, mask, intrinsics, model.obj_id) {
-            Ok(pose) => starts.extend(pose.poses()),
-            Err(e) => failures.push(("posenet", e)),
+        let mut starts = Vec::new();
+        let mut failures: Vec<(&str, PipelineError)> = Vec::new();
+        if let Some(templates) = self.templates {
+            templates.matching.hypotheses = self.starts;
+            let (ctx, renderer) = estimator.gpu();
+            match templates.hypotheses(ctx, renderer, model, &image.camera, image.rgb, image.mask, image.occluders, self.notes) {
+                Ok(found) => starts.extend(found.iter().map(|h| h.cam_from_obj)),
+                Err(e) => failures.push(("templates", e)),
+            }
         }
+        if let Some(posenet) = self.posenet {
+            posenet.options.ransac.num_hypotheses = self.starts;
+            match posenet.estimate_in(image, model.obj_id) {
+                Ok(pose) => starts.extend(pose.poses()),
+                Err(e) => failures.push(("posenet", e)),
+            }
+        }
+        if starts.is_empty() {
+            return Err(match failures.len() {
+                0 => PipelineError::NoInit("the coarse stage has neither a template bank nor a Pose-Unet".into()),
+                // A source alone keeps its own error (an unknown object, an empty mask).
+                1 => failures.remove(0).1,
+                _ => PipelineError::NoInit(failures.iter().map(|(source, e)| format!("{source}: {e}")).collect::<Vec<_>>().join("; ")),
+            });
+        }
+        Ok(starts)
     }
-    if starts.is_empty() {
-        return Err(match failures.len() {
-            0 => PipelineError::NoInit("the coarse stage has neither a template bank nor a Pose-Unet".into()),
-            // A source alone keeps its own error (an unknown object, an empty mask).
-            1 => failures.remove(0).1,
-            _ => PipelineError::NoInit(failures.iter().map(|(source, e)| format!("{source}: {e}")).collect::<Vec<_>>().join("; ")),
-        });
-    }
-    Ok(starts)
 }
 
 #[cfg(test)]

@@ -1,6 +1,6 @@
-//! GS2POSE end to end: for each target, an initial pose ([`init`]: the
-//! Pose-Unet and PnP, ground truth plus exact noise, or another method's
-//! CSV), a mask ([`masks`]), GS-ICP against the depth and the GS-refiner
+//! GS2POSE end to end: for each target, an initial pose ([`Init`]: the
+//! coarse stage's hypotheses from the template bank or the Pose-Unet and
+//! PnP, ground truth plus exact noise, or another method's CSV), a mask ([`masks`]), GS-ICP against the depth and the GS-refiner
 //! ([`Estimator`]); over a BOP split with resume ([`run_dataset`]), its options
 //! as the command line spells them ([`RunCommand`]). The CLI's `gs2pose run`
 //! and the Python module are thin shells over this crate.
@@ -9,7 +9,10 @@
 //! let mut estimator = Estimator::new(GpuContext::new()?);
 //! let mut models = ModelLibrary::new("models_3dgs/", ModelUnits::Millimetres);
 //! let model = models.get(estimator.ctx(), obj_id)?;
-//! let estimate = estimator.estimate(model, &TargetImage { rgb, depth_m, mask, occluders: None, camera }, init, &PipelineOptions::default())?;
+//! let image = TargetImage { rgb, depth_m, mask, occluders: None, camera };
+//! let templates = TemplateInit::new(TemplateOptions::default(), MatchOptions::default());
+//! let mut coarse = CoarseStage { templates: Some(templates), posenet: None, starts: DEFAULT_COARSE_STARTS };
+//! let estimate = estimator.estimate(model, &image, Init::Coarse(coarse.sources(&mut |note| eprintln!("{note}"))), &PipelineOptions::default())?;
 //! estimate.cam_from_obj                                   // metres
 //! ```
 //!
@@ -32,7 +35,7 @@ pub mod vis;
 pub use args::{images_of, ImageKey, ImageList, ImageSelection, RunArgs, RunCommand, Shard};
 pub use error::{PipelineError, Result};
 pub use estimator::{Estimate, Estimator, IcpStarts, PipelineOptions, ScoredStart, Stage, StageRecord, TargetImage, DEPTH_WEIGHT_PER_M, LIGHT_SCHEDULE, REFINE_ITERATIONS, TRANSLATION_LR_SCALE};
-pub use init::{coarse_starts, DEFAULT_COARSE_STARTS, CoarseInit, CoarseSource, CoarseSources, CoarseStage, CsvPoses, GtNoise, InstanceKey};
+pub use init::{DEFAULT_COARSE_STARTS, Init, CoarseInit, CoarseSource, CoarseSources, CoarseStage, CsvPoses, GtNoise, InstanceKey};
 pub use masks::{nearest_to_pose, CandidateMask, Detections};
 pub use models::{ModelLibrary, ModelUnits, ObjectModel, ICP_HIT_RULE};
 pub use run::{run_dataset, InitSource, MaskSource, RunConfig, RunProgress, RunSummary};

@@ -22,7 +22,7 @@ use serde_json::{json, Value};
 
 use crate::error::{PipelineError, Result};
 use crate::estimator::{Estimate, Estimator, PipelineOptions, ScoredStart, StageRecord, TargetImage};
-use crate::init::{coarse_starts, CoarseStage, CsvPoses, GtNoise, InstanceKey};
+use crate::init::{CoarseStage, CsvPoses, GtNoise, Init, InstanceKey};
 use crate::masks::{nearest_to_pose, CandidateMask, Detections};
 use crate::models::ModelLibrary;
 use crate::vis::{Overlay, Stroke};
@@ -95,12 +95,13 @@ pub struct RunSummary {
     pub seconds: f64,
 }
 
-/// One instance to estimate: its starts (the first the primary one, e.g.
-/// the best PnP hypothesis), its mask and the ground truth it is paired
-/// with, if any.
+/// One instance to estimate: its start (a pose, or the coarse stage), its
+/// mask and the ground truth it is paired with, if any (for the coarse
+/// stage without a ground-truth mask: the one nearest to the chosen start,
+/// known once it ran).
 struct Job {
     key: InstanceKey,
-    starts: Vec<Se3>,
+    start: Option<Se3>,
     mask: CandidateMask,
     truth: Option<Se3>,
 }
@@ -193,14 +194,7 @@ pub fn run_dataset(
         let mut canvas = overlay.as_ref().map(|_| loaded.rgb8.clone());
         let mut estimates: Vec<(InstanceKey, Estimate, f64)> = Vec::new();
         for target in targets {
-            let mut notes = Vec::new();
-            let jobs = make_jobs(target, frame, &loaded, &gt_masks, &config.masks, &mut config.init, &camera, models, estimator, &mut notes);
-            for note in notes {
-                state.note = Some(note);
-                progress(&state);
-            }
-            state.note = None;
-            let jobs = match jobs {
+            let jobs = match make_jobs(target, frame, &gt_masks, &config.masks, &config.init, &camera) {
                 Ok(jobs) => jobs,
                 Err(e) => {
                     fail(target_key(target, 0), e.to_string(), &mut log, &mut state, &mut summary)?;
@@ -210,6 +204,10 @@ pub fn run_dataset(
             for job in jobs {
                 let instance_started = Instant::now();
                 let occluders = job.mask.gt_index.map(|own| other_masks(&gt_masks, own));
+                let mut notes = |note: &str| {
+                    state.note = Some(note.to_string());
+                    progress(&state);
+                };
                 let outcome = models.get(estimator.ctx(), job.key.obj_id).and_then(|model| {
                     let image = TargetImage {
                         rgb: &loaded.rgb,
@@ -218,16 +216,23 @@ pub fn run_dataset(
                         occluders: occluders.as_deref(),
                         camera,
                     };
-                    let estimate = estimator.estimate_from_starts(model, &image, &job.starts, &config.options)?;
+                    let init = match (job.start, &mut config.init) {
+                        (Some(pose), _) => Init::Pose(pose),
+                        (None, InitSource::Coarse(coarse)) => Init::Coarse(coarse.sources(&mut notes)),
+                        (None, _) => unreachable!("only the coarse stage makes jobs without a start"),
+                    };
+                    let estimate = estimator.estimate(model, &image, init, &config.options)?;
                     if let (Some(overlay), Some(canvas)) = (overlay.as_mut(), canvas.as_mut()) {
                         overlay.draw(estimator.ctx(), canvas, &camera, model, &estimate.stages[0].cam_from_obj, Stroke::INIT)?;
                         overlay.draw(estimator.ctx(), canvas, &camera, model, &estimate.cam_from_obj, Stroke::ESTIMATE)?;
                     }
                     Ok(estimate)
                 });
+                state.note = None;
                 match outcome {
                     Ok(estimate) => {
                         let seconds = instance_started.elapsed().as_secs_f64();
+                        let job = Job { truth: job.truth.or_else(|| nearest_truth(frame, job.key.obj_id, &estimate.stages[0].cam_from_obj)), ..job };
                         write_log(&mut log, &ok_record(&job, init_name, &estimate, seconds))?;
                         state.instances_ok += 1;
                         summary.instances_ok += 1;
@@ -323,19 +328,24 @@ fn other_masks(gt_masks: &[CandidateMask], own: usize) -> Vec<bool> {
     union
 }
 
-/// The instances of `target` to estimate, each with its starts and mask.
-#[allow(clippy::too_many_arguments)]
+/// The ground truth of object `obj_id` in `frame` nearest to `pose`, for the log's error columns.
+fn nearest_truth(frame: &Frame, obj_id: u32, pose: &Se3) -> Option<Se3> {
+    frame
+        .gt
+        .iter()
+        .filter(|gt| gt.obj_id == obj_id)
+        .map(|gt| gt.cam_from_obj)
+        .min_by(|a, b| (a.translation - pose.translation).norm().total_cmp(&(b.translation - pose.translation).norm()))
+}
+
+/// The instances of `target` to estimate, each with its start and mask.
 fn make_jobs(
     target: &Target,
     frame: &Frame,
-    loaded: &LoadedFrame,
     gt_masks: &[CandidateMask],
     masks: &MaskSource,
-    init: &mut InitSource,
+    init: &InitSource,
     camera: &lie::Camera,
-    models: &mut ModelLibrary,
-    estimator: &mut Estimator,
-    notes: &mut Vec<String>,
 ) -> Result<Vec<Job>> {
     let obj_id = target.obj_id;
     let wanted = target.inst_count as usize;
@@ -350,13 +360,6 @@ fn make_jobs(
         return Err(PipelineError::NoMask(format!("no non-empty mask of object {obj_id} in this image")));
     }
     let key = |instance: usize| target_key(target, instance as u32);
-    // The ground truth nearest to a pose, for the log's error columns.
-    let truth_near = |pose: &Se3| {
-        gt_of_obj
-            .iter()
-            .map(|&i| frame.gt[i].cam_from_obj)
-            .min_by(|a, b| (a.translation - pose.translation).norm().total_cmp(&(b.translation - pose.translation).norm()))
-    };
     let pick_mask = |pose: &Se3, gt_index: Option<usize>| -> Result<CandidateMask> {
         gt_index
             .and_then(|i| candidates.iter().find(|c| c.gt_index == Some(i)))
@@ -373,33 +376,20 @@ fn make_jobs(
             for (n, &i) in gt_of_obj.iter().take(wanted).enumerate() {
                 let truth = frame.gt[i].cam_from_obj;
                 let init = noise.perturb(&truth, key(n));
-                jobs.push(Job { key: key(n), starts: vec![init], mask: pick_mask(&truth, Some(i))?, truth: Some(truth) });
+                jobs.push(Job { key: key(n), start: Some(init), mask: pick_mask(&truth, Some(i))?, truth: Some(truth) });
             }
         }
         InitSource::Csv(poses) => {
             let rows = poses.poses(target.scene_id, target.im_id, obj_id)?;
             for (n, row) in rows.iter().take(wanted).enumerate() {
                 let init = row.cam_from_obj;
-                jobs.push(Job { key: key(n), starts: vec![init], mask: pick_mask(&init, None)?, truth: truth_near(&init) });
+                jobs.push(Job { key: key(n), start: Some(init), mask: pick_mask(&init, None)?, truth: nearest_truth(frame, obj_id, &init) });
             }
         }
-        InitSource::Coarse(coarse) => {
-            let model = models.get(estimator.ctx(), obj_id)?;
+        InitSource::Coarse(_) => {
             for (n, mask) in candidates.iter().take(wanted).enumerate() {
-                let hidden = mask.gt_index.map(|own| other_masks(gt_masks, own));
-                let starts = coarse_starts(
-                    estimator,
-                    coarse.sources(),
-                    model,
-                    &loaded.rgb8,
-                    &loaded.rgb,
-                    &mask.mask,
-                    hidden.as_deref(),
-                    &camera.intrinsics,
-                    &mut |note| notes.push(note.to_string()),
-                )?;
-                let truth = mask.gt_index.map(|i| frame.gt[i].cam_from_obj).or_else(|| truth_near(&starts[0]));
-                jobs.push(Job { key: key(n), starts, mask: mask.clone(), truth });
+                let truth = mask.gt_index.map(|i| frame.gt[i].cam_from_obj);
+                jobs.push(Job { key: key(n), start: None, mask: mask.clone(), truth });
             }
         }
     }

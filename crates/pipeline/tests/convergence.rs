@@ -36,7 +36,7 @@
 use std::path::PathBuf;
 
 use lie::{Camera, Intrinsics, Se3, So3, Vector3};
-use pipeline::{Estimator, GtNoise, InstanceKey, ModelLibrary, ModelUnits, PipelineOptions, Stages, TargetImage};
+use pipeline::{Estimator, GtNoise, Init, InstanceKey, ModelLibrary, ModelUnits, PipelineOptions, Stages, TargetImage};
 use splat::RenderSettings;
 
 fn case_poses() -> Vec<Se3> {
@@ -70,7 +70,7 @@ fn run(depth: bool, options: &PipelineOptions) -> Vec<(f64, f64)> {
             rendered.depth.iter().zip(&rendered.alpha).zip(&mask).map(|((&d, &a), &m)| if m { d / a } else { 0.0 }).collect();
         let image = TargetImage { rgb: &rendered.rgb, depth_m: depth.then_some(depth_m.as_slice()), mask: &mask, occluders: None, camera };
         let start = noise.perturb(&truth, InstanceKey { scene_id: 0, im_id: i as u32, obj_id: 1, instance: 0 });
-        let estimate = estimator.estimate_from_starts(model, &image, &[start], options).unwrap();
+        let estimate = estimator.estimate(model, &image, Init::Pose(start), options).unwrap();
         let re = estimate.cam_from_obj.rotation.angle_to(&truth.rotation).to_degrees();
         let te = (estimate.cam_from_obj.translation - truth.translation).norm() * 1e3;
         let width = mask.chunks(640).map(|row| row.iter().filter(|&&m| m).count()).max().unwrap_or(0);
@@ -84,6 +84,9 @@ fn options() -> PipelineOptions {
     let mut options = PipelineOptions { stages: "camera,object".parse::<Stages>().unwrap(), ..PipelineOptions::default() };
     if let Ok(v) = std::env::var("GS2POSE_CONVERGENCE_ITERS") {
         options = options.with_refine_iterations(v.parse().unwrap());
+    }
+    if let Ok(v) = std::env::var("GS2POSE_CONVERGENCE_CROP_SIDE") {
+        options.refine.max_crop_side = v.parse().unwrap();
     }
     if let Ok(v) = std::env::var("GS2POSE_CONVERGENCE_FILTER_DOWNSCALE") {
         options.refine.filter_downscaled = v == "1";
