@@ -22,6 +22,7 @@
 //! | 175 iterations, no filter, after 0         | 1.28 / 17.5 | 1.41 / 20.5 | 0.78 / 17.5 | 0.65 / 17.2 |
 //! | the same, RGB-D                            | 2.10 / 3.13 | 2.28 / 2.03 | 0.72 / 1.58 | 2.18 / 3.72 |
 //! | 175 iterations, filter, after 0            | 1.14 / 6.59 | 0.34 / 5.13 | 0.22 / 1.53 | 0.41 / 4.51 |
+//! | defaults, crop ≤ 320 px (not downscaled)   | 4.02 / 4.00 | 0.88 / 2.95 | 1.67 / 2.27 | 0.20 / 0.57 |
 //!
 //! Also tried at 30 iterations and found no better: the pose's learning
 //! rates decaying to 10 % or 3 % over the schedule (1.6–2.8° / 2.8–3.7 mm,
@@ -29,7 +30,10 @@
 //! on every pixel instead of those rendered opaque (0.4–1.5° / 0.8–3.3 mm).
 //! The translations still move by about a millimetre per step at the end:
 //! the schedule is too short to settle at the translation rates that bring
-//! a coarse start home. `GS2POSE_CONVERGENCE_ITERS=N`,
+//! a coarse start home. Rendering the crop at the frame's resolution (no
+//! downscale, 2–7× the pixels) is no better: what is left is the schedule,
+//! not the downscaled crop. `GS2POSE_CONVERGENCE_ITERS=N`,
+//! `GS2POSE_CONVERGENCE_CROP_SIDE=PX`,
 //! `GS2POSE_CONVERGENCE_FILTER_DOWNSCALE=0|1` and
 //! `GS2POSE_CONVERGENCE_OUTLIERS_AFTER=PHASE|none` change those settings.
 
