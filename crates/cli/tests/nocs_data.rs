@@ -104,7 +104,7 @@ fn nocs_data_from_real_frames_cuts_gt_consistent_crops_of_the_frames_kept() {
             assert_eq!((row[3], row[5], row[6]), (gt.obj_id.to_string().as_str(), "2", "773"), "{row:?}");
         }
         // The first crop is the window PoseNet cuts around the visible box.
-        let window = synth::CropSquare::around(&gt.info.unwrap().bbox_visib, crop_scale, size);
+        let window = coarse::CropWindow::around_box(&gt.info.unwrap().bbox_visib, crop_scale, size);
         let mask = image::open(out.join(pair[0][1])).unwrap().to_luma8();
         let nocs = image::open(out.join(pair[0][2])).unwrap().to_rgb8();
         let model = &info[&gt.obj_id];
@@ -117,8 +117,8 @@ fn nocs_data_from_real_frames_cuts_gt_consistent_crops_of_the_frames_kept() {
             }
             let p_obj = model.min_m + nalgebra::Vector3::new(n[0], n[1], n[2]).map(|v| f64::from(v) / 255.0).component_mul(&model.size_m);
             let [u, v] = frame.intrinsics.project(&gt.cam_from_obj.transform(&p_obj));
-            let [cu, cv] = window.frame_from_crop(x, y);
-            worst_px = worst_px.max(((u - cu).powi(2) + (v - cv).powi(2)).sqrt() / (window.side_px / f64::from(size)));
+            let [cu, cv] = window.frame_from_crop(f64::from(x), f64::from(y));
+            worst_px = worst_px.max(((u - cu).powi(2) + (v - cv).powi(2)).sqrt() / window.scale);
             checked += 1;
         }
         assert!(checked > 100, "{}: {checked} object pixels", pair[0][1]);

@@ -67,6 +67,17 @@ impl CropWindow {
         Self { x0: left - 0.5 + 0.5 * scale, y0: top - 0.5 + 0.5 * scale, scale }
     }
 
+    /// The square window the Pose-Unet sees for an object box (`bbox`, frame
+    /// pixels): centred on the box, `crop_scale` times its larger side (at
+    /// least 1 pixel), resampled to `size`²; its training crops are cut
+    /// with it too.
+    pub fn around_box(bbox: &bop::BBox, crop_scale: f64, size: u32) -> Self {
+        let side = crop_scale * f64::from(bbox.width.max(bbox.height).max(1));
+        let centre_x = f64::from(bbox.x) + 0.5 * f64::from(bbox.width);
+        let centre_y = f64::from(bbox.y) + 0.5 * f64::from(bbox.height);
+        Self::square(centre_x - 0.5 * side, centre_y - 0.5 * side, side, size)
+    }
+
     /// Frame pixel coordinates of crop pixel `(i, j)`'s centre.
     pub fn frame_from_crop(&self, i: f64, j: f64) -> [f64; 2] {
         [self.x0 + self.scale * i, self.y0 + self.scale * j]

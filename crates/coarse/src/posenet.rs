@@ -138,13 +138,9 @@ impl PoseNet {
         self.nocs_boxes.get(&obj_id)
     }
 
-    /// The square window the net sees for an object box: centred on it,
-    /// `crop_scale` times its larger side.
+    /// The square window the net sees for an object box ([`CropWindow::around_box`]).
     pub fn crop_window(&self, bbox: &bop::BBox) -> CropWindow {
-        let side = self.crop_scale * f64::from(bbox.width.max(bbox.height).max(1));
-        let centre_x = f64::from(bbox.x) + 0.5 * f64::from(bbox.width);
-        let centre_y = f64::from(bbox.y) + 0.5 * f64::from(bbox.height);
-        CropWindow::square(centre_x - 0.5 * side, centre_y - 0.5 * side, side, self.input_size)
+        CropWindow::around_box(bbox, self.crop_scale, self.input_size)
     }
 
     /// NOCS image of object `obj_id` in the window of `bbox` (frame pixels)

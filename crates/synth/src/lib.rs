@@ -36,7 +36,7 @@ pub use gt::{object_gt, ObjectGt, Visibility, BOP_VISIB_DELTA_M};
 pub use layout::PoseRanges;
 pub use masks::{compute_masks, frame_gt, MasksSummary};
 pub use models::{copy_models, load_models, model_path, models_info};
-pub use nocs_data::{cut_crop, generate_nocs_data, generate_real_nocs_data, object_nocs, CropSquare, NocsCrop, NocsDataConfig, NocsDataSummary, RealNocsConfig};
+pub use nocs_data::{cut_crop, generate_nocs_data, generate_real_nocs_data, object_nocs, NocsCrop, NocsDataConfig, NocsDataSummary, RealNocsConfig};
 pub use raster::{rasterize, GBuffer, Instance, Model};
 pub use shade::{shade, Light};
 pub use vis::{overlay, write_overlays, MaskSizeMismatch, PALETTE};

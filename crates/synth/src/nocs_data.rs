@@ -10,7 +10,7 @@
 //! `out_dir`; real crops add `scene_id,im_id`), the layout
 //! `python/training/gs2pose_training/dataset.py` reads.
 //! A NOCS value is the object-frame point normalised into the object's
-//! `models_info.json` box, `n = (p − min)/size` (as `coarse::NocsBox::nocs`),
+//! `models_info.json` box, `n = (p − min)/size` (`coarse::NocsBox::nocs`),
 //! stored as `round(255·n)`; pixels off the visible object are 0.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -19,8 +19,9 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use bop::{BBox, Dataset, FrameId, Mask, ModelInfo};
+use coarse::{CropWindow, NocsBox};
 use image::RgbImage;
-use lie::{Camera, Se3, Vector3};
+use lie::{Camera, Se3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -355,6 +356,8 @@ fn frame_crops(config: &NocsDataConfig, assets: &Assets, info: &BTreeMap<u32, Mo
 /// gives the point on the mesh.
 pub fn object_nocs(camera: &Camera, gbuffer: &GBuffer, instance: u32, cam_from_obj: &Se3, model_info: &ModelInfo) -> Vec<Option<[f32; 3]>> {
     let obj_from_cam = cam_from_obj.inverse();
+    // The net's normalisation; a degenerate box gives non-finite values, as a division by its size would.
+    let nocs_box = NocsBox { min_m: model_info.min_m, max_m: model_info.min_m + model_info.size_m };
     let width = gbuffer.width as usize;
     (0..gbuffer.depth_m.len())
         .map(|i| {
@@ -362,43 +365,10 @@ pub fn object_nocs(camera: &Camera, gbuffer: &GBuffer, instance: u32, cam_from_o
                 return None;
             }
             let p_cam = camera.intrinsics.unproject((i % width) as f64, (i / width) as f64, f64::from(gbuffer.depth_m[i]));
-            let n: Vector3<f64> = (obj_from_cam.transform(&p_cam) - model_info.min_m).component_div(&model_info.size_m);
             // Rounding can put a point on the box's faces a hair outside it.
-            Some([n.x, n.y, n.z].map(|v| v.clamp(0.0, 1.0) as f32))
+            Some(nocs_box.nocs(&obj_from_cam.transform(&p_cam)).map(|v| v.clamp(0.0, 1.0)))
         })
         .collect()
-}
-
-/// The square window `coarse::PoseNet::crop_window` gives the net for an
-/// object box, in frame pixels: centred on the box, `crop_scale` times its
-/// larger side (at least 1 pixel). Kept equal to it by a test in `crates/coarse`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CropSquare {
-    /// Frame coordinates of the window's left and top edges.
-    pub left: f64,
-    pub top: f64,
-    /// Frame pixels on a side.
-    pub side_px: f64,
-    /// Crop pixels on a side.
-    pub size: u32,
-}
-
-impl CropSquare {
-    pub fn around(bbox: &BBox, crop_scale: f64, size: u32) -> Self {
-        let side_px = crop_scale * f64::from(bbox.width.max(bbox.height).max(1));
-        let centre_x = f64::from(bbox.x) + 0.5 * f64::from(bbox.width);
-        let centre_y = f64::from(bbox.y) + 0.5 * f64::from(bbox.height);
-        Self { left: centre_x - 0.5 * side_px, top: centre_y - 0.5 * side_px, side_px, size }
-    }
-
-    /// Frame point of the centre of crop pixel `(i, j)`: crop pixel `i`
-    /// covers frame `[left − ½ + i·s, left − ½ + (i+1)·s]`, `s = side/size`
-    /// (pixel centres at integer coordinates), as `coarse::CropWindow::square`.
-    pub fn frame_from_crop(&self, i: u32, j: u32) -> [f64; 2] {
-        let scale = self.side_px / f64::from(self.size);
-        let origin = |edge: f64| edge - 0.5 + 0.5 * scale;
-        [origin(self.left) + scale * f64::from(i), origin(self.top) + scale * f64::from(j)]
-    }
 }
 
 /// One object's crop: what the net sees and what it should answer.
@@ -410,7 +380,8 @@ pub struct NocsCrop {
     pub mask: Mask,
     /// NOCS target at the same nearest pixel, `None` off the mask.
     pub nocs: Vec<Option<[f32; 3]>>,
-    pub window: CropSquare,
+    /// The window the net sees (`coarse::PoseNet::crop_window`).
+    pub window: CropWindow,
 }
 
 impl NocsCrop {
@@ -427,12 +398,12 @@ impl NocsCrop {
 /// `mask_visib` and the frame NOCS `nocs` of [`object_nocs`], all frame-sized)
 /// and resamples it to `size`², sampling as `coarse::PoseNet::predict` does.
 pub fn cut_crop(rgb: &RgbImage, mask_visib: &Mask, nocs: &[Option<[f32; 3]>], bbox: &BBox, crop_scale: f64, size: u32) -> NocsCrop {
-    let window = CropSquare::around(bbox, crop_scale, size);
+    let window = CropWindow::around_box(bbox, crop_scale, size);
     let (width, height) = rgb.dimensions();
     let mut inside = Vec::with_capacity((size * size) as usize);
     let mut crop_nocs = Vec::with_capacity((size * size) as usize);
     let crop_rgb = RgbImage::from_fn(size, size, |i, j| {
-        let [u, v] = window.frame_from_crop(i, j);
+        let [u, v] = window.frame_from_crop(f64::from(i), f64::from(j));
         let (x, y) = (u.round(), v.round());
         let pixel = (x >= 0.0 && y >= 0.0 && x < f64::from(width) && y < f64::from(height)).then(|| (y as u32 * width + x as u32) as usize);
         let on_object = pixel.filter(|&p| mask_visib.inside.get(p).copied().unwrap_or(false));

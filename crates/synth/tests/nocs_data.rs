@@ -7,7 +7,8 @@ mod common;
 use bop::{BBox, Mask, ModelInfo};
 use image::RgbImage;
 use lie::{Se3, So3, Vector3};
-use synth::{cut_crop, object_nocs, rasterize, CropSquare, Instance};
+use coarse::CropWindow;
+use synth::{cut_crop, object_nocs, rasterize, Instance};
 
 /// A cube of side 0.1 m whose models_info box is exactly its own.
 fn cube_info() -> ModelInfo {
@@ -54,12 +55,15 @@ fn a_crop_samples_the_frame_at_its_window() {
     let nocs: Vec<Option<[f32; 3]>> = (0..120 * 90).map(|i| mask.inside[i].then_some([(i % 120) as f32 / 255.0, 0.5, 0.25])).collect();
     let bbox = BBox::from([40, 30, 29, 19]);
     let crop = cut_crop(&rgb, &mask, &nocs, &bbox, 1.5, 16);
-    assert_eq!(crop.window, CropSquare::around(&bbox, 1.5, 16));
-    // A 43.5-pixel square around the box centre (54.5, 39.5).
-    assert!((crop.window.side_px - 43.5).abs() < 1e-12 && (crop.window.left - 32.75).abs() < 1e-12 && (crop.window.top - 17.75).abs() < 1e-12);
+    assert_eq!(crop.window, CropWindow::around_box(&bbox, 1.5, 16));
+    // A 43.5-pixel square around the box centre (54.5, 39.5): its left and
+    // top edges at 32.75 and 17.75, crop pixel 0's centre half a crop pixel in.
+    let w = crop.window;
+    assert!((w.scale * 16.0 - 43.5).abs() < 1e-12, "{w:?}");
+    assert!((w.x0 - (32.75 - 0.5 + 0.5 * w.scale)).abs() < 1e-12 && (w.y0 - (17.75 - 0.5 + 0.5 * w.scale)).abs() < 1e-12, "{w:?}");
     for j in 0..16 {
         for i in 0..16 {
-            let [u, v] = crop.window.frame_from_crop(i, j);
+            let [u, v] = crop.window.frame_from_crop(f64::from(i), f64::from(j));
             let k = (j * 16 + i) as usize;
             let pixel = crop.rgb.get_pixel(i, j).0;
             assert!((f64::from(pixel[0]) - u).abs() <= 0.5 && (f64::from(pixel[1]) - v).abs() <= 0.5, "crop ({i},{j}) → ({u},{v}) got {pixel:?}");
