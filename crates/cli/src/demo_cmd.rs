@@ -10,7 +10,6 @@ use clap::Args;
 use eval::Metric;
 
 use crate::eval_cmd::EvalArgs;
-use crate::run_cmd::RunArgs;
 
 #[derive(Args)]
 pub struct DemoArgs {
@@ -43,34 +42,20 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     for (title, init, name) in passes {
         eprintln!("\n== {title} (--init {init}) ==");
         let csv = args.out.join(format!("gs2pose-{name}_lmo-test.csv"));
-        let run = RunArgs {
-            dataset: dataset.clone(),
-            split: "test".into(),
-            targets: None,
-            objects: None,
-            max_images: None,
-            models: args.assets.join("models/lmo"),
-            model_units: pipeline::ModelUnits::Millimetres,
-            coarse_model: None,
-            coarse: pipeline::CoarseSource::Templates,
-            coarse_starts: pipeline::DEFAULT_COARSE_STARTS as u32,
-            template_views: pipeline::TemplateOptions::default().views,
-            template_turns: pipeline::TemplateOptions::default().in_plane_turns,
-            init: init.into(),
-            masks: "mask_visib".into(),
-            stages: None,
-            iters: args.iters,
-            crop_side: args.crop_side,
-            filter_downscale: true,
-            translation_lr_scale: pipeline::TRANSLATION_LR_SCALE,
-            no_depth: false,
-            icp_starts: pipeline::PipelineOptions::default().icp_starts,
-            light_schedule: pipeline::LIGHT_SCHEDULE,
-            refine_occluders: false,
-            vis: Some(args.out.join(format!("vis_{name}"))),
-            log: Some(args.out.join(format!("{name}.jsonl"))),
-            out: csv.clone(),
-        };
+        let path = |p: PathBuf| p.to_string_lossy().into_owned();
+        // `gs2pose run`'s own parser, so that every other option is its default.
+        let flags = [
+            ("--dataset", path(dataset.clone())),
+            ("--models", path(args.assets.join("models/lmo"))),
+            ("--init", init.into()),
+            ("--masks", "mask_visib".into()),
+            ("--iters", args.iters.to_string()),
+            ("--crop-side", args.crop_side.to_string()),
+            ("--vis", path(args.out.join(format!("vis_{name}")))),
+            ("--log", path(args.out.join(format!("{name}.jsonl")))),
+            ("--out", path(csv.clone())),
+        ];
+        let run = pipeline::RunCommand::parse_args(flags.into_iter().flat_map(|(flag, value)| [flag.to_owned(), value]))?.run;
         crate::run_cmd::run(&run)?;
         let eval = EvalArgs {
             dataset: dataset.clone(),

@@ -94,6 +94,11 @@ pub struct RunArgs {
     /// (`refine::RefineOptions::filter_downscaled`). On by default.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set, value_name = "BOOL")]
     pub filter_downscale: bool,
+    /// The refiner's pose learning rates follow the gradient's sign per twist
+    /// component: halved where it turns around, grown back while it holds
+    /// (`refine::StepAdaptation`). Off by default.
+    #[arg(long)]
+    pub step_adaptation: bool,
     /// Ignore depth images (RGB-only: no GS-ICP, no depth loss).
     #[arg(long)]
     pub no_depth: bool,
@@ -271,6 +276,7 @@ impl RunArgs {
         let mut options = PipelineOptions { stages, ..PipelineOptions::with_translation_lr_scale(self.translation_lr_scale) }.with_refine_iterations(self.iters);
         options.refine.max_crop_side = self.crop_side;
         options.refine.filter_downscaled = self.filter_downscale;
+        options.refine.step_adaptation = self.step_adaptation.then(refine::StepAdaptation::default);
         options.icp_starts = self.icp_starts.clone();
         options.refine_occluders = self.refine_occluders;
         options.refine = options.refine.with_light_schedule(self.light_schedule);

@@ -78,7 +78,8 @@ fn run(depth: bool, options: &PipelineOptions) -> Vec<(f64, f64)> {
         let re = estimate.cam_from_obj.rotation.angle_to(&truth.rotation).to_degrees();
         let te = (estimate.cam_from_obj.translation - truth.translation).norm() * 1e3;
         let width = mask.chunks(640).map(|row| row.iter().filter(|&&m| m).count()).max().unwrap_or(0);
-        eprintln!("pose {i}: {width} px wide; {re:.2}° {te:.2} mm, refine {:.1} s", estimate.refine_seconds.unwrap_or(0.0));
+        let iterations: Vec<u32> = estimate.stages.iter().map(|s| s.iterations).collect();
+        eprintln!("pose {i}: {width} px wide; {re:.2}° {te:.2} mm, refine {:.1} s, iterations {iterations:?}", estimate.refine_seconds.unwrap_or(0.0));
         errors.push((re, te));
     }
     errors
@@ -88,6 +89,9 @@ fn options() -> PipelineOptions {
     let mut options = PipelineOptions { stages: "camera,object".parse::<Stages>().unwrap(), ..PipelineOptions::default() };
     if let Ok(v) = std::env::var("GS2POSE_CONVERGENCE_ITERS") {
         options = options.with_refine_iterations(v.parse().unwrap());
+    }
+    if std::env::var("GS2POSE_CONVERGENCE_ADAPT").is_ok_and(|v| v == "1") {
+        options.refine.step_adaptation = Some(refine::StepAdaptation::default());
     }
     if let Ok(v) = std::env::var("GS2POSE_CONVERGENCE_CROP_SIDE") {
         options.refine.max_crop_side = v.parse().unwrap();

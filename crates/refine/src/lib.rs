@@ -65,6 +65,6 @@ pub mod trace;
 
 pub use crop::{CropWindow, ObservedFrame};
 pub use error::{RefineError, Result};
-pub use options::{LightOptions, LightSchedule, OutlierRejection, Perturbation, Phase, PlannedPhase, RefineOptions, StageKind, Stages};
+pub use options::{LightOptions, LightSchedule, OutlierRejection, Perturbation, Phase, PlannedPhase, RefineOptions, StageKind, Stages, StepAdaptation};
 pub use refiner::{IterationRecord, RefineResult, Refiner};
 pub use trace::{Trace, TraceFrame};

@@ -168,6 +168,23 @@ impl Default for OutlierRejection {
     }
 }
 
+/// Learning rates of the pose that follow its gradient's sign, per twist
+/// component: cut by `shrink` when the gradient turns around (the pose
+/// stepped over the minimum along it), grown by `grow` while it holds, never
+/// above the phase's rate. Adam alone steps by about its rate up to the
+/// end, since the L1 terms' gradient keeps its size up to the minimum.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepAdaptation {
+    pub shrink: f64,
+    pub grow: f64,
+}
+
+impl Default for StepAdaptation {
+    fn default() -> Self {
+        Self { shrink: 0.5, grow: 1.25 }
+    }
+}
+
 /// Everything [`crate::Refiner::refine`] takes besides the data.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RefineOptions {
@@ -179,6 +196,8 @@ pub struct RefineOptions {
     pub light: LightOptions,
     /// A phase ends once an update's twist norm ‖Δτ‖ falls below this.
     pub min_step: f64,
+    /// `None`: each phase steps at its fixed rates for all its iterations.
+    pub step_adaptation: Option<StepAdaptation>,
     /// The crop is the projected model box grown by this fraction of its size on every side.
     pub crop_margin: f64,
     /// The longer crop side in render pixels; larger crops are rendered
@@ -224,6 +243,7 @@ impl Default for RefineOptions {
             lr_exposure: 0.01,
             light: LightOptions::default(),
             min_step: 1e-4,
+            step_adaptation: None,
             crop_margin: 0.15,
             max_crop_side: 128,
             filter_downscaled: true,
@@ -295,6 +315,10 @@ impl RefineOptions {
         check("light.lr_sh_dc", self.light.lr_sh_dc, self.light.lr_sh_dc >= 0.0)?;
         check("light.lr_sh_rest", self.light.lr_sh_rest, self.light.lr_sh_rest >= 0.0)?;
         check("min_step", self.min_step, self.min_step >= 0.0)?;
+        if let Some(a) = &self.step_adaptation {
+            check("step_adaptation.shrink", a.shrink, a.shrink > 0.0 && a.shrink < 1.0)?;
+            check("step_adaptation.grow", a.grow, a.grow >= 1.0)?;
+        }
         check("crop_margin", self.crop_margin, self.crop_margin >= 0.0)?;
         check("max_crop_side", f64::from(self.max_crop_side), self.max_crop_side >= 8)?;
         if let Some(o) = &self.outliers {

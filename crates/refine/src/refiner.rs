@@ -11,7 +11,7 @@ use splat::model::sh_coeffs_for_degree;
 use splat::reference::loss::Observation;
 use splat::{GaussianModel, RenderSettings};
 
-use crate::adam::Adam;
+use crate::adam::{Adam, StepRates};
 use crate::crop::{CroppedObservation, CropWindow, ObservedFrame};
 use crate::error::{RefineError, Result};
 use crate::options::{OutlierRejection, Perturbation, RefineOptions, StageKind};
@@ -206,6 +206,9 @@ impl Refiner {
                 light = Some(start_light(ctx, &mut self.light_model, host)?);
             }
             let mut pose_adam = Adam::new(6);
+            // The twist is (ρ, φ): translation first.
+            let phase_rates: Vec<f64> = [planned.phase.lr_translation; 3].into_iter().chain([planned.phase.lr_rotation; 3]).collect();
+            let mut rates = StepRates::new(phase_rates.clone());
             for _ in 0..planned.phase.iterations {
                 let iteration_started = Instant::now();
                 let render_model = match (&light, &self.light_model) {
@@ -240,16 +243,13 @@ impl Refiner {
                         diverged = true;
                         break 'phases;
                     }
-                    let phase = &planned.phase;
-                    let step = pose_adam.step(gradient.as_slice(), |i| {
-                        if i < 3 {
-                            phase.lr_translation
-                        } else {
-                            phase.lr_rotation
-                        }
-                    });
+                    let lr = match options.step_adaptation {
+                        Some(a) => rates.update(gradient.as_slice(), a.shrink, a.grow),
+                        None => &phase_rates,
+                    };
+                    let step = pose_adam.step(gradient.as_slice(), |i| lr[i]);
                     let tau = Vector6::from_column_slice(&step);
-                    current.cam_from_obj = match phase.perturbation {
+                    current.cam_from_obj = match planned.phase.perturbation {
                         Perturbation::Left => current.cam_from_obj.left_perturb(&tau),
                         Perturbation::Right => current.cam_from_obj.right_perturb(&tau),
                     };

@@ -45,6 +45,33 @@ fn recovers_a_perturbed_pose_of_a_rendered_model() {
     assert!(t < 2e-3, "translation error {} mm", t * 1e3);
 }
 
+/// With the pose's rates following the gradient's sign, the same case ends
+/// nearer the truth than at the phases' fixed rates (measured: 0.19° /
+/// 0.13 mm against 0.72° / 0.14 mm).
+#[test]
+fn adapted_steps_end_nearer_than_fixed_rates() {
+    let Some(ape) = load_mesh(1) else { return };
+    let mut gpu = gpu();
+    let host = model_from_mesh(&ape, 2000, 1.0, 7);
+    let model = GpuModel::upload(&gpu.ctx, &host).unwrap();
+    let camera = camera();
+    let truth = pose([2.0, 0.4, -0.3], [0.02, -0.01, 0.8]);
+    let target = render_target(&mut gpu, &model, &truth, &camera);
+    let observed =
+        ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, occluders: None, camera };
+    let init = perturb(&mut ChaCha8Rng::seed_from_u64(3), &truth, 7.0, 0.02 * 0.8, false);
+    let Gpu { ctx, refiner, .. } = &mut *gpu;
+    let mut errors = Vec::new();
+    for step_adaptation in [None, Some(refine::StepAdaptation::default())] {
+        let options = refine::RefineOptions { step_adaptation, ..short_options(100, 96) };
+        let result = refiner.refine(ctx, &observed, &model, &host, init, &options).unwrap();
+        errors.push(pose_error(&result.cam_from_obj, &truth));
+    }
+    let [(r_fixed, t_fixed), (r, t)] = errors[..] else { unreachable!() };
+    eprintln!("fixed {r_fixed:.3}° {:.2} mm, adapted {r:.3}° {:.2} mm", t_fixed * 1e3, t * 1e3);
+    assert!(r < 0.5 * r_fixed && t < 2e-3, "adapted {r}° {t} m against fixed {r_fixed}° {t_fixed} m");
+}
+
 /// RGB only, from the truth, with the crop rendered 2–4× smaller than its
 /// window of the frame: the shipped ape model (many splats smaller than a
 /// render pixel) stays nearer it when the render stands for the frame's
