@@ -23,6 +23,8 @@
 //! | the same, RGB-D                            | 2.10 / 3.13 | 2.28 / 2.03 | 0.72 / 1.58 | 2.18 / 3.72 |
 //! | 175 iterations, filter, after 0            | 1.14 / 6.59 | 0.34 / 5.13 | 0.22 / 1.53 | 0.41 / 4.51 |
 //! | defaults, crop ≤ 320 px (not downscaled)   | 4.02 / 4.00 | 0.88 / 2.95 | 1.67 / 2.27 | 0.20 / 0.57 |
+//! | defaults, step adaptation                  | 1.68 / 1.84 | 2.93 / 1.22 | 0.73 / 1.00 | 0.35 / 1.42 |
+//! | 175 iterations, step adaptation            | 0.37 / 4.27 | 0.08 / 4.88 | 0.18 / 1.29 | not run     |
 //!
 //! Also tried at 30 iterations and found no better: the pose's learning
 //! rates decaying to 10 % or 3 % over the schedule (1.6–2.8° / 2.8–3.7 mm,
@@ -32,8 +34,12 @@
 //! the schedule is too short to settle at the translation rates that bring
 //! a coarse start home. Rendering the crop at the frame's resolution (no
 //! downscale, 2–7× the pixels) is no better: what is left is the schedule,
-//! not the downscaled crop. `GS2POSE_CONVERGENCE_ITERS=N`,
-//! `GS2POSE_CONVERGENCE_CROP_SIDE=PX`,
+//! not the downscaled crop. Rates that follow the gradient's sign
+//! (`refine::StepAdaptation`) bring every translation under 2 mm at 30
+//! iterations but one rotation to 2.9°; at 175 the rotations settle under
+//! 0.4° and the translations end 1.3–4.9 mm off, about where they end at
+//! fixed rates: the loss's minimum lies there, not the steps' size. `GS2POSE_CONVERGENCE_ITERS=N`,
+//! `GS2POSE_CONVERGENCE_ADAPT=1`, `GS2POSE_CONVERGENCE_CROP_SIDE=PX`,
 //! `GS2POSE_CONVERGENCE_FILTER_DOWNSCALE=0|1` and
 //! `GS2POSE_CONVERGENCE_OUTLIERS_AFTER=PHASE|none` change those settings.
 
