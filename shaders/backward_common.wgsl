@@ -2,7 +2,7 @@
 // after render_common.wgsl. Never pasted.
 
 // Floats of dL/d(one projected Gaussian) in `v_projected`, in this order
-// (the fields of splat::reference::Gradients2d):
+// (the fields of splat::gradients::Gradients2d):
 // mean2d x, y | conic x, y, z | opacity | rgb | depth | nocs.
 const V_STRIDE: u32 = 13u;
 const V_MEAN2D: u32 = 0u;

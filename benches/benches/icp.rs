@@ -26,7 +26,7 @@ fn gs_icp(c: &mut Criterion) {
     let Some(model) = driller() else { return };
     let camera = Camera::new(Intrinsics::new(572.4114, 573.57043, 325.2611, 242.04899).expect("LM-O intrinsics"), 640, 480);
     let gt = Se3::new(So3::exp(&Vector3::new(1.2, -0.8, 0.4)), Vector3::new(0.02, -0.01, 0.8));
-    let image = splat::render(&model, &gt, &camera, &RenderSettings::default()).expect("reference render");
+    let image = splat::reference::render(&model, &gt, &camera, &RenderSettings::default()).expect("reference render");
     let mask: Vec<bool> = image.alpha.iter().map(|&a| a > 0.5).collect();
     let depth_m: Vec<f32> = image.depth.iter().zip(&image.alpha).map(|(&d, &a)| if a > 0.5 { d / a } else { 0.0 }).collect();
     let ray = gt.translation.normalize();

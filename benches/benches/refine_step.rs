@@ -20,7 +20,7 @@ use rand_chacha::ChaCha8Rng;
 use criterion::Throughput;
 use refine::{ObservedFrame, RefineOptions, Refiner};
 use render::{Backward, BackwardOptions, GpuContext, GpuFrame, GpuGradients, GpuImageGradients, GpuModel, Renderer};
-use splat::reference::ImageGradients;
+use splat::gradients::ImageGradients;
 use splat::{GaussianModel, RenderSettings};
 
 /// `n` Gaussians in a ball of radius 0.1 (an object 20 cm across, in metres), SH degree 3.

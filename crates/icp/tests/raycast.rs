@@ -8,8 +8,8 @@ use icp::{mask_pixels, GaussianRaycaster, HitRule};
 use lie::{Camera, Intrinsics, Se3, So3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use splat::reference::{render, RenderSettings};
-use splat::GaussianModel;
+use splat::reference::render;
+use splat::{GaussianModel, RenderSettings};
 
 fn logit(p: f32) -> f32 {
     (p / (1.0 - p)).ln()

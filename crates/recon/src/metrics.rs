@@ -70,7 +70,7 @@ pub fn evaluate(ctx: &GpuContext, model: &GaussianModel, views: &[View]) -> Resu
         let observed = view.masked_rgb();
         let widen = |img: &[[f32; 3]]| -> Vec<[f64; 3]> { img.iter().map(|c| c.map(f64::from)).collect() };
         let (w, h) = (view.camera.width as usize, view.camera.height as usize);
-        let (ssim, _) = splat::reference::loss::ssim(&widen(&out.rgb), &widen(&observed), w, h);
+        let (ssim, _) = splat::ssim::ssim(&widen(&out.rgb), &widen(&observed), w, h);
         let silhouette: Vec<bool> = out.alpha.iter().map(|&a| a > SILHOUETTE_ALPHA).collect();
         scores.push(ViewScores {
             masked_psnr: masked_psnr(&out.rgb, &view.rgb, &view.mask),

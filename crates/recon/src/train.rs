@@ -9,7 +9,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use render::loss::{Exposure, GpuLoss, GpuObservation, RenderedPixels};
 use render::{Backward, BackwardOptions, GpuContext, GpuFrame, GpuGradients, GpuModel, Renderer};
-use splat::reference::loss::{LossConfig, Observation};
+use splat::loss::{LossConfig, Observation};
 use splat::{GaussianModel, RenderSettings};
 
 use crate::adam::{AdamConfig, AdamState, RowRates};

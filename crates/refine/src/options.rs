@@ -2,7 +2,7 @@
 //! outlier rejection and the trace. [`RefineOptions::default`] is the GS2POSE
 //! reference schedule (see the crate docs for the mapping).
 
-use splat::reference::loss::LossConfig;
+use splat::loss::LossConfig;
 
 use crate::error::RefineError;
 

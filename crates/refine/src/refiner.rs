@@ -8,7 +8,7 @@ use lie::{Se3, Vector6};
 use render::loss::{Exposure, GpuLoss, GpuObservation, LossValues, RenderedPixels};
 use render::{Backward, BackwardOptions, GpuContext, GpuFrame, GpuGradients, GpuModel, Renderer};
 use splat::model::sh_coeffs_for_degree;
-use splat::reference::loss::Observation;
+use splat::loss::Observation;
 use splat::{GaussianModel, RenderSettings};
 
 use crate::adam::Adam;

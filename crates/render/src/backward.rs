@@ -17,7 +17,7 @@
 
 use lie::Vector6;
 use splat::model::sh_coeffs_for_degree;
-use splat::reference::{Gradients, Gradients2d, ImageGradients, ModelGradients};
+use splat::gradients::{Gradients, Gradients2d, ImageGradients, ModelGradients};
 
 use crate::buffers::{read_back, GrowBuffer, Span};
 use crate::context::{GpuContext, GpuFeatures};
@@ -382,8 +382,8 @@ impl GpuGradients {
         Ok(split_twists(&twists))
     }
 
-    /// Copies everything to the host in the reference's types. Gradients that
-    /// the options left out are zero.
+    /// Copies everything to the host in the types the CPU reference returns
+    /// too ([`splat::gradients`]). Gradients that the options left out are zero.
     pub fn read(&self, ctx: &GpuContext) -> Result<Gradients> {
         let c = self.computed()?;
         let n = u64::from(c.num_gaussians);

@@ -502,7 +502,7 @@ fn frame_uniforms(model: &GpuModel, cam_from_obj: &Se3, camera: &Camera, setting
     if !settings.background.iter().all(|v| v.is_finite()) {
         return Err(RenderError::InvalidSettings(format!("background {:?} must be finite", settings.background)));
     }
-    let low_pass = splat::reference::low_pass(settings.pixel_scale).map_err(RenderError::InvalidSettings)?;
+    let low_pass = splat::render_settings::low_pass(settings.pixel_scale).map_err(RenderError::InvalidSettings)?;
     // An empty model draws nothing; the unit box keeps the uniforms finite.
     let (nocs_min, nocs_max) = settings.nocs_box.or(model.bounds()).unwrap_or(([0.0; 3], [1.0; 3]));
     if !nocs_min.iter().chain(&nocs_max).all(|v| v.is_finite()) || (0..3).any(|a| nocs_max[a] < nocs_min[a]) {

@@ -2,8 +2,9 @@
 //! reconstruction on the GPU, with their gradients:
 //! `λ·L1(x) + (1 − λ)·(1 − SSIM(x)) + β·L1(depth)` of the exposed render
 //! `x = scale·rgb + offset` against an observation. The semantics are those
-//! of the f64 CPU reference [`splat::reference::loss`] (same [`LossConfig`],
-//! same [`LossTerms`]), the oracle of the tests; the exposure affine is ours.
+//! of [`splat::loss`] (same [`LossConfig`], same [`LossTerms`]), whose f64 CPU
+//! reference `splat::reference::loss` is the oracle of the tests; the
+//! exposure affine is ours.
 //!
 //! One evaluation is one compute pass:
 //! ```text
@@ -39,8 +40,8 @@
 //! }
 //! ```
 
-use splat::reference::loss::{LossConfig, LossTerms, Observation};
-use splat::reference::ImageGradients;
+use splat::gradients::ImageGradients;
+use splat::loss::{LossConfig, LossTerms, Observation};
 
 use crate::backward::{BackwardError, GpuImageGradients, PixelGradient};
 use crate::buffers::{read_back, storage_from, GrowBuffer, Span};

@@ -12,7 +12,7 @@ use render::backward::{kernels, BackwardError};
 use render::{
     Backward, BackwardOptions, BackwardVariant, FloatAtomics, GpuContext, GpuFrame, GpuGradients, GpuImageGradients, GpuModel, Renderer,
 };
-use splat::reference::{Gradients, ImageGradients};
+use splat::gradients::{Gradients, ImageGradients};
 use splat::{GaussianModel, RenderSettings};
 
 /// Relative tolerance of the GPU against the CPU, where a gradient is not tiny.
@@ -81,7 +81,7 @@ fn assert_gradients_close(gpu: &Gradients, cpu: &Gradients, what: &str, outlier_
     check("rotations", flat(&m.0.rotations), flat(&m.1.rotations));
     check("opacity_logits", m.0.opacity_logits.clone(), m.1.opacity_logits.clone());
     check("sh", flat(&m.0.sh), flat(&m.1.sh));
-    let two_d = |g: &Gradients, f: &dyn Fn(&splat::reference::Gradients2d) -> Vec<f64>| -> Vec<f64> {
+    let two_d = |g: &Gradients, f: &dyn Fn(&splat::gradients::Gradients2d) -> Vec<f64>| -> Vec<f64> {
         g.per_gaussian_2d.iter().flat_map(f).collect()
     };
     check("2D mean", two_d(gpu, &|v| v.mean2d.to_vec()), two_d(cpu, &|v| v.mean2d.to_vec()));

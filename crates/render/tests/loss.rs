@@ -11,8 +11,10 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use render::loss::{Exposure, ExposureGradient, GpuLoss, GpuObservation, LossError, LossValues, RenderedPixels};
 use render::{GpuContext, GpuFrame, GpuModel};
-use splat::reference::loss::{loss, LossConfig, Observation};
-use splat::reference::{ImageGradients, RasterImages};
+use splat::gradients::ImageGradients;
+use splat::loss::{LossConfig, Observation};
+use splat::reference::loss::loss;
+use splat::reference::RasterImages;
 use splat::RenderSettings;
 use wgpu::util::DeviceExt;
 

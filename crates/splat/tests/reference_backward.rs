@@ -17,10 +17,10 @@ use lie::{Se3, Vector6};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use reference_common::{camera, random_scene, tilted_pose};
-use splat::reference::loss::{loss, LossConfig, Observation};
-use splat::reference::{
-    backward, rasterize, render_frame, Gradients, ImageGradients, Projection, RasterImages,
-};
+use splat::gradients::{Gradients, ImageGradients};
+use splat::loss::{LossConfig, Observation};
+use splat::reference::loss::loss;
+use splat::reference::{backward, rasterize, render_frame, Projection, RasterImages};
 use splat::{GaussianModel, RenderSettings};
 
 type Objective = dyn Fn(&RasterImages) -> (f64, ImageGradients);

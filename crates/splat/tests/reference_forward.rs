@@ -6,9 +6,10 @@ mod reference_common;
 use lie::{Se3, So3, Vector3};
 use reference_common::{camera, model_of, pose_at_distance, random_scene, tilted_pose, Blob};
 use splat::reference::{
-    project, render_frame, tile_lists, CullReason, Projection, RasterImages, RenderError, TILE_SIZE,
+    project, render, render_frame, tile_lists, CullReason, Projection, RasterImages, RenderError,
+    TILE_SIZE,
 };
-use splat::{render, GaussianModel, RenderSettings};
+use splat::{GaussianModel, RenderSettings};
 
 fn images(
     model: &GaussianModel,

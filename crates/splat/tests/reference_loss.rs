@@ -3,8 +3,10 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use splat::reference::loss::{loss, masked_ssim, ssim, LossConfig, LossError, Observation};
+use splat::loss::{LossConfig, Observation};
+use splat::reference::loss::{loss, LossError};
 use splat::reference::RasterImages;
+use splat::ssim::{masked_ssim, ssim};
 
 fn random_image(rng: &mut ChaCha8Rng, n: usize) -> Vec<[f64; 3]> {
     (0..n)

@@ -1,83 +1,35 @@
 //! The plain CPU reference rasterizer: f64, readable, and the test oracle for
 //! the GPU renderer. It computes exactly what `docs/renderer.md` specifies.
+//! It is built with the crate's `reference` feature only: production code
+//! renders on the GPU, and the crates whose tests and benches compare with
+//! this oracle enable the feature in their dev-dependencies. The types it
+//! shares with the GPU renderer ([`RenderSettings`], [`RenderOutput`],
+//! [`crate::gradients`], [`crate::loss`]) are outside this module, so that
+//! production code has them without the oracle.
 //!
 //! The pipeline is three steps, each public so that the GPU's intermediate
 //! buffers can be compared with it: [`project`] (one [`Projection`] per
 //! Gaussian), [`tile_lists`] (the visible Gaussians of each 16 × 16 tile in
 //! `(depth, index)` order) and [`rasterize`] (f64 images). [`render`] runs all
 //! three; [`render_frame`] also keeps the intermediate results for
-//! [`backward`], the reverse-mode pass. [`loss`] holds the refiner's losses
-//! with their image gradients.
+//! [`backward`], the reverse-mode pass. [`loss`] evaluates the refiner's loss
+//! with its image gradients.
 
 mod backward;
 pub mod loss;
 mod project;
 mod raster;
 
-pub use backward::{
-    backward, backward_2d, backward_3d, Gradients, Gradients2d, ImageGradients, ModelGradients,
-};
-pub use project::{low_pass, project, CullReason, LowPass, ProjectedGaussian, Projection, TileRect};
+pub use backward::{backward, backward_2d, backward_3d};
+pub use project::{project, CullReason, ProjectedGaussian, Projection, TileRect};
 pub use raster::{rasterize, tile_lists, RasterImages, TileLists, TILE_SIZE};
 
 use lie::{Camera, Se3};
 
 use crate::error::SplatError;
 use crate::model::GaussianModel;
-
-/// Options shared by the CPU reference and the GPU renderer.
-#[derive(Clone, Debug, PartialEq)]
-pub struct RenderSettings {
-    /// Colour added behind the Gaussians: `rgb = C + T·background`.
-    pub background: [f32; 3],
-    /// Gaussians with camera-frame z ≤ `near` (model units) are culled.
-    pub near: f64,
-    /// Object-frame box (min, max) that NOCS colours are normalised into;
-    /// `None`: the axis-aligned box of the model's means.
-    pub nocs_box: Option<([f32; 3], [f32; 3])>,
-    /// Evaluate SH up to this degree at most; `None`: the model's degree.
-    pub sh_degree: Option<u32>,
-    /// Native image pixels per render pixel along x and y (≥ 1). At 1 (the
-    /// default) a plain render. Above 1 the render stands for the
-    /// native-resolution render box-averaged down, as a refiner's crop
-    /// averages the observed pixels: without this a downscaled render's
-    /// silhouette grows (the 0.3 px² low-pass is a larger share of each
-    /// pixel) and pulls the pose back from the camera. See [`low_pass`].
-    pub pixel_scale: [f64; 2],
-}
-
-impl Default for RenderSettings {
-    fn default() -> Self {
-        Self {
-            background: [0.0; 3],
-            near: 0.01,
-            nocs_box: None,
-            sh_degree: None,
-            pixel_scale: [1.0; 2],
-        }
-    }
-}
-
-/// Per-pixel images of one render, row-major, origin top-left.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct RenderOutput {
-    pub width: u32,
-    pub height: u32,
-    /// `C + T·background`.
-    pub rgb: Vec<[f32; 3]>,
-    /// Alpha-weighted depth sum `Σ wᵢ·zᵢ` (model units); divide by `alpha`
-    /// for the expected depth of the visible surface.
-    pub depth: Vec<f32>,
-    /// Accumulated opacity `1 − T`.
-    pub alpha: Vec<f32>,
-    /// Alpha-weighted NOCS colour (no background term).
-    pub nocs: Vec<[f32; 3]>,
-    /// `T` after the last contributor (what the backward pass starts from).
-    pub final_transmittance: Vec<f32>,
-    /// Number of entries of the pixel's tile list visited up to and including
-    /// the last contributing Gaussian.
-    pub last_contributor: Vec<u32>,
-}
+use crate::render_output::RenderOutput;
+use crate::render_settings::{low_pass, RenderSettings};
 
 /// Why a render (or its backward pass) refused its input.
 #[derive(Debug, thiserror::Error)]

@@ -5,51 +5,10 @@ use lie::{Camera, Se3};
 use nalgebra::{Matrix2x3, Matrix3, Vector3};
 use rayon::prelude::*;
 
-use super::{effective_sh_degree, nocs_box, validate, RenderError, RenderSettings, TILE_SIZE};
+use super::{effective_sh_degree, nocs_box, validate, RenderError, TILE_SIZE};
 use crate::model::GaussianModel;
+use crate::render_settings::{low_pass, LowPass, RenderSettings};
 use crate::sh;
-
-/// Low-pass dilation added to the 2D covariance's diagonal (native pixels²), as INRIA.
-pub(crate) const DILATION: f64 = 0.3;
-
-/// What the projection adds to each 2D covariance's diagonal, in render
-/// pixels² per axis (`docs/renderer.md`, step 5).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LowPass {
-    /// INRIA's 0.3 native px², in render pixels: `0.3/s²`.
-    pub native: [f64; 2],
-    /// What the conic uses: `native` plus the variance of averaging s × s
-    /// native samples into one render pixel, `(1 − 1/s²)/12`. Equal to
-    /// `native` at s = 1.
-    pub total: [f64; 2],
-}
-
-impl LowPass {
-    /// Whether a box filter is added, and with it the opacity scale.
-    pub fn filters(&self) -> bool {
-        self.total != self.native
-    }
-}
-
-/// The low-pass of a render whose pixel spans `pixel_scale` native pixels
-/// (each ≥ 1, else an error naming the value). Each Gaussian's opacity is
-/// then scaled by `sqrt(det(Σ2 + native)/det(Σ2 + total))` (Mip-Splatting's
-/// 2D filter), so that it keeps the integral it has in the native image: a
-/// splat smaller than a render pixel is spread over it and dimmed, not
-/// inflated.
-pub fn low_pass(pixel_scale: [f64; 2]) -> Result<LowPass, String> {
-    if !pixel_scale.iter().all(|s| s.is_finite() && *s >= 1.0) {
-        return Err(format!(
-            "pixel_scale must be finite and ≥ 1 (native pixels per render pixel), got {pixel_scale:?}"
-        ));
-    }
-    let native = pixel_scale.map(|s| DILATION / (s * s));
-    let total = std::array::from_fn(|a| {
-        let s = pixel_scale[a];
-        native[a] + (1.0 - 1.0 / (s * s)) / 12.0
-    });
-    Ok(LowPass { native, total })
-}
 
 /// The Jacobian's clamp lets a Gaussian's centre go this far (as a fraction
 /// of the half field of view) outside the image before J stops following it.

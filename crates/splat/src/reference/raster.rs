@@ -5,7 +5,9 @@
 use lie::Camera;
 use rayon::prelude::*;
 
-use super::{Projection, RenderOutput, RenderSettings};
+use super::Projection;
+use crate::render_output::RenderOutput;
+use crate::render_settings::RenderSettings;
 
 /// Tiles are `TILE_SIZE × TILE_SIZE` pixels.
 pub const TILE_SIZE: u32 = 16;
