@@ -9,17 +9,12 @@ use common::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use refine::ObservedFrame;
-use render::GpuModel;
 
 #[test]
 fn pixels_hidden_by_an_occluder_do_not_pull_the_pose() {
-    let Some(ape) = load_mesh(1) else { return };
     let mut gpu = gpu();
-    let host = model_from_mesh(&ape, 2000, 1.0, 7);
-    let model = GpuModel::upload(&gpu.ctx, &host).unwrap();
+    let Some(RenderedApe { host, model, truth, mut target }) = rendered_ape(&mut gpu) else { return };
     let camera = camera();
-    let truth = pose([2.0, 0.4, -0.3], [0.02, -0.01, 0.8]);
-    let mut target = render_target(&mut gpu, &model, &truth, &camera);
 
     // A grey plate in front of the left half of the object's box.
     let width = camera.width as usize;

@@ -12,13 +12,9 @@ use std::path::PathBuf;
 
 #[test]
 fn recovers_a_perturbed_pose_of_a_rendered_model() {
-    let Some(ape) = load_mesh(1) else { return };
     let mut gpu = gpu();
-    let host = model_from_mesh(&ape, 2000, 1.0, 7);
-    let model = GpuModel::upload(&gpu.ctx, &host).unwrap();
+    let Some(RenderedApe { host, model, truth, target }) = rendered_ape(&mut gpu) else { return };
     let camera = camera();
-    let truth = pose([2.0, 0.4, -0.3], [0.02, -0.01, 0.8]);
-    let target = render_target(&mut gpu, &model, &truth, &camera);
     let observed =
         ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, occluders: None, camera };
     let options = refine::RefineOptions { trace_iterations: vec![0, 20, 50], ..short_options(100, 96) };
@@ -50,13 +46,9 @@ fn recovers_a_perturbed_pose_of_a_rendered_model() {
 /// 0.13 mm against 0.72° / 0.14 mm).
 #[test]
 fn adapted_steps_end_nearer_than_fixed_rates() {
-    let Some(ape) = load_mesh(1) else { return };
     let mut gpu = gpu();
-    let host = model_from_mesh(&ape, 2000, 1.0, 7);
-    let model = GpuModel::upload(&gpu.ctx, &host).unwrap();
+    let Some(RenderedApe { host, model, truth, target }) = rendered_ape(&mut gpu) else { return };
     let camera = camera();
-    let truth = pose([2.0, 0.4, -0.3], [0.02, -0.01, 0.8]);
-    let target = render_target(&mut gpu, &model, &truth, &camera);
     let observed =
         ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, occluders: None, camera };
     let init = perturb(&mut ChaCha8Rng::seed_from_u64(3), &truth, 7.0, 0.02 * 0.8, false);

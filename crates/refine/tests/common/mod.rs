@@ -133,6 +133,25 @@ pub fn render_target(gpu: &mut Gpu, model: &GpuModel, cam_from_obj: &Se3, camera
     }
 }
 
+/// The ape's mesh sampled into 2,000 Gaussians, on the GPU, and the GPU's
+/// own render of it at an LM-O pose through [`camera`]: a case where only
+/// the optimiser can err. `None` without the LM-O data.
+pub struct RenderedApe {
+    pub host: GaussianModel,
+    pub model: GpuModel,
+    pub truth: Se3,
+    pub target: Target,
+}
+
+pub fn rendered_ape(gpu: &mut Gpu) -> Option<RenderedApe> {
+    let ape = load_mesh(1)?;
+    let host = model_from_mesh(&ape, 2000, 1.0, 7);
+    let model = GpuModel::upload(&gpu.ctx, &host).unwrap();
+    let truth = pose([2.0, 0.4, -0.3], [0.02, -0.01, 0.8]);
+    let target = render_target(gpu, &model, &truth, &camera());
+    Some(RenderedApe { host, model, truth, target })
+}
+
 /// The reference schedule shortened to fit lavapipe (the same phases and
 /// learning rates, `iterations` spread as 45:95:20:15), with a depth weight
 /// that lets depth fix the distance (the reference's 2e-5 per metre leaves
