@@ -13,7 +13,7 @@ use std::path::PathBuf;
 use image::RgbImage;
 use lie::{Camera, Intrinsics, Matrix3};
 use pipeline::{
-    CoarseSource, CoarseSources, Estimate, Estimator, Init, ObjectModel, PipelineOptions, Stage, Stages,
+    CoarseSource, CoarseSources, Estimate, EstimateArgs, Estimator, Init, ObjectModel, PipelineOptions, Stage, Stages,
     TargetImage, TemplateInit,
 };
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -368,6 +368,8 @@ fn depth_metres(value: &Bound<'_, PyAny>, shape: &[Dim]) -> PyResult<Vec<f32>> {
     Ok(depth_mm.into_iter().map(|d| d * m_per_mm).collect())
 }
 
+/// The keywords as `gs2pose run`'s flags would give them
+/// (`pipeline::EstimateArgs`, the one builder of the options).
 fn pipeline_options(
     stages: &str,
     iters: Option<u32>,
@@ -378,22 +380,21 @@ fn pipeline_options(
     let stages: Stages = stages
         .parse()
         .map_err(|e: String| PyValueError::new_err(format!("stages: {e}")))?;
-    let mut options = PipelineOptions {
-        stages,
-        refine_occluders,
-        ..PipelineOptions::default()
-    };
-    if let Some(iters) = iters {
-        if iters == 0 {
-            return Err(PyValueError::new_err(
-                "iters must be at least 1 (use stages=\"none\" to skip the refiner)",
-            ));
-        }
-        options = options.with_refine_iterations(iters);
+    if iters == Some(0) {
+        return Err(PyValueError::new_err(
+            "iters must be at least 1 (use stages=\"none\" to skip the refiner)",
+        ));
     }
-    options.refine.max_crop_side = crop_side;
-    options.refine.filter_downscaled = filter_downscale;
-    Ok(options)
+    let defaults = EstimateArgs::default();
+    let args = EstimateArgs {
+        stages: Some(stages),
+        iters: iters.unwrap_or(defaults.iters),
+        crop_side,
+        refine_occluders,
+        filter_downscale,
+        ..defaults
+    };
+    Ok(args.options(false))
 }
 
 fn stage_name(stage: Stage) -> &'static str {

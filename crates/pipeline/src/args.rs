@@ -70,6 +70,28 @@ pub struct RunArgs {
     /// truth and the meshes), or `detections:FILE` (BOP detection JSON with RLE).
     #[arg(long, default_value = "mask_visib")]
     pub masks: String,
+    /// Ignore depth images (RGB-only: no GS-ICP, no depth loss).
+    #[arg(long)]
+    pub no_depth: bool,
+    #[command(flatten)]
+    pub estimate: EstimateArgs,
+    /// Write an overlay PNG per image here (start red, estimate green).
+    #[arg(long)]
+    pub vis: Option<PathBuf>,
+    /// Append a JSON line per target instance here (each stage's pose, loss, time).
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// The BOP results CSV, e.g. gs2pose_lmo-test.csv; an existing one is resumed.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// What the estimation of one target does: `gs2pose run`'s stage and
+/// refiner flags, and the Python `Estimator`'s keywords, which start from
+/// [`EstimateArgs::default`] (these defaults); [`Self::options`] is the one
+/// place they become [`PipelineOptions`].
+#[derive(Args, Clone, Debug)]
+pub struct EstimateArgs {
     /// Stages after the initial pose: a comma list of align,icp,camera,object,light,realign,
     /// or none. Default: align,icp,camera,object,light,realign from --init coarse (align
     /// fits the PnP translation to the mask's silhouette, realign does it again after
@@ -99,9 +121,6 @@ pub struct RunArgs {
     /// (`refine::StepAdaptation`). Off by default.
     #[arg(long)]
     pub step_adaptation: bool,
-    /// Ignore depth images (RGB-only: no GS-ICP, no depth loss).
-    #[arg(long)]
-    pub no_depth: bool,
     /// GS-ICP's starts besides the initial pose: `init` (none), or a comma
     /// list of `translation` (the first stage moves only the translation)
     /// and `turn:DEG` (the start turned by DEG about each object axis, both
@@ -118,15 +137,32 @@ pub struct RunArgs {
     /// under them unpunished. Off by default (README: no gain on the demo).
     #[arg(long)]
     pub refine_occluders: bool,
-    /// Write an overlay PNG per image here (start red, estimate green).
-    #[arg(long)]
-    pub vis: Option<PathBuf>,
-    /// Append a JSON line per target instance here (each stage's pose, loss, time).
-    #[arg(long)]
-    pub log: Option<PathBuf>,
-    /// The BOP results CSV, e.g. gs2pose_lmo-test.csv; an existing one is resumed.
-    #[arg(long)]
-    pub out: PathBuf,
+}
+
+impl Default for EstimateArgs {
+    fn default() -> Self {
+        #[derive(Parser)]
+        struct Defaults {
+            #[command(flatten)]
+            estimate: EstimateArgs,
+        }
+        Defaults::parse_from(["defaults"]).estimate
+    }
+}
+
+impl EstimateArgs {
+    /// The options; without `--stages`, those of a coarse start (`from_coarse`) or of a given pose.
+    pub fn options(&self, from_coarse: bool) -> PipelineOptions {
+        let stages = self.stages.unwrap_or(if from_coarse { Stages::from_coarse() } else { Stages::all() });
+        let mut options = PipelineOptions { stages, ..PipelineOptions::with_translation_lr_scale(self.translation_lr_scale) }.with_refine_iterations(self.iters);
+        options.refine.max_crop_side = self.crop_side;
+        options.refine.filter_downscaled = self.filter_downscale;
+        options.refine.step_adaptation = self.step_adaptation.then(refine::StepAdaptation::default);
+        options.icp_starts = self.icp_starts.clone();
+        options.refine_occluders = self.refine_occluders;
+        options.refine = options.refine.with_light_schedule(self.light_schedule);
+        options
+    }
 }
 
 /// Which images of the targets a run takes, for splitting a split over
@@ -272,14 +308,7 @@ impl RunArgs {
                 None => return Err(invalid(format!("--masks must be mask_visib, gt-render or detections:FILE, got `{other}`"))),
             },
         };
-        let stages = self.stages.unwrap_or(if matches!(init, InitSource::Coarse(_)) { Stages::from_coarse() } else { Stages::all() });
-        let mut options = PipelineOptions { stages, ..PipelineOptions::with_translation_lr_scale(self.translation_lr_scale) }.with_refine_iterations(self.iters);
-        options.refine.max_crop_side = self.crop_side;
-        options.refine.filter_downscaled = self.filter_downscale;
-        options.refine.step_adaptation = self.step_adaptation.then(refine::StepAdaptation::default);
-        options.icp_starts = self.icp_starts.clone();
-        options.refine_occluders = self.refine_occluders;
-        options.refine = options.refine.with_light_schedule(self.light_schedule);
+        let options = self.estimate.options(matches!(init, InitSource::Coarse(_)));
         Ok(RunConfig {
             split: self.split.clone(),
             targets,
@@ -361,6 +390,16 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_flags_defaults_are_the_librarys() {
+        let given_pose = EstimateArgs::default().options(false);
+        assert_eq!(given_pose, PipelineOptions { stages: Stages::all(), ..PipelineOptions::default() });
+        assert_eq!(EstimateArgs::default().options(true).stages, Stages::from_coarse());
+        let adapted = EstimateArgs { step_adaptation: true, iters: 60, ..EstimateArgs::default() }.options(false);
+        assert_eq!(adapted.refine.step_adaptation, Some(refine::StepAdaptation::default()));
+        assert_eq!(adapted.refine.phases.iter().map(|p| p.iterations).sum::<u32>(), 60);
+    }
+
+    #[test]
     fn switches_and_boolean_flags_are_told_apart() {
         assert_eq!(RunCommand::is_switch("no-depth"), Some(true));
         assert_eq!(RunCommand::is_switch("filter-downscale"), Some(false));
@@ -368,7 +407,7 @@ mod tests {
         assert_eq!(RunCommand::is_switch("no-such-flag"), None);
         let off = RunCommand::parse_args(["--dataset", "d", "--models", "m", "--out", "o.csv", "--filter-downscale", "false"].map(String::from)).unwrap();
         let on = RunCommand::parse_args(["--dataset", "d", "--models", "m", "--out", "o.csv"].map(String::from)).unwrap();
-        assert!(!off.run.filter_downscale && on.run.filter_downscale && on.run.iters == crate::REFINE_ITERATIONS);
+        assert!(!off.run.estimate.filter_downscale && on.run.estimate.filter_downscale && on.run.estimate.iters == crate::REFINE_ITERATIONS);
     }
 
     fn target(scene_id: u32, im_id: u32, obj_id: u32) -> Target {

@@ -32,7 +32,7 @@ pub mod stages;
 pub mod templates;
 pub mod vis;
 
-pub use args::{images_of, ImageKey, ImageList, ImageSelection, RunArgs, RunCommand, Shard};
+pub use args::{images_of, EstimateArgs, ImageKey, ImageList, ImageSelection, RunArgs, RunCommand, Shard};
 pub use error::{PipelineError, Result};
 pub use estimator::{Estimate, Estimator, IcpStarts, PipelineOptions, ScoredStart, Stage, StageRecord, TargetImage, DEPTH_WEIGHT_PER_M, LIGHT_SCHEDULE, REFINE_ITERATIONS, TRANSLATION_LR_SCALE};
 pub use init::{DEFAULT_COARSE_STARTS, Init, CoarseInit, CoarseSource, CoarseSources, CoarseStage, CsvPoses, GtNoise, InstanceKey};
