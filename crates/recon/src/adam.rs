@@ -1,29 +1,11 @@
-//! Adam (Kingma & Ba) with the PyTorch bias correction 3DGS uses, on the
-//! host: the plain mirror of the GPU step (`shaders/recon_adam.wgsl`, see
-//! `gpu_adam`), and the form the moments take while densification gathers
-//! rows. One [`AdamState`] per parameter array; rows are Gaussians.
+//! Adam's moments of the Gaussians on the host, row by row: the plain
+//! mirror of the GPU step (`shaders/recon_adam.wgsl`, see `gpu_adam`; the
+//! update is `splat::adam`'s), and the form the moments take while
+//! densification gathers rows. One [`AdamState`] per parameter array; rows
+//! are Gaussians.
 
-/// The hyper-parameters shared by every group (3DGS: β = (0.9, 0.999), ε = 1e-15).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AdamConfig {
-    pub beta1: f32,
-    pub beta2: f32,
-    pub epsilon: f32,
-}
-
-impl AdamConfig {
-    /// The bias corrections `(1 − β1^t, 1 − β2^t)` after `step` = t steps;
-    /// the GPU gets them from here, so both sides divide by the same numbers.
-    pub(crate) fn corrections(&self, step: i32) -> (f32, f32) {
-        (1.0 - self.beta1.powi(step), 1.0 - self.beta2.powi(step))
-    }
-}
-
-impl Default for AdamConfig {
-    fn default() -> Self {
-        Self { beta1: 0.9, beta2: 0.999, epsilon: 1e-15 }
-    }
-}
+/// The hyper-parameters shared by every group ([`AdamConfig::default`]: 3DGS's).
+pub type AdamConfig = splat::adam::AdamConfig<f32>;
 
 /// The learning rates of one parameter group: the first `lead_len` floats
 /// of every row take `lead`, the others `rest` (the SH group: the DC
@@ -96,13 +78,9 @@ impl AdamState {
         debug_assert_eq!(params.len(), self.m.len());
         debug_assert_eq!(grads.len(), self.m.len());
         self.step += 1;
-        let (correction1, correction2) = config.corrections(self.step);
+        let corrections = config.corrections(self.step);
         for (j, ((p, &g), (m, v))) in params.iter_mut().zip(grads).zip(self.m.iter_mut().zip(self.v.iter_mut())).enumerate() {
-            *m = config.beta1 * *m + (1.0 - config.beta1) * g;
-            *v = config.beta2 * *v + (1.0 - config.beta2) * g * g;
-            let m_hat = *m / correction1;
-            let v_hat = *v / correction2;
-            *p -= rates.at(j % self.width) * m_hat / (v_hat.sqrt() + config.epsilon);
+            *p += config.update(m, v, g, rates.at(j % self.width), corrections);
         }
     }
 
@@ -143,21 +121,6 @@ mod tests {
         state.step(&config, &mut params, &[0.5, -3.0], RowRates::uniform(0.1));
         assert!((params[0] - 0.9).abs() < 1e-6, "{params:?}");
         assert!((params[1] + 1.9).abs() < 1e-6, "{params:?}");
-    }
-
-    #[test]
-    fn second_step_matches_a_hand_computed_update() {
-        let config = AdamConfig { beta1: 0.9, beta2: 0.999, epsilon: 1e-8 };
-        let mut state = AdamState::new(1, 1);
-        let mut p = [0.0f32];
-        state.step(&config, &mut p, &[1.0], RowRates::uniform(0.01));
-        state.step(&config, &mut p, &[-2.0], RowRates::uniform(0.01));
-        // m = 0.9·0.1 + 0.1·(−2) = −0.11, v = 0.999·0.001 + 0.001·4 = 0.004999;
-        // m̂ = −0.11/0.19, v̂ = 0.004999/0.001999.
-        let m_hat = -0.11f64 / 0.19;
-        let v_hat = 0.004999f64 / (1.0 - 0.999f64.powi(2));
-        let expected = -0.01 + (-0.01 * m_hat / (v_hat.sqrt() + 1e-8));
-        assert!((f64::from(p[0]) - expected).abs() < 1e-6, "{} vs {expected}", p[0]);
     }
 
     #[test]

@@ -1,9 +1,12 @@
-//! Adam (Kingma & Ba) over a flat parameter vector, with one learning rate
-//! per parameter; the refiner's twists, exposure and SH all use it.
+//! Adam's moments of a flat parameter vector, with one learning rate per
+//! parameter (the update is `splat::adam`'s); the refiner's twists,
+//! exposure and SH all use it.
 
-const BETA1: f64 = 0.9;
-const BETA2: f64 = 0.999;
-const EPSILON: f64 = 1e-8;
+use splat::adam::AdamConfig;
+
+/// β = (0.9, 0.999) as in reconstruction; ε = 1e-8 (PyTorch's default),
+/// with which every refiner result in the docs was measured.
+const CONFIG: AdamConfig<f64> = AdamConfig { beta1: 0.9, beta2: 0.999, epsilon: 1e-8 };
 
 /// The moments of one group of parameters.
 #[derive(Clone, Debug)]
@@ -22,18 +25,11 @@ impl Adam {
     /// with learning rate `lr(i)`. Non-finite gradients must not reach here.
     pub(crate) fn step(&mut self, gradient: &[f64], lr: impl Fn(usize) -> f64) -> Vec<f64> {
         self.steps += 1;
-        let bias1 = 1.0 - BETA1.powi(self.steps);
-        let bias2 = 1.0 - BETA2.powi(self.steps);
+        let corrections = CONFIG.corrections(self.steps);
         gradient
             .iter()
             .enumerate()
-            .map(|(i, &g)| {
-                self.m[i] = BETA1 * self.m[i] + (1.0 - BETA1) * g;
-                self.v[i] = BETA2 * self.v[i] + (1.0 - BETA2) * g * g;
-                let m_hat = self.m[i] / bias1;
-                let v_hat = self.v[i] / bias2;
-                -lr(i) * m_hat / (v_hat.sqrt() + EPSILON)
-            })
+            .map(|(i, &g)| CONFIG.update(&mut self.m[i], &mut self.v[i], g, lr(i), corrections))
             .collect()
     }
 }

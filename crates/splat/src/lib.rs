@@ -2,6 +2,7 @@
 //! exchange with their callers, and (with the `reference` feature) the CPU
 //! reference rasterizer that the GPU renderer is tested against.
 
+pub mod adam;
 pub mod error;
 pub mod gradients;
 pub mod init;
