@@ -6,7 +6,7 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use clap::Args;
+use clap::{Args, ValueEnum};
 use crate::progress::Progress;
 
 #[derive(Args)]
@@ -18,7 +18,7 @@ pub struct NocsDataArgs {
     models: Option<PathBuf>,
     /// A BOP dataset folder instead: crops of its real frames at their
     /// ground-truth poses, NOCS from the meshes.
-    #[arg(long, conflicts_with_all = ["samples", "light_variation"])]
+    #[arg(long, conflicts_with_all = ["samples", "light_variation", "no_randomise", "randomise_strength", "background"])]
     dataset: Option<PathBuf>,
     /// With --dataset: the split to read.
     #[arg(long, default_value = "test", requires = "dataset")]
@@ -60,6 +60,26 @@ pub struct NocsDataArgs {
     /// Synthetic frames: 0 = the same light in every frame, 1 = the strongest changes.
     #[arg(long, default_value_t = 0.8)]
     light_variation: f32,
+    /// Synthetic crops exactly as rendered: no box jitter, background
+    /// texture, occluders, mask noise, colour change, blur, noise or JPEG.
+    #[arg(long, conflicts_with_all = ["randomise_strength", "background"])]
+    no_randomise: bool,
+    /// Synthetic crops: a factor on the probability of every randomisation,
+    /// 0 (none) to 1 (the defaults of synth::CropRandomisation).
+    #[arg(long, default_value_t = 1.0)]
+    randomise_strength: f64,
+    /// Synthetic crops: what the net sees around the object: `random` (the
+    /// scene, its background plane often replaced by a procedural texture)
+    /// or `blank` (black outside the noisy input mask).
+    #[arg(long, value_enum, default_value_t = Background::Random)]
+    background: Background,
+}
+
+/// `--background`: synth::CropBackground.
+#[derive(Clone, Copy, ValueEnum)]
+enum Background {
+    Random,
+    Blank,
 }
 
 pub fn run(args: &NocsDataArgs) -> Result<()> {
@@ -100,7 +120,23 @@ fn real(args: &NocsDataArgs, dataset_dir: &Path) -> Result<synth::NocsDataSummar
 
 fn synthetic(args: &NocsDataArgs, models: &Path) -> Result<synth::NocsDataSummary> {
     let scene = synth::SynthConfig { objects: args.objects.clone(), seed: args.seed, light_variation: args.light_variation, ..synth::SynthConfig::new(models, &args.out) };
-    let config = synth::NocsDataConfig { scene, samples_per_object: args.samples, size: args.size, crop_scale: args.crop_scale, min_visib_fract: args.min_visib_fract };
+    let background = match args.background {
+        Background::Random => synth::CropBackground::Random,
+        Background::Blank => synth::CropBackground::Blank,
+    };
+    let randomise = if args.no_randomise {
+        synth::CropRandomisation::off()
+    } else {
+        synth::CropRandomisation { background, ..Default::default() }.scaled(args.randomise_strength)?
+    };
+    let config = synth::NocsDataConfig {
+        scene,
+        samples_per_object: args.samples,
+        size: args.size,
+        crop_scale: args.crop_scale,
+        min_visib_fract: args.min_visib_fract,
+        randomise,
+    };
     let bar = Progress::new("nocs-data", "frames at most", None);
     let summary = synth::generate_nocs_data(&config, |done, budget| bar.update(done as u64, budget as u64, ""))
     .with_context(|| format!("writing NOCS crops to {}", args.out.display()))?;

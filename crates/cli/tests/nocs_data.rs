@@ -1,5 +1,6 @@
 //! `gs2pose nocs-data` on two LM-O objects: the CSV lists readable crops of
-//! the asked size, and NOCS values sit exactly on the mask, inside [0, 1].
+//! the asked size, and NOCS values sit exactly on the mask, inside [0, 1]
+//! (with `--no-randomise`; randomised crops get a noisy input mask).
 
 use std::path::Path;
 
@@ -7,19 +8,21 @@ mod common;
 
 use common::{fresh_dir, gs2pose, lmo_models, path_arg};
 
-fn run(models: &Path, out: &Path, seed: u64) {
+fn run(models: &Path, out: &Path, seed: u64, extra: &[&str]) {
     let seed = seed.to_string();
-    gs2pose([
+    let mut args = vec![
         "nocs-data", "--models", path_arg(models), "--out", path_arg(out), "--objects", "1,5", "--samples", "3", "--size", "32",
         "--crop-scale", "1.3", "--seed", seed.as_str(),
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    gs2pose(args);
 }
 
 #[test]
 fn nocs_data_writes_masked_nocs_crops_listed_in_the_csv() {
     let Some(models) = lmo_models() else { return };
     let dir = fresh_dir("nocs_data_crops");
-    run(&models, &dir, 7);
+    run(&models, &dir, 7, &["--no-randomise"]);
     let csv = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
     let mut lines = csv.lines();
     assert_eq!(lines.next(), Some("rgb,mask,nocs,obj_id,visib_fract"));
@@ -56,14 +59,29 @@ fn nocs_data_writes_masked_nocs_crops_listed_in_the_csv() {
 fn the_same_seed_gives_the_same_crops() {
     let Some(models) = lmo_models() else { return };
     let (a, b) = (fresh_dir("nocs_data_seed_a"), fresh_dir("nocs_data_seed_b"));
-    run(&models, &a, 3);
-    run(&models, &b, 3);
+    run(&models, &a, 3, &[]);
+    run(&models, &b, 3, &[]);
     let csv = std::fs::read_to_string(a.join("samples.csv")).unwrap();
     assert_eq!(csv, std::fs::read_to_string(b.join("samples.csv")).unwrap());
     for line in csv.lines().skip(1) {
         for file in line.split(',').take(3) {
             assert_eq!(std::fs::read(a.join(file)).unwrap(), std::fs::read(b.join(file)).unwrap(), "{file} differs");
         }
+    }
+}
+
+/// `--background blank`: the RGB is black wherever the input mask is not.
+#[test]
+fn a_blank_background_leaves_only_the_input_mask_visible() {
+    let Some(models) = lmo_models() else { return };
+    let dir = fresh_dir("nocs_data_blank");
+    run(&models, &dir, 4, &["--background", "blank"]);
+    let csv = std::fs::read_to_string(dir.join("samples.csv")).unwrap();
+    for row in csv.lines().skip(1).map(|l| l.split(',').collect::<Vec<_>>()) {
+        let rgb = image::open(dir.join(row[0])).unwrap().to_rgb8();
+        let mask = image::open(dir.join(row[1])).unwrap().to_luma8();
+        assert!(mask.pixels().zip(rgb.pixels()).all(|(m, c)| m.0[0] > 0 || c.0 == [0, 0, 0]), "{}: colour off the mask", row[0]);
+        assert!(rgb.pixels().any(|c| c.0 != [0, 0, 0]), "{}: all black", row[0]);
     }
 }
 

@@ -35,6 +35,10 @@ pub enum SynthError {
     #[error("{}: {source}", rgb.display())]
     Overlay { rgb: PathBuf, source: crate::vis::MaskSizeMismatch },
 
+    /// A crop's JPEG round trip ([`crate::randomise::jpeg_reencode`]) failed.
+    #[error("re-encoding a crop as JPEG: {source}")]
+    Jpeg { source: image::ImageError },
+
     /// A setting of [`crate::SynthConfig`] (or a CLI flag) out of its range.
     #[error("invalid setting `{field}`: {reason}")]
     InvalidConfig { field: &'static str, reason: String },

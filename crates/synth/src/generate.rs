@@ -175,6 +175,8 @@ pub(crate) struct ComposedFrame<'a> {
     pub rgb: RgbImage,
     pub gbuffer: GBuffer,
     pub annotated: Vec<Annotated<'a>>,
+    /// The background plane's index in [`GBuffer::instance`].
+    pub background: u32,
 }
 
 /// One rendered frame.
@@ -290,6 +292,7 @@ pub(crate) fn compose_frame<'a>(config: &SynthConfig, assets: &'a Assets, rng: &
         }
     }
     let background = background_plane(rng, camera, &placed);
+    let background_index = drawn.len() as u32;
     drawn.push(&background);
     poses.push(Se3::identity());
 
@@ -308,12 +311,12 @@ pub(crate) fn compose_frame<'a>(config: &SynthConfig, assets: &'a Assets, rng: &
         .iter()
         .map(|&(obj_id, model, index)| Annotated { obj_id, model, cam_from_obj: poses[index], instance: index as u32 })
         .collect();
-    ComposedFrame { rgb, gbuffer, annotated }
+    ComposedFrame { rgb, gbuffer, annotated, background: background_index }
 }
 
 fn render_frame(config: &SynthConfig, assets: &Assets, rng: &mut ChaCha8Rng) -> RenderedFrame {
     let camera = &config.camera;
-    let ComposedFrame { rgb, gbuffer, annotated } = compose_frame(config, assets, rng);
+    let ComposedFrame { rgb, gbuffer, annotated, .. } = compose_frame(config, assets, rng);
     let depth_m = degrade_depth(camera, &gbuffer, &config.depth_noise, rng);
     let objects = annotated
         .iter()

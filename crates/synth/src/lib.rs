@@ -8,6 +8,9 @@
 //!   and changing light, deterministic for a seed;
 //! - [`compute_masks`]: `mask/`, `mask_visib/` and `scene_gt_info.json` for
 //!   an existing dataset, as bop_toolkit's `calc_gt_masks`/`calc_gt_info`;
+//! - [`generate_nocs_data`]: Pose-Unet training crops of such frames, each
+//!   randomised ([`randomise`]: backgrounds, occluders, box jitter, mask
+//!   noise, camera degradations) so that they transfer to real frames;
 //! - [`overlay`] / [`write_overlays`]: those masks and boxes drawn on the
 //!   frames, for a person to check.
 //!
@@ -24,6 +27,7 @@ mod layout;
 mod masks;
 mod models;
 pub mod nocs_data;
+pub mod randomise;
 mod raster;
 mod shade;
 mod vis;
@@ -37,6 +41,7 @@ pub use layout::PoseRanges;
 pub use masks::{compute_masks, frame_gt, MasksSummary};
 pub use models::{copy_models, load_models, model_path, models_info};
 pub use nocs_data::{cut_crop, generate_nocs_data, generate_real_nocs_data, object_nocs, NocsCrop, NocsDataConfig, NocsDataSummary, RealNocsConfig};
+pub use randomise::{CropBackground, CropRandomisation};
 pub use raster::{rasterize, GBuffer, Instance, Model};
 pub use shade::{shade, Light};
 pub use vis::{overlay, write_overlays, MaskSizeMismatch, PALETTE};

@@ -12,6 +12,13 @@
 //! A NOCS value is the object-frame point normalised into the object's
 //! `models_info.json` box, `n = (p − min)/size` (`coarse::NocsBox::nocs`),
 //! stored as `round(255·n)`; pixels off the visible object are 0.
+//!
+//! Synthetic crops are randomised as [`NocsDataConfig::randomise`] says
+//! ([`crate::randomise`]): box jitter, procedural backgrounds or a blank
+//! one, occluders, colour, blur, noise and JPEG, and a noisy input mask.
+//! `mask/` is then the mask the net is given (noisy), while the NOCS
+//! target's support stays the exact visible mask (occluders removed), and
+//! `visib_fract` counts the occluders drawn on the crop.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
@@ -31,6 +38,7 @@ use crate::error::{Result, SynthError};
 use crate::generate::{compose_frame, Assets, SynthConfig};
 use crate::gt::{object_gt, Visibility};
 use crate::models::{load_models, models_info};
+use crate::randomise::{jitter_box, randomise_crop, CropRandomisation};
 use crate::raster::{rasterize, Instance};
 use crate::raster::GBuffer;
 
@@ -47,14 +55,26 @@ pub struct NocsDataConfig {
     pub size: u32,
     /// Crop side over the larger side of the visible box (`gs2pose.crop_scale`).
     pub crop_scale: f64,
-    /// Objects less visible than this in a frame give no crop there.
+    /// Objects less visible than this in a frame give no crop there
+    /// (before any occluder is drawn on the crop).
     pub min_visib_fract: f64,
+    /// What changes each crop, so that crops of the models transfer to
+    /// real frames.
+    pub randomise: CropRandomisation,
 }
 
 impl NocsDataConfig {
-    /// 1000 crops per object at 64², crop scale 1.2, objects at least 30 % visible.
+    /// 1000 crops per object at 64², crop scale 1.2, objects at least 30 %
+    /// visible, every randomisation on.
     pub fn new(models_dir: impl Into<std::path::PathBuf>, out_dir: impl Into<std::path::PathBuf>) -> Self {
-        Self { scene: SynthConfig::new(models_dir, out_dir), samples_per_object: 1000, size: 64, crop_scale: 1.2, min_visib_fract: 0.3 }
+        Self {
+            scene: SynthConfig::new(models_dir, out_dir),
+            samples_per_object: 1000,
+            size: 64,
+            crop_scale: 1.2,
+            min_visib_fract: 0.3,
+            randomise: CropRandomisation::default(),
+        }
     }
 
     fn validate(&self) -> Result<()> {
@@ -63,6 +83,7 @@ impl NocsDataConfig {
         if self.samples_per_object == 0 {
             return invalid("samples_per_object", "must be at least 1".into());
         }
+        self.randomise.validate()?;
         validate_crops(self.size, self.crop_scale, self.min_visib_fract)
     }
 }
@@ -147,7 +168,7 @@ impl CropWriter {
     fn write(&mut self, sample: &Sample, extra_values: &str) -> Result<()> {
         let name = format!("{:06}.png", self.written);
         write_rgb(&self.root.join("rgb").join(&name), &sample.crop.rgb)?;
-        write_mask(&self.root.join("mask").join(&name), &sample.crop.mask)?;
+        write_mask(&self.root.join("mask").join(&name), &sample.crop.input_mask)?;
         write_rgb(&self.root.join("nocs").join(&name), &sample.crop.nocs_rgb8())?;
         self.line(format!("rgb/{name},mask/{name},nocs/{name},{},{:.4}{extra_values}", sample.obj_id, sample.visib_fract))?;
         self.written += 1;
@@ -186,8 +207,7 @@ pub struct RealNocsConfig {
     pub min_visib_fract: f64,
     /// Crops per instance: the first exactly where `PoseNet` looks for the
     /// visible box, the others with that box shifted by up to ±10 % and
-    /// scaled by 0.85–1.15 of its side (a detector's box is never exact, and
-    /// a few real frames are few crops).
+    /// scaled by 0.85–1.15 of its side ([`jitter_box`]).
     pub copies: usize,
     /// Seed of the jitter.
     pub seed: u64,
@@ -297,7 +317,8 @@ pub fn generate_real_nocs_data(dataset: &Dataset, config: &RealNocsConfig, mut o
             };
             let nocs = object_nocs(&camera, &gbuffer, index as u32, &gt.cam_from_obj, &info[&gt.obj_id]);
             for copy in 0..config.copies {
-                let window = if copy == 0 { bbox } else { jittered(&bbox, &mut rng) };
+                // A detector's box is never exact, and a few real frames are few crops.
+                let window = if copy == 0 { bbox } else { jitter_box(&bbox, 0.1, [0.85, 1.15], camera.width, camera.height, &mut rng) };
                 let crop = cut_crop(&rgb, &mask, &nocs, &window, config.crop_scale, config.size);
                 *summary.samples.entry(gt.obj_id).or_default() += 1;
                 writer.write(&Sample { obj_id: gt.obj_id, visib_fract, crop }, &format!(",{},{}", frame.scene_id, frame.im_id))?;
@@ -308,18 +329,6 @@ pub fn generate_real_nocs_data(dataset: &Dataset, config: &RealNocsConfig, mut o
     }
     writer.finish()?;
     Ok(summary)
-}
-
-/// `bbox` with its centre moved by up to ±10 % of its larger side and its
-/// sides scaled by one factor in [0.85, 1.15].
-fn jittered(bbox: &BBox, rng: &mut impl Rng) -> BBox {
-    let side = f64::from(bbox.width.max(bbox.height).max(1));
-    let scale = rng.random_range(0.85..1.15);
-    let (dx, dy) = (rng.random_range(-0.1..0.1) * side, rng.random_range(-0.1..0.1) * side);
-    let (width, height) = (f64::from(bbox.width) * scale, f64::from(bbox.height) * scale);
-    let centre_x = f64::from(bbox.x) + 0.5 * f64::from(bbox.width) + dx;
-    let centre_y = f64::from(bbox.y) + 0.5 * f64::from(bbox.height) + dy;
-    BBox::from([(centre_x - 0.5 * width).round() as i32, (centre_y - 0.5 * height).round() as i32, width.round() as i32, height.round() as i32])
 }
 
 /// One training crop before it is written.
@@ -335,6 +344,12 @@ fn frame_crops(config: &NocsDataConfig, assets: &Assets, info: &BTreeMap<u32, Mo
     rng.set_stream(frame as u64);
     let camera = &config.scene.camera;
     let composed = compose_frame(&config.scene, assets, &mut rng);
+    let randomise = &config.randomise;
+    let background = Mask {
+        width: camera.width,
+        height: camera.height,
+        inside: composed.gbuffer.instance.iter().map(|i| i.is_none_or(|i| i == composed.background)).collect(),
+    };
     let mut samples = Vec::new();
     for object in &composed.annotated {
         let gt = object_gt(camera, object.model, &object.cam_from_obj, Visibility::ZBuffer { frame: &composed.gbuffer, index: object.instance }, None);
@@ -343,8 +358,17 @@ fn frame_crops(config: &NocsDataConfig, assets: &Assets, info: &BTreeMap<u32, Mo
         }
         let model_info = info.get(&object.obj_id).ok_or_else(|| SynthError::UnknownObject { obj_id: object.obj_id, models_info: config.scene.models_dir.join("models_info.json") })?;
         let nocs = object_nocs(camera, &composed.gbuffer, object.instance, &object.cam_from_obj, model_info);
-        let crop = cut_crop(&composed.rgb, &gt.mask_visib, &nocs, &gt.info.bbox_visib, config.crop_scale, config.size);
-        samples.push(Sample { obj_id: object.obj_id, visib_fract: gt.info.visib_fract, crop });
+        // The crops draw from the frame's stream after the scene did, so
+        // that the scene does not depend on the randomisation.
+        let bbox = if rng.random_bool(randomise.jitter_p) {
+            jitter_box(&gt.info.bbox_visib, randomise.jitter_shift, randomise.jitter_scale, camera.width, camera.height, &mut rng)
+        } else {
+            gt.info.bbox_visib
+        };
+        let mut crop = cut_crop(&composed.rgb, &gt.mask_visib, &nocs, &bbox, config.crop_scale, config.size);
+        let crop_background = cut_mask(&background, &crop.window, config.size);
+        let visib_fract = randomise_crop(&mut crop, &crop_background, gt.info.visib_fract, randomise, &mut rng)?;
+        samples.push(Sample { obj_id: object.obj_id, visib_fract, crop });
     }
     Ok(samples)
 }
@@ -376,8 +400,12 @@ pub fn object_nocs(camera: &Camera, gbuffer: &GBuffer, instance: u32, cam_from_o
 pub struct NocsCrop {
     /// sRGB, sampled bilinearly from the frame (black outside it).
     pub rgb: RgbImage,
-    /// The visible mask, sampled at the nearest frame pixel.
+    /// The visible mask, sampled at the nearest frame pixel: the support
+    /// of `nocs`.
     pub mask: Mask,
+    /// The mask the net is given with the crop (written to `mask/`): `mask`
+    /// itself, or a noisy copy of it ([`crate::randomise::noisy_mask`]).
+    pub input_mask: Mask,
     /// NOCS target at the same nearest pixel, `None` off the mask.
     pub nocs: Vec<Option<[f32; 3]>>,
     /// The window the net sees (`coarse::PoseNet::crop_window`).
@@ -403,14 +431,28 @@ pub fn cut_crop(rgb: &RgbImage, mask_visib: &Mask, nocs: &[Option<[f32; 3]>], bb
     let mut inside = Vec::with_capacity((size * size) as usize);
     let mut crop_nocs = Vec::with_capacity((size * size) as usize);
     let crop_rgb = RgbImage::from_fn(size, size, |i, j| {
-        let [u, v] = window.frame_from_crop(f64::from(i), f64::from(j));
-        let (x, y) = (u.round(), v.round());
-        let pixel = (x >= 0.0 && y >= 0.0 && x < f64::from(width) && y < f64::from(height)).then(|| (y as u32 * width + x as u32) as usize);
-        let on_object = pixel.filter(|&p| mask_visib.inside.get(p).copied().unwrap_or(false));
+        let on_object = nearest_pixel(&window, i, j, width, height).filter(|&p| mask_visib.inside.get(p).copied().unwrap_or(false));
         inside.push(on_object.is_some());
         crop_nocs.push(on_object.and_then(|p| nocs.get(p).copied().flatten()));
+        let [u, v] = window.frame_from_crop(f64::from(i), f64::from(j));
         image::Rgb(bop::sample_rgb_bilinear(rgb, u, v).map(|c| (c * 255.0).round() as u8))
     });
     // `from_fn` visits pixels row by row, the order of the other vectors.
-    NocsCrop { rgb: crop_rgb, mask: Mask { width: size, height: size, inside }, nocs: crop_nocs, window }
+    let mask = Mask { width: size, height: size, inside };
+    NocsCrop { rgb: crop_rgb, input_mask: mask.clone(), mask, nocs: crop_nocs, window }
+}
+
+/// The index of the `width` × `height` frame's pixel nearest to the centre
+/// of crop pixel `(i, j)` of `window`; `None` off the frame.
+fn nearest_pixel(window: &CropWindow, i: u32, j: u32, width: u32, height: u32) -> Option<usize> {
+    let [u, v] = window.frame_from_crop(f64::from(i), f64::from(j));
+    let (x, y) = (u.round(), v.round());
+    (x >= 0.0 && y >= 0.0 && x < f64::from(width) && y < f64::from(height)).then(|| (y as u32 * width + x as u32) as usize)
+}
+
+/// A frame-sized `mask` cut to the `size`² crop of `window` as
+/// [`cut_crop`] cuts the visible mask (false off the frame).
+fn cut_mask(mask: &Mask, window: &CropWindow, size: u32) -> Mask {
+    let inside = (0..size).flat_map(|j| (0..size).map(move |i| (i, j))).map(|(i, j)| nearest_pixel(window, i, j, mask.width, mask.height).is_some_and(|p| mask.inside[p])).collect();
+    Mask { width: size, height: size, inside }
 }

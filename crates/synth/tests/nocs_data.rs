@@ -78,3 +78,70 @@ fn a_crop_samples_the_frame_at_its_window() {
     let target = crop.nocs_rgb8();
     assert_eq!(target.get_pixel(0, 0).0, [0, 0, 0], "black off the object");
 }
+
+/// FNV-1a: a digest that stays the same across Rust releases.
+fn fnv1a(hash: u64, bytes: &[u8]) -> u64 {
+    bytes.iter().fold(hash, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+}
+
+/// The digest of `samples.csv` and of the decoded pixels of the files it
+/// lists (pixels, not PNG bytes, so that another PNG encoder gives the same).
+fn crops_digest(root: &std::path::Path) -> u64 {
+    let csv = std::fs::read_to_string(root.join("samples.csv")).unwrap();
+    let mut hash = fnv1a(0xcbf2_9ce4_8422_2325, csv.as_bytes());
+    for line in csv.lines().skip(1) {
+        for file in line.split(',').take(3) {
+            hash = fnv1a(hash, image::open(root.join(file)).unwrap().to_rgb8().as_raw());
+        }
+    }
+    hash
+}
+
+/// The small LM-O scenes both end-to-end tests cut crops of: the ape
+/// annotated, the cat as clutter.
+fn small_config(models: &std::path::Path, out: &std::path::Path, randomise: synth::CropRandomisation) -> synth::NocsDataConfig {
+    let scene = synth::SynthConfig {
+        objects: vec![1],
+        camera: synth::lmo_camera(160, 120),
+        seed: 5,
+        poses: synth::PoseRanges { distance_m: [0.35, 0.6], ..Default::default() },
+        ..synth::SynthConfig::new(models, out)
+    };
+    synth::NocsDataConfig { scene, samples_per_object: 4, size: 24, randomise, ..synth::NocsDataConfig::new(models, out) }
+}
+
+#[test]
+fn without_randomisation_the_crops_are_those_cut_before_it_existed() {
+    let Some(lmo) = common::lmo() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let models = tmp.path().join("models");
+    synth::copy_models(&lmo.join("models"), &[1, 6], &models).unwrap();
+    let out = tmp.path().join("crops");
+    synth::generate_nocs_data(&small_config(&models, &out, synth::CropRandomisation::off()), |_, _| {}).unwrap();
+    // Recorded with the code of 79ac9aa, before the crops were randomised.
+    assert_eq!(crops_digest(&out), 18_053_925_104_439_210_993, "{}", std::fs::read_to_string(out.join("samples.csv")).unwrap());
+
+    // Randomised: the same frames give crops of the same objects (the scene
+    // is drawn first), occluders only lower visib_fract, and the NOCS
+    // target stays where the object is seen.
+    let randomised = tmp.path().join("randomised");
+    synth::generate_nocs_data(&small_config(&models, &randomised, synth::CropRandomisation::default()), |_, _| {}).unwrap();
+    let rows = |root: &std::path::Path| -> Vec<Vec<String>> {
+        std::fs::read_to_string(root.join("samples.csv")).unwrap().lines().map(|l| l.split(',').map(String::from).collect()).collect()
+    };
+    let (exact, noisy) = (rows(&out), rows(&randomised));
+    assert_eq!(exact.len(), noisy.len());
+    assert_eq!(exact[0], noisy[0], "the same columns");
+    let mut masks_differ = 0;
+    for (a, b) in exact.iter().zip(&noisy).skip(1) {
+        assert_eq!(a[3], b[3], "the same object");
+        let (before, after): (f64, f64) = (a[4].parse().unwrap(), b[4].parse().unwrap());
+        assert!(after <= before && after >= 0.3 * before - 1e-4, "visib_fract {before} → {after}");
+        let mask = image::open(randomised.join(&b[1])).unwrap().to_luma8();
+        let nocs = image::open(randomised.join(&b[2])).unwrap().to_rgb8();
+        assert_eq!((mask.dimensions(), nocs.dimensions()), ((24, 24), (24, 24)));
+        assert!(nocs.pixels().any(|p| p.0 != [0, 0, 0]), "{}: no NOCS target left", b[2]);
+        masks_differ += usize::from(mask.pixels().zip(nocs.pixels()).any(|(m, n)| (m.0[0] > 0) != (n.0 != [0, 0, 0])));
+    }
+    assert!(masks_differ > 0, "no crop got a noisy input mask");
+}

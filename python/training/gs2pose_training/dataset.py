@@ -1,8 +1,10 @@
 """Training crops on disk: a folder with `samples.csv` (header
 `rgb,mask,nocs,obj_id`, paths relative to the folder) of square crops at the
 net's input size: RGB (8-bit sRGB PNG), mask (8-bit PNG, non-zero = object),
-NOCS target (8-bit RGB PNG, value/255 = normalised object coordinate) and
-the BOP object id. Extra columns (`gs2pose nocs-data` adds `visib_fract`)
+NOCS target (8-bit RGB PNG, value/255 = normalised object coordinate, 0 off
+the visible object) and the BOP object id. The mask is the net's input
+only: synthetic crops get a noisy one, so the loss is taken where the NOCS
+target is non-zero. Extra columns (`gs2pose nocs-data` adds `visib_fract`)
 are ignored. The crops are small, so all of them are decoded once, up front."""
 from __future__ import annotations
 
@@ -37,8 +39,9 @@ def jitter_colour(rgb: torch.Tensor, generator: torch.Generator | None = None) -
 
 
 class NocsCrops(Dataset):
-    """Items: (image [4,S,S], obj_index, NOCS target [3,S,S], mask [1,S,S]);
-    `augment` jitters the colours of every item drawn."""
+    """Items: (image [4,S,S], obj_index, NOCS target [3,S,S], loss mask
+    [1,S,S] = the target's support); `augment` jitters the colours of every
+    item drawn."""
 
     def __init__(self, root: Path, object_ids: list[int], size: int, augment: bool = False):
         self.root = Path(root)
@@ -70,10 +73,11 @@ class NocsCrops(Dataset):
         rgb = self._read(row["rgb"], "RGB")
         mask = (self._read(row["mask"], "L") > 0).float()
         nocs = self._read(row["nocs"], "RGB")
-        return rgb, torch.tensor(self.index_of[int(row["obj_id"])]), nocs, mask
+        support = (nocs.amax(dim=0, keepdim=True) > 0).float()
+        return rgb, torch.tensor(self.index_of[int(row["obj_id"])]), nocs, mask, support
 
     def __getitem__(self, i: int):
-        rgb, obj_index, nocs, mask = self.items[i]
+        rgb, obj_index, nocs, mask, support = self.items[i]
         if self.augment:
             rgb = jitter_colour(rgb)
-        return network_input(rgb, mask), obj_index, nocs, mask
+        return network_input(rgb, mask), obj_index, nocs, support
