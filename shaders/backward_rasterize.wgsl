@@ -3,6 +3,7 @@
 // the saved final transmittance (docs/renderer.md, "Backward pass"). Each
 // subgroup walks from the last contributor of its own pixels, in batches of
 // one entry per lane (shuffled to every lane, as in render_rasterize.wgsl);
+// entries whose extent misses the subgroup's pixel block are skipped unread;
 // each Gaussian's gradient is summed over the subgroup's pixels
 // (subgroupAdd) and one lane adds the sums to v_projected.
 // Inputs:  frame, chunk (which part of the lists, which components to add),
@@ -12,7 +13,9 @@
 //          (zeroed by the host first); carry[] holds each pixel's walk state
 //          between chunks.
 // Dispatch: (tiles_x, tiles_y) workgroups of 64 threads, each thread four
-//          pixels of the 16 × 16 tile; once per chunk, chunk 0 first.
+//          pixels of the 16 × 16 tile; once per chunk, chunk 0 first,
+//          indirect (zero workgroups for the chunks no list reaches:
+//          render_chunk_args.wgsl).
 
 struct BackwardChunk {
     // Chunk c covers list positions [L − (c+1)·BACKWARD_CHUNK_LEN, L − c·BACKWARD_CHUNK_LEN)
@@ -58,6 +61,8 @@ fn leads_group(thread: u32) -> bool { return subgroupBroadcastFirst(thread) == t
 fn group_any(v: bool) -> bool { return subgroupAny(v); }
 fn group_max(v: u32) -> u32 { return subgroupMax(v); }
 fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return subgroupShuffle(v, j); }
+fn group_min(v: u32) -> u32 { return subgroupMin(v); }
+fn lanes_where(v: bool) -> vec4<u32> { return subgroupBallot(v); }
 
 // chunk.components, read once: a storage load between the atomics of the
 // walk would be repeated at every use.
@@ -200,6 +205,11 @@ fn main(
         }
     }
 
+    // The group's pixel block (centres): an entry whose alpha ≥ 1/255 box
+    // (its radius, plus a pixel for rounding) misses the block is skipped
+    // before it is evaluated at any pixel.
+    let block_lo = vec2<f32>(f32(group_min(px)), f32(group_min(row0)));
+    let block_hi = vec2<f32>(f32(group_max(px)), f32(group_max(row0) + ROWS - 1u));
     for (var batch_hi = hi; batch_hi > lo; batch_hi -= min(subgroup_size, batch_hi - lo)) {
         let count = min(subgroup_size, batch_hi - lo);
         // Lane i holds the entry at list position batch_hi − 1 − i; nocs.w
@@ -208,6 +218,7 @@ fn main(
         var entry_conic = entry_mean_opacity;
         var entry_rgb_depth = entry_mean_opacity;
         var entry_nocs = entry_mean_opacity;
+        var near = false;
         if lane < count {
             let g = isect_ids[list_start + batch_hi - 1u - lane];
             let p = projected[g];
@@ -215,64 +226,74 @@ fn main(
             entry_conic = vec4<f32>(p.conic_x, p.conic_y, p.conic_z, 0.0);
             entry_rgb_depth = vec4<f32>(p.r, p.g, p.b, p.depth);
             entry_nocs = vec4<f32>(p.nocs_x, p.nocs_y, p.nocs_z, bitcast<f32>(g));
+            let mean = vec2<f32>(p.mean_x, p.mean_y);
+            let reach = vec2<f32>(f32(p.radius) + 1.0);
+            near = all(mean + reach >= block_lo) && all(mean - reach <= block_hi);
         }
-        for (var j = 0u; j < count; j++) {
-            // The entry's list position, walking back to front. Every lane
-            // takes part in the shuffles (the branch below is the group's).
-            let pos = batch_hi - 1u - j;
-            let mo = from_lane(entry_mean_opacity, j);
-            let co = from_lane(entry_conic, j).xyz;
-            let dx = mo.x - f32(px);
-            let dy = vec4<f32>(mo.y) - fpy;
-            let power = -0.5 * (co.x * dx * dx + co.z * dy * dy) - co.y * dx * dy;
-            // Clamped so that masked-out lanes stay finite.
-            let gauss = exp(min(power, vec4<f32>(0.0)));
-            let raw_alpha = mo.z * gauss;
-            let alpha = min(vec4<f32>(0.99), raw_alpha);
-            let hit = (vec4<u32>(pos) < last) & (power <= vec4<f32>(0.0)) & (alpha >= vec4<f32>(1.0 / 255.0));
-            // Nothing changes for an entry no pixel of the group uses: most of
-            // a tile's list misses most of its pixels. Decided per group, so
-            // that the group sums below stay in uniform control flow.
-            if !group_any(any(hit)) {
-                continue;
-            }
-            let rgbd = from_lane(entry_rgb_depth, j);
-            let nocs_id = from_lane(entry_nocs, j);
-            let nocs = vec4<f32>(nocs_id.xyz, 0.0);
-            let step_alpha = select(vec4<f32>(0.0), alpha, hit);
+        // Lane j's entry is walked iff bit j is set (ascending j: back to front).
+        let lanes = lanes_where(near);
+        for (var word = 0u; word * 32u < subgroup_size; word++) {
+            var bits = lanes[word];
+            while bits != 0u {
+                let j = 32u * word + countTrailingZeros(bits);
+                bits &= bits - 1u;
+                // The entry's list position, walking back to front. Every lane
+                // takes part in the shuffles (the branch below is the group's).
+                let pos = batch_hi - 1u - j;
+                let mo = from_lane(entry_mean_opacity, j);
+                let co = from_lane(entry_conic, j).xyz;
+                let dx = mo.x - f32(px);
+                let dy = vec4<f32>(mo.y) - fpy;
+                let power = -0.5 * (co.x * dx * dx + co.z * dy * dy) - co.y * dx * dy;
+                // Clamped so that masked-out lanes stay finite.
+                let gauss = exp(min(power, vec4<f32>(0.0)));
+                let raw_alpha = mo.z * gauss;
+                let alpha = min(vec4<f32>(0.99), raw_alpha);
+                let hit = (vec4<u32>(pos) < last) & (power <= vec4<f32>(0.0)) & (alpha >= vec4<f32>(1.0 / 255.0));
+                // Nothing changes for an entry no pixel of the group uses: most of
+                // a tile's list misses most of its pixels. Decided per group, so
+                // that the group sums below stay in uniform control flow.
+                if !group_any(any(hit)) {
+                    continue;
+                }
+                let rgbd = from_lane(entry_rgb_depth, j);
+                let nocs_id = from_lane(entry_nocs, j);
+                let nocs = vec4<f32>(nocs_id.xyz, 0.0);
+                let step_alpha = select(vec4<f32>(0.0), alpha, hit);
 
-            t = t / (1.0 - step_alpha);
-            let na = select(vec4<f32>(0.0), next_alpha, hit);
-            behind_rgbd = toward(behind_rgbd, next_rgbd, na);
-            behind_nocs = toward(behind_nocs, next_nocs, na);
-            let v_alpha = (weighted_difference(rgbd, behind_rgbd, v_rgbd) + weighted_difference(nocs, behind_nocs, v_nocs)) * t
-                - final_t / (1.0 - alpha) * v_final_t;
-            next_rgbd = replaced(next_rgbd, rgbd, hit);
-            next_nocs = replaced(next_nocs, nocs, hit);
-            next_alpha = select(next_alpha, alpha, hit);
+                t = t / (1.0 - step_alpha);
+                let na = select(vec4<f32>(0.0), next_alpha, hit);
+                behind_rgbd = toward(behind_rgbd, next_rgbd, na);
+                behind_nocs = toward(behind_nocs, next_nocs, na);
+                let v_alpha = (weighted_difference(rgbd, behind_rgbd, v_rgbd) + weighted_difference(nocs, behind_nocs, v_nocs)) * t
+                    - final_t / (1.0 - alpha) * v_final_t;
+                next_rgbd = replaced(next_rgbd, rgbd, hit);
+                next_nocs = replaced(next_nocs, nocs, hit);
+                next_alpha = select(next_alpha, alpha, hit);
 
-            // Row vector × matrix: per column, the sum over the four pixels.
-            let w = step_alpha * t;
-            let g_rgbd = w * v_rgbd;
-            let g_nocs = (w * v_nocs).xyz;
-            // A capped alpha does not depend on opacity or shape.
-            let v_shape = select(vec4<f32>(0.0), v_alpha, hit & (raw_alpha < vec4<f32>(0.99)));
-            let g_opacity = dot(gauss, v_shape);
-            let v_power = v_shape * mo.z * gauss;
-            let g_mean = vec2<f32>(dot(v_power, -co.x * dx - co.y * dy), dot(v_power, -co.z * dy - co.y * dx));
-            let g_conic = vec3<f32>(dot(v_power, vec4<f32>(-0.5 * dx * dx)), dot(v_power, -dx * dy), dot(v_power, -0.5 * dy * dy));
+                // Row vector × matrix: per column, the sum over the four pixels.
+                let w = step_alpha * t;
+                let g_rgbd = w * v_rgbd;
+                let g_nocs = (w * v_nocs).xyz;
+                // A capped alpha does not depend on opacity or shape.
+                let v_shape = select(vec4<f32>(0.0), v_alpha, hit & (raw_alpha < vec4<f32>(0.99)));
+                let g_opacity = dot(gauss, v_shape);
+                let v_power = v_shape * mo.z * gauss;
+                let g_mean = vec2<f32>(dot(v_power, -co.x * dx - co.y * dy), dot(v_power, -co.z * dy - co.y * dx));
+                let g_conic = vec3<f32>(dot(v_power, vec4<f32>(-0.5 * dx * dx)), dot(v_power, -dx * dy), dot(v_power, -0.5 * dy * dy));
 
-            let g = bitcast<u32>(nocs_id.w);
-            let s0 = group_sum(vec4<f32>(g_mean, g_conic.xy));
-            let s1 = group_sum(vec4<f32>(g_conic.z, g_opacity, g_rgbd.xy));
-            let s2 = group_sum(vec4<f32>(g_rgbd.zw, g_nocs.xy));
-            let s3 = group_sum(vec4<f32>(g_nocs.z, 0.0, 0.0, 0.0));
-            if leads_group(lindex) {
-                // In the order of V_MEAN2D .. V_NOCS.
-                add_components(g, 0u, s0);
-                add_components(g, 4u, s1);
-                add_components(g, 8u, s2);
-                add_components(g, 12u, s3);
+                let g = bitcast<u32>(nocs_id.w);
+                let s0 = group_sum(vec4<f32>(g_mean, g_conic.xy));
+                let s1 = group_sum(vec4<f32>(g_conic.z, g_opacity, g_rgbd.xy));
+                let s2 = group_sum(vec4<f32>(g_rgbd.zw, g_nocs.xy));
+                let s3 = group_sum(vec4<f32>(g_nocs.z, 0.0, 0.0, 0.0));
+                if leads_group(lindex) {
+                    // In the order of V_MEAN2D .. V_NOCS.
+                    add_components(g, 0u, s0);
+                    add_components(g, 4u, s1);
+                    add_components(g, 8u, s2);
+                    add_components(g, 12u, s3);
+                }
             }
         }
     }

@@ -1,19 +1,20 @@
 // Tile rasterization, one chunk of every tile's list: the per-pixel loop of
 // docs/renderer.md over entries [chunk.start, chunk.start + CHUNK_LEN) of the
-// tile's list, front to back, with early termination.
-// Inputs:  frame, chunk (which part of the lists, first/last flags),
+// tile's list, front to back, with early termination; entries whose extent
+// misses a subgroup's pixel block are skipped unread by that subgroup.
+// Inputs:  frame, chunk (where in the lists this dispatch starts),
 //          projected[], isect_ids[] (sorted by tile, then depth),
 //          tile_ranges[2t], tile_ranges[2t + 1] (start, end).
-// Outputs: pixels[] (row-major). The first chunk starts from T = 1; later ones
-//          continue from the stored state; the last one adds T·background.
+// Outputs: pixels[] (row-major). A tile's first chunk starts from T = 1;
+//          later ones continue from the stored state; the one that reaches
+//          the end of its list adds T·background, and those past it return.
 // Dispatch: (tiles_x, tiles_y) workgroups of 64 threads, each thread four
-//          pixels of the 16 × 16 tile; once per chunk.
+//          pixels of the 16 × 16 tile; once per chunk, indirect (zero
+//          workgroups for the chunks no list reaches: render_chunk_args.wgsl).
 
 struct Chunk {
-    // Offset into every tile's list where this dispatch starts.
+    // Offset into every tile's list where this dispatch starts, a multiple of CHUNK_LEN.
     start: u32,
-    is_first: u32,
-    is_last: u32,
 }
 
 @group(0) @binding(0) var<storage, read> frame: Frame;
@@ -36,6 +37,9 @@ const ROWS: u32 = 4u;
 fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return subgroupShuffle(v, j); }
 fn all_in_group(v: bool) -> bool { return subgroupAll(v); }
 fn any_in_group(v: bool) -> bool { return subgroupAny(v); }
+fn group_min(v: u32) -> u32 { return subgroupMin(v); }
+fn group_max(v: u32) -> u32 { return subgroupMax(v); }
+fn lanes_where(v: bool) -> vec4<u32> { return subgroupBallot(v); }
 
 @compute @workgroup_size(64)
 fn main(
@@ -47,12 +51,15 @@ fn main(
     let tile = wid.y * frame.tile_count.x + wid.x;
     let list_start = tile_ranges[2u * tile];
     let list_end = tile_ranges[2u * tile + 1u];
-    let begin = min(list_start + chunk.start, list_end);
-    let end = min(begin + CHUNK_LEN, list_end);
+    let list_len = list_end - list_start;
+    let is_first = chunk.start == 0u;
     // Most tiles' lists end before the later chunks: their state stays as stored.
-    if begin == end && chunk.is_first == 0u && chunk.is_last == 0u {
+    if !is_first && chunk.start >= list_len {
         return;
     }
+    let is_last = chunk.start + CHUNK_LEN >= list_len;
+    let begin = list_start + chunk.start;
+    let end = min(begin + CHUNK_LEN, list_end);
     let px = wid.x * TILE_SIZE + lindex % TILE_SIZE;
     let row0 = wid.y * TILE_SIZE + ROWS * (lindex / TILE_SIZE);
     let fpy = vec4<f32>(f32(row0)) + vec4<f32>(0.0, 1.0, 2.0, 3.0);
@@ -73,7 +80,7 @@ fn main(
         let py = row0 + q;
         if px < frame.image_size.x && py < frame.image_size.y {
             done[q] = false;
-            if chunk.is_first == 0u {
+            if !is_first {
                 let s = pixels[py * frame.image_size.x + px];
                 t[q] = s.transmittance;
                 r[q] = s.r;
@@ -90,6 +97,12 @@ fn main(
     }
 
     let fpx = f32(px);
+    // The group's pixel block (centres): an entry whose alpha ≥ 1/255 box
+    // (its radius, plus a pixel for rounding) misses the block is skipped
+    // before it is evaluated at any pixel, most of a tile's list for the
+    // small blocks of CPU back-ends.
+    let block_lo = vec2<f32>(f32(group_min(px)), f32(group_min(row0)));
+    let block_hi = vec2<f32>(f32(group_max(px)), f32(group_max(row0) + ROWS - 1u));
     for (var batch_begin = begin; batch_begin < end; batch_begin += subgroup_size) {
         if all_in_group(all(done)) {
             break;
@@ -98,6 +111,7 @@ fn main(
         var conic = mean_opacity;
         var rgb_depth = mean_opacity;
         var nocs = mean_opacity;
+        var near = false;
         let k = batch_begin + lane;
         if k < end {
             let p = projected[isect_ids[k]];
@@ -105,40 +119,50 @@ fn main(
             conic = vec4<f32>(p.conic_x, p.conic_y, p.conic_z, 0.0);
             rgb_depth = vec4<f32>(p.r, p.g, p.b, p.depth);
             nocs = vec4<f32>(p.nocs_x, p.nocs_y, p.nocs_z, 0.0);
+            let mean = vec2<f32>(p.mean_x, p.mean_y);
+            let reach = vec2<f32>(f32(p.radius) + 1.0);
+            near = all(mean + reach >= block_lo) && all(mean - reach <= block_hi);
         }
-        let count = min(subgroup_size, end - batch_begin);
-        for (var j = 0u; j < count; j++) {
-            // Every lane takes part in the shuffles: the branch below is
-            // taken by the whole group, the others only mask.
-            let mo = from_lane(mean_opacity, j);
-            let co = from_lane(conic, j);
-            let dx = mo.x - fpx;
-            let dy = vec4<f32>(mo.y) - fpy;
-            let power = -0.5 * (co.x * dx * dx + co.z * dy * dy) - co.y * dx * dy;
-            // Clamped so that lanes that miss stay finite.
-            let alpha = min(vec4<f32>(0.99), mo.z * exp(min(power, vec4<f32>(0.0))));
-            let hit = !done & (power <= vec4<f32>(0.0)) & (alpha >= vec4<f32>(1.0 / 255.0));
-            // Most of a tile's list misses most of its pixels.
-            if !any_in_group(any(hit)) {
-                continue;
+        // Lane j's entry is walked iff bit j is set; bits ascend with j, so
+        // the walk keeps the list order.
+        let lanes = lanes_where(near);
+        for (var word = 0u; word * 32u < subgroup_size; word++) {
+            var bits = lanes[word];
+            while bits != 0u {
+                let j = 32u * word + countTrailingZeros(bits);
+                bits &= bits - 1u;
+                // Every lane takes part in the shuffles: the branch below is
+                // taken by the whole group, the others only mask.
+                let mo = from_lane(mean_opacity, j);
+                let co = from_lane(conic, j);
+                let dx = mo.x - fpx;
+                let dy = vec4<f32>(mo.y) - fpy;
+                let power = -0.5 * (co.x * dx * dx + co.z * dy * dy) - co.y * dx * dy;
+                // Clamped so that lanes that miss stay finite.
+                let alpha = min(vec4<f32>(0.99), mo.z * exp(min(power, vec4<f32>(0.0))));
+                let hit = !done & (power <= vec4<f32>(0.0)) & (alpha >= vec4<f32>(1.0 / 255.0));
+                // Most of a tile's list misses most of its pixels.
+                if !any_in_group(any(hit)) {
+                    continue;
+                }
+                let rd = from_lane(rgb_depth, j);
+                let nc = from_lane(nocs, j);
+                let test_t = t * (1.0 - alpha);
+                let stops = hit & (test_t < vec4<f32>(1e-4));
+                done = done | stops;
+                let adds = hit & !stops;
+                let weight = select(vec4<f32>(0.0), alpha * t, adds);
+                r += weight * rd.x;
+                g += weight * rd.y;
+                b += weight * rd.z;
+                d += weight * rd.w;
+                nx += weight * nc.x;
+                ny += weight * nc.y;
+                nz += weight * nc.z;
+                t = select(t, test_t, adds);
+                // Position in the whole tile list, one past this entry.
+                last = select(last, vec4<u32>(batch_begin + j + 1u - list_start), adds);
             }
-            let rd = from_lane(rgb_depth, j);
-            let nc = from_lane(nocs, j);
-            let test_t = t * (1.0 - alpha);
-            let stops = hit & (test_t < vec4<f32>(1e-4));
-            done = done | stops;
-            let adds = hit & !stops;
-            let weight = select(vec4<f32>(0.0), alpha * t, adds);
-            r += weight * rd.x;
-            g += weight * rd.y;
-            b += weight * rd.z;
-            d += weight * rd.w;
-            nx += weight * nc.x;
-            ny += weight * nc.y;
-            nz += weight * nc.z;
-            t = select(t, test_t, adds);
-            // Position in the whole tile list, one past this entry.
-            last = select(last, vec4<u32>(batch_begin + j + 1u - list_start), adds);
         }
     }
 
@@ -146,7 +170,7 @@ fn main(
         let py = row0 + q;
         if px < frame.image_size.x && py < frame.image_size.y {
             var out = Pixel(r[q], g[q], b[q], d[q], 0.0, nx[q], ny[q], nz[q], t[q], last[q], u32(done[q]));
-            if chunk.is_last != 0u {
+            if is_last {
                 let rgb = vec3<f32>(r[q], g[q], b[q]) + t[q] * frame.background.xyz;
                 out.r = rgb.x;
                 out.g = rgb.y;

@@ -18,28 +18,11 @@ use lie::{Camera, Intrinsics, Se3, So3, Vector3, Vector6};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use criterion::Throughput;
-use refine::{ObservedFrame, RefineOptions, Refiner};
+use benches::{object_model, RefineCase};
+use refine::Refiner;
 use render::{Backward, BackwardOptions, GpuContext, GpuFrame, GpuGradients, GpuImageGradients, GpuModel, Renderer};
 use splat::gradients::ImageGradients;
 use splat::{GaussianModel, RenderSettings};
-
-/// `n` Gaussians in a ball of radius 0.1 (an object 20 cm across, in metres), SH degree 3.
-fn object_model(rng: &mut impl Rng, n: usize) -> GaussianModel {
-    let mut model = GaussianModel { sh_degree: 3, ..Default::default() };
-    for _ in 0..n {
-        let dir = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0f32));
-        let p = dir.normalize() * 0.1 * rng.random::<f32>().cbrt();
-        model.means.push([p.x, p.y, p.z]);
-        model.log_scales.push(std::array::from_fn(|_| rng.random_range(0.002f32..0.012).ln()));
-        model.rotations.push(std::array::from_fn(|_| rng.random_range(-1.0f32..1.0)));
-        model.opacity_logits.push(rng.random_range(-2.0..4.0));
-        for c in 0..16 {
-            let spread = if c == 0 { 1.5 } else { 0.3 };
-            model.sh.push(std::array::from_fn(|_| rng.random_range(-spread..spread)));
-        }
-    }
-    model
-}
 
 /// The peer scene: camera at the origin looking down +z, Gaussians in its frustum.
 fn peer_model(rng: &mut impl Rng, n: usize) -> GaussianModel {
@@ -68,30 +51,12 @@ fn refine_iteration(c: &mut Criterion) {
     let ctx = GpuContext::new().expect("no GPU adapter (on lavapipe set WGPU_BACKEND=vulkan)");
     eprintln!("adapter: {}", ctx.describe());
     let mut refiner = Refiner::new(&ctx);
-    let host = object_model(&mut ChaCha8Rng::seed_from_u64(20), 20_000);
-    let model = GpuModel::upload(&ctx, &host).expect("upload");
-    // A 640×480 frame in which the 20 cm object spans ≈ 200 px: the crop
-    // (the box plus 15 % a side) is rendered at 128² by a downscaled camera.
-    let camera = Camera::new(Intrinsics::new(600.0, 600.0, 320.0, 240.0).expect("intrinsics"), 640, 480);
-    let truth = Se3::new(So3::from_quaternion(0.9, 0.2, -0.3, 0.1).expect("rotation"), Vector3::new(0.01, -0.02, 0.6));
-    let observed =
-        refiner.renderer().render(&ctx, &model, &truth, &camera, &RenderSettings::default()).expect("render").read(&ctx).expect("read");
-    let mask: Vec<bool> = observed.alpha.iter().map(|&a| a > 0.5).collect();
-    let frame = ObservedFrame { rgb: &observed.rgb, depth: None, mask: &mask, occluders: None, camera };
-    let init = truth.left_perturb(&Vector6::new(0.005, -0.003, 0.01, 0.05, -0.08, 0.03));
-    // One object-refiner phase, without early stop or outlier pass.
-    let mut options = RefineOptions::default();
-    options.min_step = 0.0;
-    options.outliers = None;
-    options.phases = vec![options.phases[1].clone()];
-    options.phases[0].iterations = LOOP_ITERATIONS;
-    let warm = refiner.refine(&ctx, &frame, &model, &host, init, &options).expect("warm-up");
-    let side = warm.crop.camera.width.max(warm.crop.camera.height);
-    assert_eq!(side, 128, "the crop must be rendered at 128 px");
+    let case = RefineCase::new(&ctx, &mut refiner, LOOP_ITERATIONS);
+    let (frame, model, host, init, options) = (case.frame(), &case.model, &case.host, case.init, &case.options);
     let mut group = c.benchmark_group("refine");
     group.throughput(Throughput::Elements(u64::from(LOOP_ITERATIONS)));
     group.bench_function("iteration/128px/20k", |b| {
-        b.iter(|| refiner.refine(&ctx, &frame, &model, &host, init, &options).expect("refine"))
+        b.iter(|| refiner.refine(&ctx, &frame, model, host, init, options).expect("refine"))
     });
     group.finish();
 }

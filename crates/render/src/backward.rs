@@ -25,7 +25,9 @@ use crate::error::RenderError;
 use crate::forward::GpuFrame;
 use crate::model::GpuModel;
 use crate::scan::{bind_group, compute_pipeline, params_buffer, DispatchGrid};
-use crate::shaders::{self, Kernel, SUBGROUP_BUILTINS, SUBGROUP_SHUFFLE, THREAD_SHUFFLE};
+use crate::shaders::{
+    self, Kernel, SUBGROUP_BALLOT, SUBGROUP_BUILTINS, SUBGROUP_MAX, SUBGROUP_MIN, SUBGROUP_SHUFFLE, THREAD_BALLOT, THREAD_MAX, THREAD_MIN, THREAD_SHUFFLE,
+};
 
 /// List entries of each tile one backward rasterizer dispatch walks;
 /// `BACKWARD_CHUNK_LEN` in `shaders/backward_rasterize.wgsl`.
@@ -73,11 +75,9 @@ const FALLBACK_ADD: &str = "fn add_gradient(i: u32, v: f32) {
 const SUBGROUP_SUM: &str = "fn group_sum(v: vec4<f32>) -> vec4<f32> { return subgroupAdd(v); }";
 const SUBGROUP_LEADER: &str = "fn leads_group(thread: u32) -> bool { return subgroupBroadcastFirst(thread) == thread; }";
 const SUBGROUP_ANY: &str = "fn group_any(v: bool) -> bool { return subgroupAny(v); }";
-const SUBGROUP_MAX: &str = "fn group_max(v: u32) -> u32 { return subgroupMax(v); }";
 const THREAD_SUM: &str = "fn group_sum(v: vec4<f32>) -> vec4<f32> { return v; }";
 const THREAD_LEADER: &str = "fn leads_group(thread: u32) -> bool { return true; }";
 const THREAD_ANY: &str = "fn group_any(v: bool) -> bool { return v; }";
-const THREAD_MAX: &str = "fn group_max(v: u32) -> u32 { return v; }";
 
 /// How the rasterizer's backward is compiled for a device.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -109,6 +109,8 @@ impl BackwardVariant {
                 .replace(SUBGROUP_LEADER, THREAD_LEADER)
                 .replace(SUBGROUP_ANY, THREAD_ANY)
                 .replace(SUBGROUP_MAX, THREAD_MAX)
+                .replace(SUBGROUP_MIN, THREAD_MIN)
+                .replace(SUBGROUP_BALLOT, THREAD_BALLOT)
                 .replace(SUBGROUP_SHUFFLE, THREAD_SHUFFLE)
                 .replace(SUBGROUP_BUILTINS, "");
         }
@@ -674,7 +676,7 @@ impl Backward {
                         ],
                     );
                     let mut pass =
-                        encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("reduce pose"), timestamp_writes: None });
+                        encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("reduce pose"), timestamp_writes: crate::profile::pass("reduce pose") });
                     pass.set_pipeline(&self.reduce_pose);
                     pass.set_bind_group(0, &reduce, &[]);
                     pass.dispatch_workgroups(1, 1, 1);
@@ -697,7 +699,6 @@ impl Backward {
         v_images: &GpuImageGradients,
         components: u32,
     ) {
-        let tiles = (v_images.width.div_ceil(crate::TILE_SIZE), v_images.height.div_ceil(crate::TILE_SIZE));
         let group = bind_group(
             device,
             &self.rasterize,
@@ -712,8 +713,10 @@ impl Backward {
                 grads.v_projected.buffer().as_entire_binding(),
             ],
         );
-        // No tile list is longer than the whole intersection list.
+        // As many chunks as the forward recorded arguments for (the chunks
+        // no tile list reaches get zero workgroups there).
         let chunks = frame.num_intersections().div_ceil(BACKWARD_CHUNK_LEN).max(1);
+        let (args, first_args) = frame.backward_chunk_args();
         let chunk_groups: Vec<wgpu::BindGroup> = (0..chunks)
             .map(|index| {
                 let params = ChunkUniforms { index, components, _pad: [0; 2] };
@@ -726,24 +729,24 @@ impl Backward {
             })
             .collect();
         let mut pass =
-            encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("rasterize backward"), timestamp_writes: None });
+            encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("rasterize backward"), timestamp_writes: crate::profile::pass("rasterize backward") });
         pass.set_pipeline(&self.rasterize);
         pass.set_bind_group(0, &group, &[]);
-        for chunk in &chunk_groups {
+        for (c, chunk) in chunk_groups.iter().enumerate() {
             pass.set_bind_group(1, chunk, &[]);
-            pass.dispatch_workgroups(tiles.0, tiles.1, 1);
+            pass.dispatch_workgroups_indirect(args, first_args + 12 * c as u64);
         }
     }
 
     fn dispatch_per_gaussian(
         &self,
         encoder: &mut wgpu::CommandEncoder,
-        label: &str,
+        label: &'static str,
         pipeline: &wgpu::ComputePipeline,
         group: &wgpu::BindGroup,
         n: u32,
     ) {
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: crate::profile::pass(label) });
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, group, &[]);
         self.grid.dispatch(&mut pass, n.div_ceil(GAUSSIANS_PER_WORKGROUP));
@@ -757,15 +760,15 @@ mod tests {
     #[test]
     fn the_fallbacks_rewrite_their_lines() {
         let fast = shaders::backward_rasterize().source;
-        for line in [NATIVE_ALIAS, NATIVE_ADD, SUBGROUP_SUM, SUBGROUP_LEADER, SUBGROUP_ANY, SUBGROUP_MAX, SUBGROUP_SHUFFLE, SUBGROUP_BUILTINS] {
+        for line in [NATIVE_ALIAS, NATIVE_ADD, SUBGROUP_SUM, SUBGROUP_LEADER, SUBGROUP_ANY, SUBGROUP_MAX, SUBGROUP_MIN, SUBGROUP_BALLOT, SUBGROUP_SHUFFLE, SUBGROUP_BUILTINS] {
             assert_eq!(fast.matches(line).count(), 1, "{line}");
         }
         let fallback = BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: false }.rasterize_kernel().source;
         assert!(!fallback.contains("atomic<f32>") && fallback.contains(FALLBACK_ADD));
-        for call in ["subgroupAdd(", "subgroupAny(", "subgroupMax(", "subgroupShuffle(", "subgroupBroadcastFirst(", "@builtin(subgroup"] {
+        for call in ["subgroupAdd(", "subgroupAny(", "subgroupMax(", "subgroupMin(", "subgroupBallot(", "subgroupShuffle(", "subgroupBroadcastFirst(", "@builtin(subgroup"] {
             assert!(!fallback.contains(call), "{call}");
         }
-        for line in [THREAD_SUM, THREAD_LEADER, THREAD_ANY, THREAD_MAX, THREAD_SHUFFLE] {
+        for line in [THREAD_SUM, THREAD_LEADER, THREAD_ANY, THREAD_MAX, THREAD_MIN, THREAD_BALLOT, THREAD_SHUFFLE] {
             assert!(fallback.contains(line), "{line}");
         }
     }

@@ -59,7 +59,10 @@ impl GpuContext {
             max_compute_workgroup_storage_size: available.max_compute_workgroup_storage_size,
             ..wgpu::Limits::default()
         };
-        let optional = wgpu::Features::SHADER_FLOAT32_ATOMIC | wgpu::Features::SUBGROUP;
+        let mut optional = wgpu::Features::SHADER_FLOAT32_ATOMIC | wgpu::Features::SUBGROUP;
+        if crate::profile::wanted() {
+            optional |= wgpu::Features::TIMESTAMP_QUERY;
+        }
         let required_features = adapter.features() & optional;
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("render"),
@@ -70,6 +73,7 @@ impl GpuContext {
         }))
         .map_err(|source| RenderError::RequestDevice { adapter: info.name.clone(), source })?;
 
+        crate::profile::start(&device, &queue);
         let lost = Arc::new(Mutex::new(None));
         let lost_in_callback = Arc::clone(&lost);
         device.set_device_lost_callback(move |reason, message| {

@@ -10,6 +10,7 @@ use lie::{Camera, Se3};
 use splat::{RenderOutput, RenderSettings};
 
 use crate::buffers::{read_back, GrowBuffer, Span};
+use crate::backward::BACKWARD_CHUNK_LEN;
 use crate::context::GpuContext;
 use crate::error::{RenderError, Result};
 use crate::model::GpuModel;
@@ -87,9 +88,30 @@ struct FrameUniforms {
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct ChunkUniforms {
     start: u32,
-    is_first: u32,
-    is_last: u32,
-    _pad: u32,
+    _pad: [u32; 3],
+}
+
+/// `Chunks` in `shaders/render_chunk_args.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct ChunkCounts {
+    forward: u32,
+    forward_len: u32,
+    backward: u32,
+    backward_len: u32,
+}
+
+/// Bytes of one indirect dispatch's arguments (x, y, z workgroups).
+const DISPATCH_ARGS_BYTES: u64 = 12;
+
+/// The workgroups (x, y, z) of `chunks` rasterizer chunks of `chunk_len`
+/// entries, as `shaders/render_chunk_args.wgsl` computes them on the GPU: the
+/// whole tile grid for chunk 0 and for each chunk that the longest tile list
+/// reaches into, none for the others.
+pub fn chunk_workgroups(longest_list: u32, chunks: u32, chunk_len: u32, tile_count: [u32; 2]) -> Vec<[u32; 3]> {
+    (0..chunks)
+        .map(|c| if c == 0 || c * chunk_len < longest_list { [tile_count[0], tile_count[1], 1] } else { [0, 0, 1] })
+        .collect()
 }
 
 /// `Count` in `shaders/render_tile_ranges.wgsl`.
@@ -107,6 +129,7 @@ pub struct Renderer {
     tile_count: wgpu::ComputePipeline,
     emit_intersections: wgpu::ComputePipeline,
     tile_ranges: wgpu::ComputePipeline,
+    chunk_args: wgpu::ComputePipeline,
     rasterize: wgpu::ComputePipeline,
     sort: RadixSorter,
     scan: ExclusiveScan,
@@ -130,6 +153,10 @@ pub struct GpuFrame {
     isect_tiles: GrowBuffer,
     isect_ids: GrowBuffer,
     tile_ranges: GrowBuffer,
+    /// Indirect arguments of the rasterizer chunks, the forward's then the backward's.
+    chunk_args: GrowBuffer,
+    /// Forward chunks recorded by the last render (the backward's arguments follow theirs).
+    forward_chunks: u32,
     pixels: GrowBuffer,
 }
 
@@ -157,6 +184,7 @@ impl Renderer {
             tile_count: pipeline(shaders::tile_count()),
             emit_intersections: pipeline(shaders::emit_intersections()),
             tile_ranges: pipeline(shaders::tile_ranges()),
+            chunk_args: pipeline(shaders::chunk_args()),
             rasterize: pipeline(shaders::rasterize(subgroups)),
             sort: RadixSorter::new(device),
             scan: ExclusiveScan::new(device),
@@ -250,6 +278,14 @@ impl Renderer {
         let m = total.first().copied().unwrap_or(0);
         frame.isect_tiles.ensure(ctx, u32s(m))?;
         frame.isect_ids.ensure(ctx, u32s(m))?;
+        // No tile list is longer than the whole intersection list.
+        let counts = ChunkCounts {
+            forward: m.div_ceil(CHUNK_LEN).max(1),
+            forward_len: CHUNK_LEN,
+            backward: m.div_ceil(BACKWARD_CHUNK_LEN).max(1),
+            backward_len: BACKWARD_CHUNK_LEN,
+        };
+        frame.chunk_args.ensure(ctx, DISPATCH_ARGS_BYTES * u64::from(counts.forward + counts.backward))?;
 
         ctx.scoped("tile intersections and rasterization", || {
             let device = &ctx.device;
@@ -283,6 +319,26 @@ impl Renderer {
                 );
                 self.dispatch_linear(&mut encoder, "tile ranges", &self.tile_ranges, &ranges, m);
             }
+            let chunk_counts = params_buffer(device, "chunk counts", &counts);
+            let args = bind_group(
+                device,
+                &self.chunk_args,
+                [
+                    frame.frame_uniforms.as_entire_binding(),
+                    chunk_counts.as_entire_binding(),
+                    frame.tile_ranges.buffer().as_entire_binding(),
+                    frame.chunk_args.buffer().as_entire_binding(),
+                ],
+            );
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("chunk args"),
+                    timestamp_writes: crate::profile::pass("chunk args"),
+                });
+                pass.set_pipeline(&self.chunk_args);
+                pass.set_bind_group(0, &args, &[]);
+                pass.dispatch_workgroups(1, 1, 1);
+            }
             let raster = bind_group(
                 device,
                 &self.rasterize,
@@ -294,16 +350,9 @@ impl Renderer {
                     frame.pixels.buffer().as_entire_binding(),
                 ],
             );
-            // The longest tile list is at most m entries long.
-            let chunks = m.div_ceil(CHUNK_LEN).max(1);
-            let chunk_groups: Vec<wgpu::BindGroup> = (0..chunks)
+            let chunk_groups: Vec<wgpu::BindGroup> = (0..counts.forward)
                 .map(|c| {
-                    let params = ChunkUniforms {
-                        start: c * CHUNK_LEN,
-                        is_first: u32::from(c == 0),
-                        is_last: u32::from(c + 1 == chunks),
-                        _pad: 0,
-                    };
+                    let params = ChunkUniforms { start: c * CHUNK_LEN, _pad: [0; 3] };
                     let buffer = params_buffer(device, "raster chunk", &params);
                     device.create_bind_group(&wgpu::BindGroupDescriptor {
                         label: Some("raster chunk"),
@@ -314,12 +363,12 @@ impl Renderer {
                 .collect();
             {
                 let mut pass =
-                    encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("rasterize"), timestamp_writes: None });
+                    encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("rasterize"), timestamp_writes: crate::profile::pass("rasterize") });
                 pass.set_pipeline(&self.rasterize);
                 pass.set_bind_group(0, &raster, &[]);
-                for group in &chunk_groups {
+                for (c, group) in chunk_groups.iter().enumerate() {
                     pass.set_bind_group(1, group, &[]);
-                    pass.dispatch_workgroups(tiles_x, uniforms.tile_count[1], 1);
+                    pass.dispatch_workgroups_indirect(frame.chunk_args.buffer(), DISPATCH_ARGS_BYTES * c as u64);
                 }
             }
             ctx.queue.submit([encoder.finish()]);
@@ -329,6 +378,7 @@ impl Renderer {
         frame.camera = Some(*camera);
         frame.num_gaussians = n;
         frame.num_intersections = m;
+        frame.forward_chunks = counts.forward;
         frame.background = settings.background;
         Ok(())
     }
@@ -338,12 +388,12 @@ impl Renderer {
     fn dispatch_linear(
         &self,
         encoder: &mut wgpu::CommandEncoder,
-        label: &str,
+        label: &'static str,
         pipeline: &wgpu::ComputePipeline,
         group: &wgpu::BindGroup,
         elements: u32,
     ) {
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: crate::profile::pass(label) });
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, group, &[]);
         self.grid.dispatch(&mut pass, elements.div_ceil(THREADS_PER_WORKGROUP));
@@ -376,6 +426,8 @@ impl GpuFrame {
             isect_tiles: buffer("intersection tiles"),
             isect_ids: buffer("intersection ids"),
             tile_ranges: buffer("tile ranges"),
+            chunk_args: GrowBuffer::new(ctx, "chunk dispatch arguments", U::STORAGE | U::INDIRECT | U::COPY_SRC),
+            forward_chunks: 0,
             pixels: buffer("pixels"),
         }
     }
@@ -417,6 +469,22 @@ impl GpuFrame {
     /// The per-pixel results, `Pixel` in `shaders/render_common.wgsl`.
     pub fn pixels(&self) -> &wgpu::Buffer {
         self.pixels.buffer()
+    }
+
+    /// The indirect arguments of backward chunk 0 (chunk c follows at 12·c bytes).
+    pub(crate) fn backward_chunk_args(&self) -> (&wgpu::Buffer, u64) {
+        (self.chunk_args.buffer(), DISPATCH_ARGS_BYTES * u64::from(self.forward_chunks))
+    }
+
+    /// The workgroups each rasterizer chunk of the last render gets, the
+    /// forward's and the backward's (see [`chunk_workgroups`]).
+    pub fn read_chunk_workgroups(&self, ctx: &GpuContext) -> Result<(Vec<[u32; 3]>, Vec<[u32; 3]>)> {
+        let backward = self.num_intersections.div_ceil(BACKWARD_CHUNK_LEN).max(1);
+        let count = u64::from(3 * (self.forward_chunks + backward));
+        let args: Vec<u32> = read_back(ctx, &[Span { buffer: self.chunk_args.buffer(), first: 0, count }])?;
+        let mut triples: Vec<[u32; 3]> = args.chunks_exact(3).map(|a| [a[0], a[1], a[2]]).collect();
+        let backward = triples.split_off(self.forward_chunks as usize);
+        Ok((triples, backward))
     }
 
     /// The `Frame` uniforms of the last render (pose, camera, settings), for

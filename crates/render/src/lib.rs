@@ -20,11 +20,12 @@ pub mod model;
 pub mod scan;
 pub mod shaders;
 pub mod sort;
+pub mod profile;
 
-pub use backward::{Backward, BackwardError, BackwardOptions, BackwardVariant, FloatAtomics, GpuGradients, GpuImageGradients};
+pub use backward::{Backward, BACKWARD_CHUNK_LEN, BackwardError, BackwardOptions, BackwardVariant, FloatAtomics, GpuGradients, GpuImageGradients};
 pub use buffers::{read_back, Span};
 pub use scan::params_buffer;
 pub use context::{GpuContext, GpuFeatures};
 pub use error::{RenderError, Result};
-pub use forward::{GpuFrame, Projected, Renderer, CHUNK_LEN, TILE_SIZE};
+pub use forward::{chunk_workgroups, GpuFrame, Projected, Renderer, CHUNK_LEN, TILE_SIZE};
 pub use model::GpuModel;

@@ -394,7 +394,7 @@ impl GpuLoss {
             {
                 let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                     label: Some("observation moments"),
-                    timestamp_writes: None,
+                    timestamp_writes: crate::profile::pass("observation moments"),
                 });
                 self.record_blur(
                     ctx,
@@ -488,7 +488,7 @@ impl GpuLoss {
         );
 
         let mut pass =
-            encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("loss"), timestamp_writes: None });
+            encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("loss"), timestamp_writes: crate::profile::pass("loss") });
         let size = (width, height);
         self.record_per_pixel(&mut pass, &self.pointwise, &pointwise, n);
         self.record_blur(ctx, &mut pass, size, self.moments.buffer(), self.scratch.buffer(), MOMENT_PLANES);

@@ -141,7 +141,7 @@ impl ExclusiveScan {
         let total = {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some("exclusive scan"),
-                timestamp_writes: None,
+                timestamp_writes: crate::profile::pass("exclusive scan"),
             });
             self.encode_in_place(device, &mut pass, output, n)
         };

@@ -36,6 +36,10 @@ pub(crate) fn tile_ranges() -> Kernel {
     with_common("render_tile_ranges", shader_file!("render_tile_ranges.wgsl"))
 }
 
+pub(crate) fn chunk_args() -> Kernel {
+    with_common("render_chunk_args", shader_file!("render_chunk_args.wgsl"))
+}
+
 /// The lines of render_rasterize.wgsl that a device without subgroups
 /// compiles differently: each thread walks its tile's list alone, one entry
 /// per batch (see the shader's note).
@@ -44,11 +48,17 @@ pub(crate) const SUBGROUP_BUILTINS: &str =
 pub(crate) const SUBGROUP_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return subgroupShuffle(v, j); }";
 const SUBGROUP_ALL: &str = "fn all_in_group(v: bool) -> bool { return subgroupAll(v); }";
 const SUBGROUP_ANY: &str = "fn any_in_group(v: bool) -> bool { return subgroupAny(v); }";
+pub(crate) const SUBGROUP_MIN: &str = "fn group_min(v: u32) -> u32 { return subgroupMin(v); }";
+pub(crate) const SUBGROUP_MAX: &str = "fn group_max(v: u32) -> u32 { return subgroupMax(v); }";
+pub(crate) const SUBGROUP_BALLOT: &str = "fn lanes_where(v: bool) -> vec4<u32> { return subgroupBallot(v); }";
 pub(crate) const THREAD_SHUFFLE: &str = "fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return v; }
 const subgroup_size = 1u;
 const lane = 0u;";
 const THREAD_ALL: &str = "fn all_in_group(v: bool) -> bool { return v; }";
 const THREAD_ANY: &str = "fn any_in_group(v: bool) -> bool { return v; }";
+pub(crate) const THREAD_MIN: &str = "fn group_min(v: u32) -> u32 { return v; }";
+pub(crate) const THREAD_MAX: &str = "fn group_max(v: u32) -> u32 { return v; }";
+pub(crate) const THREAD_BALLOT: &str = "fn lanes_where(v: bool) -> vec4<u32> { return vec4<u32>(u32(v), 0u, 0u, 0u); }";
 
 /// The forward rasterizer, with subgroups or (`subgroups == false`) without.
 pub(crate) fn rasterize(subgroups: bool) -> Kernel {
@@ -60,14 +70,17 @@ pub(crate) fn rasterize(subgroups: bool) -> Kernel {
         .replace(SUBGROUP_BUILTINS, "")
         .replace(SUBGROUP_SHUFFLE, THREAD_SHUFFLE)
         .replace(SUBGROUP_ALL, THREAD_ALL)
-        .replace(SUBGROUP_ANY, THREAD_ANY);
+        .replace(SUBGROUP_ANY, THREAD_ANY)
+        .replace(SUBGROUP_MIN, THREAD_MIN)
+        .replace(SUBGROUP_MAX, THREAD_MAX)
+        .replace(SUBGROUP_BALLOT, THREAD_BALLOT);
     with_common("render_rasterize (per-thread batches)", &fallback)
 }
 
 /// Every forward kernel as a device with (or without) subgroups compiles
 /// it, for validation tests (naga needs `SUBGROUP` for subgroups).
 pub fn forward_kernels(subgroups: bool) -> Vec<Kernel> {
-    vec![project(), tile_count(), emit_intersections(), tile_ranges(), rasterize(subgroups)]
+    vec![project(), tile_count(), emit_intersections(), tile_ranges(), chunk_args(), rasterize(subgroups)]
 }
 
 const BACKWARD_COMMON: &str = shader_file!("backward_common.wgsl");
@@ -133,12 +146,13 @@ mod tests {
     #[test]
     fn the_rasterizer_fallback_rewrites_its_lines() {
         let source = shader_file!("render_rasterize.wgsl");
-        for line in [SUBGROUP_BUILTINS, SUBGROUP_SHUFFLE, SUBGROUP_ALL, SUBGROUP_ANY] {
+        for line in [SUBGROUP_BUILTINS, SUBGROUP_SHUFFLE, SUBGROUP_ALL, SUBGROUP_ANY, SUBGROUP_MIN, SUBGROUP_MAX, SUBGROUP_BALLOT] {
             assert_eq!(source.matches(line).count(), 1, "{line}");
         }
         let fallback = rasterize(false).source;
         assert!(!fallback.contains("subgroup_invocation_id") && !fallback.contains("subgroupShuffle"));
         assert!(!fallback.contains("subgroupAll") && !fallback.contains("subgroupAny"));
+        assert!(!fallback.contains("subgroupMin") && !fallback.contains("subgroupMax") && !fallback.contains("subgroupBallot"));
         for line in [THREAD_SHUFFLE, THREAD_ALL, THREAD_ANY] {
             assert!(fallback.contains(line), "{line}");
         }

@@ -143,7 +143,7 @@ impl RadixSorter {
         let passes = key_bits.div_ceil(RADIX_BITS);
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("radix sort"),
-            timestamp_writes: None,
+            timestamp_writes: crate::profile::pass("radix sort"),
         });
         for index in 0..passes {
             let shift = index * RADIX_BITS;

@@ -313,3 +313,30 @@ fn a_model_larger_than_one_storage_binding_is_refused() {
     }
 }
 
+
+/// The rasterizer chunks get workgroups only where the longest tile list
+/// reaches (render_chunk_args.wgsl against its CPU mirror), for a scene whose
+/// lists span many chunks and one whose lists all fit in the first.
+#[test]
+fn chunk_dispatches_follow_the_longest_tile_list() {
+    let mut guard = gpu();
+    let (ctx, renderer) = &mut *guard;
+    let mut r = rng(9);
+    let (long_model, long_camera) = scene_past_the_loop_cap(&mut rng(7));
+    let short_model = random_model(&mut r, 3_000, 1);
+    let short_pose = random_pose(&mut r, 0.6);
+    for (model, pose, camera) in [(&long_model, Se3::identity(), long_camera), (&short_model, short_pose, camera_for(96, 80, 0.6))] {
+        let gpu_model = GpuModel::upload(ctx, model).expect("upload");
+        let frame = renderer.render(ctx, &gpu_model, &pose, &camera, &RenderSettings::default()).expect("render");
+        let longest = frame.read_tile_lists(ctx).expect("tile lists").iter().map(|list| list.len() as u32).max().unwrap_or(0);
+        let m = frame.num_intersections();
+        let tiles = [camera.width.div_ceil(render::TILE_SIZE), camera.height.div_ceil(render::TILE_SIZE)];
+        let (forward, backward) = frame.read_chunk_workgroups(ctx).expect("chunk arguments");
+        let forward_chunks = m.div_ceil(render::CHUNK_LEN).max(1);
+        let backward_chunks = m.div_ceil(render::BACKWARD_CHUNK_LEN).max(1);
+        assert_eq!(forward, render::chunk_workgroups(longest, forward_chunks, render::CHUNK_LEN, tiles), "forward, longest list {longest}");
+        assert_eq!(backward, render::chunk_workgroups(longest, backward_chunks, render::BACKWARD_CHUNK_LEN, tiles), "backward");
+        let busy = forward.iter().filter(|w| w[0] > 0).count() as u32;
+        assert_eq!(busy, longest.div_ceil(render::CHUNK_LEN).max(1), "forward chunks with work, {m} intersections");
+    }
+}

@@ -19,7 +19,7 @@ fn validate(name: &str, source: &str) {
 #[test]
 fn forward_kernels_validate() {
     let kernels = render::shaders::forward_kernels(false);
-    assert_eq!(kernels.len(), 5);
+    assert_eq!(kernels.len(), 6);
     for kernel in &kernels {
         validate(kernel.name, &kernel.source);
     }
