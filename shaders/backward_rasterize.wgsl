@@ -64,6 +64,11 @@ fn from_lane(v: vec4<f32>, j: u32) -> vec4<f32> { return subgroupShuffle(v, j); 
 fn group_min(v: u32) -> u32 { return subgroupMin(v); }
 fn lanes_where(v: bool) -> vec4<u32> { return subgroupBallot(v); }
 
+// Whether dL/dnocs is read at all. src/backward.rs compiles a variant with
+// `false` for losses without a NOCS term, whose walk then skips the NOCS
+// blend (a fifth of its work); dL/dnocs is taken as zero there.
+const NOCS_GRADIENTS: bool = true;
+
 // chunk.components, read once: a storage load between the atomics of the
 // walk would be repeated at every use.
 var<private> wanted_components: u32;
@@ -261,20 +266,28 @@ fn main(
                 let nocs = vec4<f32>(nocs_id.xyz, 0.0);
                 let step_alpha = select(vec4<f32>(0.0), alpha, hit);
 
-                t = t / (1.0 - step_alpha);
+                // One division for both uses (T before the entry, and dT_final/dalpha).
+                let transmit_inverse = 1.0 / (1.0 - alpha);
+                t = select(t, t * transmit_inverse, hit);
                 let na = select(vec4<f32>(0.0), next_alpha, hit);
                 behind_rgbd = toward(behind_rgbd, next_rgbd, na);
-                behind_nocs = toward(behind_nocs, next_nocs, na);
-                let v_alpha = (weighted_difference(rgbd, behind_rgbd, v_rgbd) + weighted_difference(nocs, behind_nocs, v_nocs)) * t
-                    - final_t / (1.0 - alpha) * v_final_t;
+                var v_blend = weighted_difference(rgbd, behind_rgbd, v_rgbd);
+                if NOCS_GRADIENTS {
+                    behind_nocs = toward(behind_nocs, next_nocs, na);
+                    v_blend += weighted_difference(nocs, behind_nocs, v_nocs);
+                    next_nocs = replaced(next_nocs, nocs, hit);
+                }
+                let v_alpha = v_blend * t - final_t * transmit_inverse * v_final_t;
                 next_rgbd = replaced(next_rgbd, rgbd, hit);
-                next_nocs = replaced(next_nocs, nocs, hit);
                 next_alpha = select(next_alpha, alpha, hit);
 
                 // Row vector × matrix: per column, the sum over the four pixels.
                 let w = step_alpha * t;
                 let g_rgbd = w * v_rgbd;
-                let g_nocs = (w * v_nocs).xyz;
+                var g_nocs = vec3<f32>(0.0);
+                if NOCS_GRADIENTS {
+                    g_nocs = (w * v_nocs).xyz;
+                }
                 // A capped alpha does not depend on opacity or shape.
                 let v_shape = select(vec4<f32>(0.0), v_alpha, hit & (raw_alpha < vec4<f32>(0.99)));
                 let g_opacity = dot(gauss, v_shape);
@@ -286,7 +299,10 @@ fn main(
                 let s0 = group_sum(vec4<f32>(g_mean, g_conic.xy));
                 let s1 = group_sum(vec4<f32>(g_conic.z, g_opacity, g_rgbd.xy));
                 let s2 = group_sum(vec4<f32>(g_rgbd.zw, g_nocs.xy));
-                let s3 = group_sum(vec4<f32>(g_nocs.z, 0.0, 0.0, 0.0));
+                var s3 = vec4<f32>(0.0);
+                if NOCS_GRADIENTS {
+                    s3 = group_sum(vec4<f32>(g_nocs.z, 0.0, 0.0, 0.0));
+                }
                 if leads_group(lindex) {
                     // In the order of V_MEAN2D .. V_NOCS.
                     add_components(g, 0u, s0);

@@ -294,7 +294,7 @@ pub fn reconstruct_on(
         alpha.record(ctx, &mut encoder, frame.pixels(), loss.image_gradients()?.buffer(), &view.target, options.alpha_weight);
         ctx.queue.submit([encoder.finish()]);
         let values = loss.read_values(ctx)?;
-        let geometry = BackwardOptions { pose: false, geometry: true, sh: true };
+        let geometry = BackwardOptions { pose: false, geometry: true, sh: true, nocs_image: false };
         backward.run_into(ctx, &mut grads, &gpu_model, &frame, loss.image_gradients()?, &geometry)?;
 
         let densifying = iteration < schedule.densify_until;

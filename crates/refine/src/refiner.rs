@@ -230,7 +230,7 @@ impl Refiner {
                 }
 
                 let evaluated_at = current.cam_from_obj;
-                let wanted = BackwardOptions { pose: planned.moves_pose, geometry: false, sh: light.is_some() };
+                let wanted = BackwardOptions { pose: planned.moves_pose, geometry: false, sh: light.is_some(), nocs_image: false };
                 let v_images = gpu.loss.image_gradients()?;
                 gpu.backward.run_into(ctx, &mut gpu.grads, render_model, &gpu.frame, v_images, &wanted)?;
                 let step_norm = if planned.moves_pose {

@@ -72,6 +72,8 @@ const FALLBACK_ADD: &str = "fn add_gradient(i: u32, v: f32) {
         old = swap.old_value;
     }
 }";
+const NOCS_GRADIENTS: &str = "const NOCS_GRADIENTS: bool = true;";
+const NO_NOCS_GRADIENTS: &str = "const NOCS_GRADIENTS: bool = false;";
 const SUBGROUP_SUM: &str = "fn group_sum(v: vec4<f32>) -> vec4<f32> { return subgroupAdd(v); }";
 const SUBGROUP_LEADER: &str = "fn leads_group(thread: u32) -> bool { return subgroupBroadcastFirst(thread) == thread; }";
 const SUBGROUP_ANY: &str = "fn group_any(v: bool) -> bool { return subgroupAny(v); }";
@@ -97,9 +99,13 @@ impl BackwardVariant {
         Self { atomics, subgroups: features.subgroups }
     }
 
-    /// The rasterizer kernel in this variant.
-    fn rasterize_kernel(self) -> Kernel {
+    /// The rasterizer kernel in this variant; without `nocs_gradients`,
+    /// dL/dnocs is taken as zero and the NOCS blend skipped.
+    fn rasterize_kernel(self, nocs_gradients: bool) -> Kernel {
         let mut source = shaders::backward_rasterize().source;
+        if !nocs_gradients {
+            source = source.replace(NOCS_GRADIENTS, NO_NOCS_GRADIENTS);
+        }
         if self.atomics == FloatAtomics::CompareExchange {
             source = source.replace(NATIVE_ALIAS, FALLBACK_ALIAS).replace(NATIVE_ADD, FALLBACK_ADD);
         }
@@ -120,6 +126,7 @@ impl BackwardVariant {
             (FloatAtomics::Native, false) => "backward_rasterize (per-thread sums)",
             (FloatAtomics::CompareExchange, false) => "backward_rasterize (compare-exchange, per-thread sums)",
         };
+        let name = if nocs_gradients { name } else { "backward_rasterize without NOCS" };
         Kernel { name, source }
     }
 }
@@ -128,7 +135,13 @@ impl BackwardVariant {
 /// validation tests (naga needs `SHADER_FLOAT32_ATOMIC` for native atomics,
 /// `SUBGROUP` for subgroups).
 pub fn kernels(variant: BackwardVariant) -> Vec<Kernel> {
-    vec![variant.rasterize_kernel(), shaders::backward_project_2d(), shaders::backward_project_3d(), shaders::backward_reduce_pose()]
+    vec![
+        variant.rasterize_kernel(true),
+        variant.rasterize_kernel(false),
+        shaders::backward_project_2d(),
+        shaders::backward_project_3d(),
+        shaders::backward_reduce_pose(),
+    ]
 }
 
 /// Which gradients to compute; the others read back as zero, and the work
@@ -141,19 +154,24 @@ pub struct BackwardOptions {
     pub geometry: bool,
     /// SH coefficients.
     pub sh: bool,
+    /// Whether the image gradients' NOCS part is read. Set it `false` for a
+    /// loss without a NOCS term (the refiner's and reconstruction's): the
+    /// backward then takes dL/dnocs as zero and skips the NOCS blend, a fifth
+    /// of its rasterizer's work, with the same results.
+    pub nocs_image: bool,
 }
 
 impl BackwardOptions {
-    pub const ALL: Self = Self { pose: true, geometry: true, sh: true };
+    pub const ALL: Self = Self { pose: true, geometry: true, sh: true, nocs_image: true };
 
     /// Only the twists (the pose refiner).
     pub fn pose_only() -> Self {
-        Self { pose: true, geometry: false, sh: false }
+        Self { pose: true, geometry: false, sh: false, nocs_image: true }
     }
 
     /// Only the SH coefficients (GS-light).
     pub fn sh_only() -> Self {
-        Self { pose: false, geometry: false, sh: true }
+        Self { pose: false, geometry: false, sh: true, nocs_image: true }
     }
 
     /// Bit c: component c of the per-Gaussian 2D gradient is needed.
@@ -504,6 +522,8 @@ struct CountUniforms {
 pub struct Backward {
     variant: BackwardVariant,
     rasterize: wgpu::ComputePipeline,
+    /// `rasterize` without the NOCS blend (`BackwardOptions::nocs_image` false).
+    rasterize_without_nocs: wgpu::ComputePipeline,
     project_2d: wgpu::ComputePipeline,
     project_3d: wgpu::ComputePipeline,
     reduce_pose: wgpu::ComputePipeline,
@@ -534,7 +554,8 @@ impl Backward {
         let pipeline = |kernel: Kernel| compute_pipeline(device, kernel.name, &kernel.source);
         Self {
             variant,
-            rasterize: pipeline(variant.rasterize_kernel()),
+            rasterize: pipeline(variant.rasterize_kernel(true)),
+            rasterize_without_nocs: pipeline(variant.rasterize_kernel(false)),
             project_2d: pipeline(shaders::backward_project_2d()),
             project_3d: pipeline(shaders::backward_project_3d()),
             reduce_pose: pipeline(shaders::backward_reduce_pose()),
@@ -626,7 +647,7 @@ impl Backward {
             }
             // Without intersections every gradient is zero.
             if n > 0 && frame.num_intersections() > 0 {
-                self.record_rasterize(device, &mut encoder, grads, frame, v_images, options.components());
+                self.record_rasterize(device, &mut encoder, grads, frame, v_images, options);
                 let wanted = params_buffer(device, "backward wanted", &wanted);
                 let project_2d = bind_group(
                     device,
@@ -697,11 +718,13 @@ impl Backward {
         grads: &GpuGradients,
         frame: &GpuFrame,
         v_images: &GpuImageGradients,
-        components: u32,
+        options: &BackwardOptions,
     ) {
+        let pipeline = if options.nocs_image { &self.rasterize } else { &self.rasterize_without_nocs };
+        let components = options.components();
         let group = bind_group(
             device,
-            &self.rasterize,
+            pipeline,
             [
                 frame.uniforms().as_entire_binding(),
                 frame.projected().as_entire_binding(),
@@ -723,14 +746,14 @@ impl Backward {
                 let buffer = params_buffer(device, "backward chunk", &params);
                 device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("backward chunk"),
-                    layout: &self.rasterize.get_bind_group_layout(1),
+                    layout: &pipeline.get_bind_group_layout(1),
                     entries: &[wgpu::BindGroupEntry { binding: 0, resource: buffer.as_entire_binding() }],
                 })
             })
             .collect();
         let mut pass =
             encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("rasterize backward"), timestamp_writes: crate::profile::pass("rasterize backward") });
-        pass.set_pipeline(&self.rasterize);
+        pass.set_pipeline(pipeline);
         pass.set_bind_group(0, &group, &[]);
         for (c, chunk) in chunk_groups.iter().enumerate() {
             pass.set_bind_group(1, chunk, &[]);
@@ -760,10 +783,10 @@ mod tests {
     #[test]
     fn the_fallbacks_rewrite_their_lines() {
         let fast = shaders::backward_rasterize().source;
-        for line in [NATIVE_ALIAS, NATIVE_ADD, SUBGROUP_SUM, SUBGROUP_LEADER, SUBGROUP_ANY, SUBGROUP_MAX, SUBGROUP_MIN, SUBGROUP_BALLOT, SUBGROUP_SHUFFLE, SUBGROUP_BUILTINS] {
+        for line in [NOCS_GRADIENTS, NATIVE_ALIAS, NATIVE_ADD, SUBGROUP_SUM, SUBGROUP_LEADER, SUBGROUP_ANY, SUBGROUP_MAX, SUBGROUP_MIN, SUBGROUP_BALLOT, SUBGROUP_SHUFFLE, SUBGROUP_BUILTINS] {
             assert_eq!(fast.matches(line).count(), 1, "{line}");
         }
-        let fallback = BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: false }.rasterize_kernel().source;
+        let fallback = BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: false }.rasterize_kernel(true).source;
         assert!(!fallback.contains("atomic<f32>") && fallback.contains(FALLBACK_ADD));
         for call in ["subgroupAdd(", "subgroupAny(", "subgroupMax(", "subgroupMin(", "subgroupBallot(", "subgroupShuffle(", "subgroupBroadcastFirst(", "@builtin(subgroup"] {
             assert!(!fallback.contains(call), "{call}");

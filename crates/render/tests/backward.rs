@@ -344,6 +344,35 @@ fn options_compute_only_what_is_wanted() {
     assert!(flat(&sh_only.model.rotations).iter().all(|&v| v == 0.0), "SH only computed rotations");
 }
 
+/// `nocs_image: false` skips the NOCS blend: with zero NOCS gradients (as
+/// every RGB-D loss gives) the gradients are the full walk's (up to the
+/// order of the float atomics), and with non-zero ones those of the loss
+/// without them.
+#[test]
+fn skipping_the_nocs_image_matches_the_loss_without_it() {
+    let mut r = rng(29);
+    let model = random_model(&mut r, 800, 1);
+    let pose = random_pose(&mut r, 0.5);
+    let camera = camera_for(48, 48, 0.5);
+    let settings = RenderSettings::default();
+    let with_nocs = random_linear_loss(&mut r, 48, 48);
+    let without_nocs = ImageGradients { nocs: vec![[0.0; 3]; with_nocs.nocs.len()], ..with_nocs.clone() };
+    let cpu = cpu_gradients(&model, &pose, &camera, &settings, &without_nocs);
+    let mut guard = gpu();
+    let (ctx, renderer) = &mut *guard;
+    let backward = Backward::new(ctx);
+    let skipping = BackwardOptions { nocs_image: false, ..BackwardOptions::ALL };
+    for (v, what) in [(&without_nocs, "zero NOCS gradients"), (&with_nocs, "NOCS gradients ignored")] {
+        let gpu = gpu_gradients(ctx, renderer, &backward, &model, &pose, &camera, &settings, v, &skipping);
+        assert_gradients_close(&gpu, &cpu, what, 0.003);
+    }
+    // Else the test would not tell ignoring them from reading them.
+    let with = flat(&cpu_gradients(&model, &pose, &camera, &settings, &with_nocs).model.means);
+    let without = flat(&cpu.model.means);
+    let largest = without.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(with.iter().zip(&without).any(|(a, b)| (a - b).abs() > 0.1 * largest), "the NOCS gradients must matter in this scene");
+}
+
 #[test]
 fn bad_input_is_refused_and_the_device_stays_usable() {
     let mut r = rng(29);

@@ -64,7 +64,7 @@ fn loss_kernels_validate() {
 fn backward_kernels_validate() {
     let variant = render::BackwardVariant { atomics: render::FloatAtomics::CompareExchange, subgroups: false };
     let kernels = render::backward::kernels(variant);
-    assert_eq!(kernels.len(), 4);
+    assert_eq!(kernels.len(), 5);
     for kernel in &kernels {
         validate(kernel.name, &kernel.source);
     }
