@@ -10,8 +10,8 @@
 //          zeroes v_sh and v_opacity_logits first.
 // Dispatch: linear over Gaussians, 256 threads per workgroup (see linear_index).
 
-@group(0) @binding(0) var<storage, read> frame: Frame;
-@group(0) @binding(1) var<storage, read> wanted: Wanted;
+@group(0) @binding(0) var<storage, read> frame_in: Frame;
+@group(0) @binding(1) var<storage, read> wanted_in: Wanted;
 @group(0) @binding(2) var<storage, read> projected: array<Projected>;
 @group(0) @binding(3) var<storage, read> means: array<f32>;
 @group(0) @binding(4) var<storage, read> sh: array<f32>;
@@ -85,8 +85,15 @@ fn v_component3(i: u32, first: u32) -> vec3<f32> {
     return vec3<f32>(v_projected[at], v_projected[at + 1u], v_projected[at + 2u]);
 }
 
+// Read once into private copies: on CPU back-ends (lavapipe) every storage
+// load is a gather, repeated at each use.
+var<private> frame: Frame;
+var<private> wanted: Wanted;
+
 @compute @workgroup_size(256)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    frame = frame_in;
+    wanted = wanted_in;
     let i = linear_index(gid, nwg);
     if i >= frame.num_gaussians {
         return;

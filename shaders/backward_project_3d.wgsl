@@ -10,8 +10,8 @@
 //          workgroup w's Gaussians of dL/dR (9, row-major) and dL/dt (3).
 // Dispatch: linear over Gaussians, 256 threads per workgroup (see linear_index).
 
-@group(0) @binding(0) var<storage, read> frame: Frame;
-@group(0) @binding(1) var<storage, read> wanted: Wanted;
+@group(0) @binding(0) var<storage, read> frame_in: Frame;
+@group(0) @binding(1) var<storage, read> wanted_in: Wanted;
 @group(0) @binding(2) var<storage, read> means: array<f32>;
 @group(0) @binding(3) var<storage, read> log_scales: array<f32>;
 @group(0) @binding(4) var<storage, read> rotations: array<f32>;
@@ -150,6 +150,11 @@ fn outer(a: vec3<f32>, b: vec3<f32>) -> mat3x3<f32> {
     return mat3x3<f32>(a * b.x, a * b.y, a * b.z);
 }
 
+// Read once into private copies: on CPU back-ends (lavapipe) every storage
+// load is a gather, repeated at each use.
+var<private> frame: Frame;
+var<private> wanted: Wanted;
+
 @compute @workgroup_size(256)
 fn main(
     @builtin(global_invocation_id) gid: vec3<u32>,
@@ -157,6 +162,8 @@ fn main(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(local_invocation_index) lindex: u32,
 ) {
+    frame = frame_in;
+    wanted = wanted_in;
     let i = linear_index(gid, nwg);
     var pose = mat4x3<f32>(vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0));
     if i < frame.num_gaussians {

@@ -6,7 +6,7 @@
 //          sort carries.
 // Dispatch: linear over Gaussians, 256 threads per workgroup (see linear_index).
 
-@group(0) @binding(0) var<storage, read> frame: Frame;
+@group(0) @binding(0) var<storage, read> frame_in: Frame;
 @group(0) @binding(1) var<storage, read> means: array<f32>;
 @group(0) @binding(2) var<storage, read> log_scales: array<f32>;
 @group(0) @binding(3) var<storage, read> rotations: array<f32>;
@@ -69,8 +69,13 @@ fn tile_bound(v: f32, count: u32) -> u32 {
     return u32(clamp(floor(v / f32(TILE_SIZE)), 0.0, f32(count)));
 }
 
+// Read once into private copies: on CPU back-ends (lavapipe) every storage
+// load is a gather, repeated at each use.
+var<private> frame: Frame;
+
 @compute @workgroup_size(256)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    frame = frame_in;
     let i = linear_index(gid, nwg);
     if i >= frame.num_gaussians {
         return;
