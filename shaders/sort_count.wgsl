@@ -5,11 +5,15 @@
 //           ceil(n / SORT_BLOCK_SIZE); every entry is written, none is read.
 // Dispatch: one workgroup of WORKGROUP_SIZE per block, 2D grid (workgroup_index).
 
-@group(0) @binding(0) var<storage, read> sort_pass: SortPass;
+@group(0) @binding(0) var<storage, read> sort_pass_in: SortPass;
 @group(0) @binding(1) var<storage, read> keys: array<u32>;
 @group(0) @binding(2) var<storage, read_write> counts: array<u32>;
 
 var<workgroup> histogram: array<atomic<u32>, RADIX>;
+
+// Read once into a private copy: on CPU back-ends (lavapipe) every storage
+// load is a gather, repeated at each use (digit_of runs once per key).
+var<private> sort_pass: SortPass;
 
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(
@@ -17,6 +21,7 @@ fn main(
     @builtin(num_workgroups) grid: vec3<u32>,
     @builtin(local_invocation_index) local: u32,
 ) {
+    sort_pass = sort_pass_in;
     let block = workgroup_index(workgroup, grid);
     if local < RADIX {
         atomicStore(&histogram[local], 0u);

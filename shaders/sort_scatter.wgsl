@@ -14,7 +14,7 @@
 // over threads gives each thread where its keys of each digit start. Keys are
 // then placed in thread order and, within a thread, in input order: stable.
 
-@group(0) @binding(0) var<storage, read> sort_pass: SortPass;
+@group(0) @binding(0) var<storage, read> sort_pass_in: SortPass;
 @group(0) @binding(1) var<storage, read> keys_in: array<u32>;
 @group(0) @binding(2) var<storage, read> values_in: array<u32>;
 @group(0) @binding(3) var<storage, read> offsets: array<u32>;
@@ -59,12 +59,17 @@ var<workgroup> prefix_low: array<vec4<u32>, WORKGROUP_SIZE>;
 var<workgroup> prefix_high: array<vec4<u32>, WORKGROUP_SIZE>;
 var<workgroup> block_offsets: array<u32, RADIX>;
 
+// Read once into a private copy: on CPU back-ends (lavapipe) every storage
+// load is a gather, repeated at each use (digit_of runs once per key).
+var<private> sort_pass: SortPass;
+
 @compute @workgroup_size(WORKGROUP_SIZE)
 fn main(
     @builtin(workgroup_id) workgroup: vec3<u32>,
     @builtin(num_workgroups) grid: vec3<u32>,
     @builtin(local_invocation_index) local: u32,
 ) {
+    sort_pass = sort_pass_in;
     let block = workgroup_index(workgroup, grid);
     let blocks = sort_block_count(sort_pass.n);
     if local < RADIX && block < blocks {
