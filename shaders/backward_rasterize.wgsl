@@ -210,9 +210,7 @@ fn main(
         }
     }
 
-    // The group's pixel block (centres): an entry whose alpha ≥ 1/255 box
-    // (its radius, plus a pixel for rounding) misses the block is skipped
-    // before it is evaluated at any pixel.
+    // The group's pixel block (centres), for `reaches_block`.
     let block_lo = vec2<f32>(f32(group_min(px)), f32(group_min(row0)));
     let block_hi = vec2<f32>(f32(group_max(px)), f32(group_max(row0) + ROWS - 1u));
     for (var batch_hi = hi; batch_hi > lo; batch_hi -= min(subgroup_size, batch_hi - lo)) {
@@ -231,9 +229,7 @@ fn main(
             entry_conic = vec4<f32>(p.conic_x, p.conic_y, p.conic_z, 0.0);
             entry_rgb_depth = vec4<f32>(p.r, p.g, p.b, p.depth);
             entry_nocs = vec4<f32>(p.nocs_x, p.nocs_y, p.nocs_z, bitcast<f32>(g));
-            let mean = vec2<f32>(p.mean_x, p.mean_y);
-            let reach = vec2<f32>(f32(p.radius) + 1.0);
-            near = all(mean + reach >= block_lo) && all(mean - reach <= block_hi);
+            near = reaches_block(p, block_lo, block_hi);
         }
         // Lane j's entry is walked iff bit j is set (ascending j: back to front).
         let lanes = lanes_where(near);

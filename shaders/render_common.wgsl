@@ -99,3 +99,12 @@ fn tile_area(p: Projected) -> u32 {
 fn linear_index(gid: vec3<u32>, num_workgroups: vec3<u32>) -> u32 {
     return gid.x + gid.y * num_workgroups.x * 256u;
 }
+
+// Whether a splat can reach the pixel centres [lo, hi] (a subgroup's block in
+// the rasterizers): its alpha ≥ 1/255 box is within `radius` of its mean, and
+// a pixel more covers rounding. Entries that cannot are skipped unread.
+fn reaches_block(p: Projected, lo: vec2<f32>, hi: vec2<f32>) -> bool {
+    let mean = vec2<f32>(p.mean_x, p.mean_y);
+    let reach = vec2<f32>(f32(p.radius) + 1.0);
+    return all(mean + reach >= lo) && all(mean - reach <= hi);
+}

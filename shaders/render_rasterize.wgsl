@@ -97,10 +97,7 @@ fn main(
     }
 
     let fpx = f32(px);
-    // The group's pixel block (centres): an entry whose alpha ≥ 1/255 box
-    // (its radius, plus a pixel for rounding) misses the block is skipped
-    // before it is evaluated at any pixel, most of a tile's list for the
-    // small blocks of CPU back-ends.
+    // The group's pixel block (centres), for `reaches_block`.
     let block_lo = vec2<f32>(f32(group_min(px)), f32(group_min(row0)));
     let block_hi = vec2<f32>(f32(group_max(px)), f32(group_max(row0) + ROWS - 1u));
     for (var batch_begin = begin; batch_begin < end; batch_begin += subgroup_size) {
@@ -119,9 +116,7 @@ fn main(
             conic = vec4<f32>(p.conic_x, p.conic_y, p.conic_z, 0.0);
             rgb_depth = vec4<f32>(p.r, p.g, p.b, p.depth);
             nocs = vec4<f32>(p.nocs_x, p.nocs_y, p.nocs_z, 0.0);
-            let mean = vec2<f32>(p.mean_x, p.mean_y);
-            let reach = vec2<f32>(f32(p.radius) + 1.0);
-            near = all(mean + reach >= block_lo) && all(mean - reach <= block_hi);
+            near = reaches_block(p, block_lo, block_hi);
         }
         // Lane j's entry is walked iff bit j is set; bits ascend with j, so
         // the walk keeps the list order.
