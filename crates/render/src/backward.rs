@@ -738,8 +738,7 @@ impl Backward {
         );
         // As many chunks as the forward recorded arguments for (the chunks
         // no tile list reaches get zero workgroups there).
-        let chunks = frame.num_intersections().div_ceil(BACKWARD_CHUNK_LEN).max(1);
-        let (args, first_args) = frame.backward_chunk_args();
+        let (args, first_args, chunks) = frame.backward_chunk_args();
         let chunk_groups: Vec<wgpu::BindGroup> = (0..chunks)
             .map(|index| {
                 let params = ChunkUniforms { index, components, _pad: [0; 2] };

@@ -157,6 +157,8 @@ pub struct GpuFrame {
     chunk_args: GrowBuffer,
     /// Forward chunks recorded by the last render (the backward's arguments follow theirs).
     forward_chunks: u32,
+    /// Backward chunks the last render recorded arguments for.
+    backward_chunks: u32,
     pixels: GrowBuffer,
 }
 
@@ -379,6 +381,7 @@ impl Renderer {
         frame.num_gaussians = n;
         frame.num_intersections = m;
         frame.forward_chunks = counts.forward;
+        frame.backward_chunks = counts.backward;
         frame.background = settings.background;
         Ok(())
     }
@@ -428,6 +431,7 @@ impl GpuFrame {
             tile_ranges: buffer("tile ranges"),
             chunk_args: GrowBuffer::new(ctx, "chunk dispatch arguments", U::STORAGE | U::INDIRECT | U::COPY_SRC),
             forward_chunks: 0,
+            backward_chunks: 0,
             pixels: buffer("pixels"),
         }
     }
@@ -471,16 +475,16 @@ impl GpuFrame {
         self.pixels.buffer()
     }
 
-    /// The indirect arguments of backward chunk 0 (chunk c follows at 12·c bytes).
-    pub(crate) fn backward_chunk_args(&self) -> (&wgpu::Buffer, u64) {
-        (self.chunk_args.buffer(), DISPATCH_ARGS_BYTES * u64::from(self.forward_chunks))
+    /// The indirect arguments of backward chunk 0 (chunk c follows at 12·c
+    /// bytes) and how many backward chunks have arguments.
+    pub(crate) fn backward_chunk_args(&self) -> (&wgpu::Buffer, u64, u32) {
+        (self.chunk_args.buffer(), DISPATCH_ARGS_BYTES * u64::from(self.forward_chunks), self.backward_chunks)
     }
 
     /// The workgroups each rasterizer chunk of the last render gets, the
     /// forward's and the backward's (see [`chunk_workgroups`]).
     pub fn read_chunk_workgroups(&self, ctx: &GpuContext) -> Result<(Vec<[u32; 3]>, Vec<[u32; 3]>)> {
-        let backward = self.num_intersections.div_ceil(BACKWARD_CHUNK_LEN).max(1);
-        let count = u64::from(3 * (self.forward_chunks + backward));
+        let count = u64::from(3 * (self.forward_chunks + self.backward_chunks));
         let args: Vec<u32> = read_back(ctx, &[Span { buffer: self.chunk_args.buffer(), first: 0, count }])?;
         let mut triples: Vec<[u32; 3]> = args.chunks_exact(3).map(|a| [a[0], a[1], a[2]]).collect();
         let backward = triples.split_off(self.forward_chunks as usize);

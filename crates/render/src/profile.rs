@@ -93,8 +93,7 @@ pub fn take(ctx: &GpuContext) -> Result<Vec<PassTime>> {
         .lock()
         .map(|mut labels| std::mem::take(&mut *labels))
         .unwrap_or_default();
-    let count = profiler.next.swap(0, Ordering::Relaxed).min(CAPACITY) / 2 * 2;
-    let count = count.min(2 * labels.len() as u32);
+    let count = profiler.next.swap(0, Ordering::Relaxed).min(CAPACITY).min(2 * labels.len() as u32);
     if count == 0 {
         return Ok(Vec::new());
     }
