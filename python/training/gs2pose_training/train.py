@@ -14,13 +14,21 @@ written every `--checkpoint-every` steps and at the end, so an interrupted
 run still leaves a model that `python -m gs2pose_training.export` turns
 into ONNX.
 
+The checkpoint, and so the ONNX export, records what the net learned from:
+`training_data` (the `manifest.json` that `gs2pose nocs-data` wrote in
+each `--data` folder, or `{"source": "unknown", "path": ...}` where there
+is none, the crops used and the object ids) and `training_command`.
+
 python -m gs2pose_training.train --data DIR [DIR ...] --objects 1,5,6 --boxes models_info.json --out pose_unet.onnx
 """
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
+import shlex
+import sys
 import time
 from pathlib import Path
 
@@ -94,6 +102,48 @@ def training_set(folders: list[Path], repeat: list[int] | None, object_ids: list
     return ConcatDataset(parts)
 
 
+def data_manifest(folder: Path) -> dict:
+    """`folder/manifest.json` with the folder's path added; a folder without
+    one (crops made by hand, or before `nocs-data` wrote manifests) is
+    recorded as of unknown source rather than refused."""
+    path = Path(folder) / "manifest.json"
+    if not path.is_file():
+        return {"source": "unknown", "path": str(folder)}
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise SystemExit(f"{path}: cannot read the crops' manifest: {error}") from error
+    if not isinstance(manifest, dict):
+        raise SystemExit(f"{path}: the crops' manifest is not a JSON object")
+    return {**manifest, "path": str(folder)}
+
+
+def training_data(folders: list[Path], repeat: list[int] | None, data: ConcatDataset, object_ids: list[int]) -> dict:
+    """What the net learns from, for the checkpoint's config and the ONNX
+    key `gs2pose.training_data`: each folder's manifest and the crops of it
+    used (`data` is `training_set` of the same folders and `repeat`)."""
+    repeat = repeat or [1] * len(folders)
+    firsts = itertools.accumulate([0] + repeat[:-1])
+    used = [len(data.datasets[i]) for i in firsts]
+    return {
+        "data": [data_manifest(folder) for folder in folders],
+        "crops_used": sum(used),
+        "crops_used_per_folder": used,
+        "repeat": repeat,
+        "object_ids": list(object_ids),
+    }
+
+
+def training_command(argv: list[str]) -> str:
+    """The command line of this module with the arguments `argv`, quoted
+    so that a shell runs it again."""
+    return shlex.join(["python", "-m", "gs2pose_training.train", *argv])
+
+
+def save_checkpoint(path: Path, config: dict, model: PoseUnet, step: int, loss: float) -> None:
+    torch.save({"config": config, "state_dict": model.state_dict(), "step": step, "loss": loss}, path)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", type=Path, nargs="+", required=True, help="folders of crops with a samples.csv each")
@@ -125,11 +175,13 @@ def main() -> None:
     model = PoseUnet(len(object_ids), depth=args.depth, width=args.width).to(args.device).train()
     optimizer = make_optimizer(model, args.optimizer, args.lr)
     config = {"object_ids": object_ids, "size": args.size, "depth": args.depth, "width": args.width, "crop_scale": args.crop_scale,
-              "boxes": boxes_from_models_info(args.boxes, object_ids)}
+              "boxes": boxes_from_models_info(args.boxes, object_ids),
+              "training_data": training_data(args.data, args.repeat, data, object_ids),
+              "training_command": training_command(sys.argv[1:])}
     checkpoint = args.out.with_suffix(args.out.suffix + ".pt")
 
     def save(step: int, recent: float) -> None:
-        torch.save({"config": config, "state_dict": model.state_dict(), "step": step, "loss": recent}, checkpoint)
+        save_checkpoint(checkpoint, config, model, step, recent)
 
     start = time.monotonic()
     budget_s = None if args.minutes is None else 60.0 * args.minutes

@@ -1,7 +1,9 @@
 """Smoke test: a few training steps on random tensors lower the loss, and the
 export carries the contract `crates/coarse` reads: onnxruntime runs it here,
 and where the `gs2pose` module is installed (as `scripts/test.sh` does), its
-`PoseNet`, i.e. `crates/coarse`, loads it and predicts what torch does.
+`PoseNet`, i.e. `crates/coarse`, loads it and predicts what torch does. The
+provenance (`manifest.json` of the crops → checkpoint → ONNX metadata)
+survives the trip, and a checkpoint without it is not exported silently.
 
 python3 -m pytest python/training/tests   (or: python3 python/training/tests/test_smoke.py)
 """
@@ -18,11 +20,13 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from gs2pose_training.dataset import network_input  # noqa: E402
-from gs2pose_training.export import export_onnx, metadata  # noqa: E402
+from gs2pose_training.export import MissingProvenance, export_checkpoint, export_onnx, metadata  # noqa: E402
 from gs2pose_training.model import PoseUnet, masked_l1  # noqa: E402
-from gs2pose_training.train import train_steps, training_set  # noqa: E402
+from gs2pose_training.train import save_checkpoint, train_steps, training_command, training_data, training_set  # noqa: E402
 
 SIZE = 64
+BOXES = {1: ([-0.04] * 3, [0.04] * 3), 5: ([-0.1] * 3, [0.1] * 3)}
+NO_PROVENANCE = {"training_data": "unknown", "training_command": "unknown"}
 
 
 def random_batches(count: int = 2, batch: int = 8):
@@ -86,7 +90,7 @@ def test_training_lowers_the_loss_and_the_export_runs():
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "pose_unet.onnx"
-        meta = metadata(SIZE, [1, 5], {1: ([-0.04] * 3, [0.04] * 3), 5: ([-0.1] * 3, [0.1] * 3)}, crop_scale=1.2)
+        meta = metadata(SIZE, [1, 5], BOXES, crop_scale=1.2, **NO_PROVENANCE)
         export_onnx(model, path, SIZE, meta)
         session = onnxruntime.InferenceSession(str(path))
         stored = session.get_modelmeta().custom_metadata_map
@@ -115,7 +119,7 @@ def test_the_rust_posenet_predicts_what_torch_does():
     mask[8:50, 12:60] = True
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "pose_unet.onnx"
-        export_onnx(model, path, SIZE, metadata(SIZE, [1, 5], {1: ([-0.04] * 3, [0.04] * 3), 5: ([-0.1] * 3, [0.1] * 3)}, crop_scale=1.0))
+        export_onnx(model, path, SIZE, metadata(SIZE, [1, 5], BOXES, crop_scale=1.0, **NO_PROVENANCE))
         net = gs2pose.PoseNet.load(path)
         assert net.object_ids == [1, 5] and net.input_size == SIZE
         image = network_input(torch.from_numpy(rgb).permute(2, 0, 1).float() / 255, torch.from_numpy(mask).float()[None])
@@ -136,6 +140,61 @@ def test_the_rust_posenet_predicts_what_torch_does():
             net.predict(rgb, mask, obj_id=2)
 
 
+def trained_checkpoint(tmp: Path, with_provenance: bool) -> Path:
+    """A checkpoint as `train.py` writes it, after a few steps on two crop
+    folders: one with a `nocs-data` manifest, one without."""
+    synthetic, handmade = tmp / "synthetic", tmp / "handmade"
+    write_crops(synthetic, [1, 5, 5], nocs=10)
+    write_crops(handmade, [1], nocs=200)
+    manifest = {"source": "models", "models_dir": "/lmo/models", "object_ids": [1, 5], "samples": {"1": 1, "5": 2}, "total_samples": 3,
+                "seed": 7, "randomisation": {"enabled": True, "strength": 1.0, "background": "random"}, "command": "gs2pose nocs-data ..."}
+    (synthetic / "manifest.json").write_text(json.dumps(manifest))
+    folders, repeat = [synthetic, handmade], [1, 2]
+    data = training_set(folders, repeat, [1, 5], SIZE)
+    torch.manual_seed(0)
+    model = PoseUnet(num_objects=2, depth=18, width=16)
+    train_steps(model, random_batches(count=1), steps=1, lr=0.05)
+    config = {"object_ids": [1, 5], "size": SIZE, "depth": 18, "width": 16, "crop_scale": 1.2, "boxes": BOXES}
+    if with_provenance:
+        argv = ["--data", str(synthetic), str(handmade), "--repeat", "1", "2", "--objects", "1,5", "--out", "a net.onnx"]
+        config |= {"training_data": training_data(folders, repeat, data, [1, 5]), "training_command": training_command(argv)}
+    checkpoint = tmp / "pose_unet.onnx.pt"
+    save_checkpoint(checkpoint, config, model, step=1, loss=0.0)
+    return checkpoint
+
+
+def test_the_export_carries_the_training_data_and_command_of_the_checkpoint():
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        checkpoint = trained_checkpoint(tmp, with_provenance=True)
+        out = tmp / "pose_unet.onnx"
+        export_checkpoint(checkpoint, out)
+        stored = onnxruntime.InferenceSession(str(out)).get_modelmeta().custom_metadata_map
+        data = json.loads(stored["gs2pose.training_data"])
+        assert [d["source"] for d in data["data"]] == ["models", "unknown"]
+        assert data["data"][0]["seed"] == 7 and data["data"][0]["path"] == str(tmp / "synthetic")
+        assert data["data"][1] == {"source": "unknown", "path": str(tmp / "handmade")}
+        # Distinct crops: 3 + 1, not the 3 + 2·1 an epoch draws.
+        assert (data["crops_used"], data["crops_used_per_folder"], data["object_ids"]) == (4, [3, 1], [1, 5])
+        assert stored["gs2pose.training_command"] == (
+            f"python -m gs2pose_training.train --data {tmp / 'synthetic'} {tmp / 'handmade'} --repeat 1 2 --objects 1,5 --out 'a net.onnx'")
+
+
+def test_the_export_refuses_a_checkpoint_without_provenance_unless_allowed():
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        checkpoint = trained_checkpoint(tmp, with_provenance=False)
+        out = tmp / "pose_unet.onnx"
+        with pytest.raises(MissingProvenance) as refused:
+            export_checkpoint(checkpoint, out)
+        assert str(checkpoint) in str(refused.value) and "training_data" in str(refused.value), refused.value
+        assert "--allow-unknown-provenance" in str(refused.value)
+        assert not out.exists()
+        export_checkpoint(checkpoint, out, allow_unknown_provenance=True)
+        stored = onnxruntime.InferenceSession(str(out)).get_modelmeta().custom_metadata_map
+        assert (stored["gs2pose.training_data"], stored["gs2pose.training_command"]) == ("unknown", "unknown")
+
+
 def test_masked_l1_ignores_pixels_outside_the_mask():
     nocs = torch.zeros(1, 3, 4, 4)
     target = torch.ones(1, 3, 4, 4)
@@ -149,5 +208,7 @@ if __name__ == "__main__":
     test_folders_are_drawn_from_together_as_often_as_repeat_says()
     test_training_lowers_the_loss_and_the_export_runs()
     test_the_rust_posenet_predicts_what_torch_does()
+    test_the_export_carries_the_training_data_and_command_of_the_checkpoint()
+    test_the_export_refuses_a_checkpoint_without_provenance_unless_allowed()
     test_masked_l1_ignores_pixels_outside_the_mask()
     print("ok")
