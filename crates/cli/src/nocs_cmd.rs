@@ -1,6 +1,7 @@
 //! `gs2pose nocs-data`: Pose-Unet training crops, a thin shell over
 //! `synth::generate_nocs_data` (synthetic frames from meshes) and
-//! `synth::generate_real_nocs_data` (real posed BOP frames, `--dataset`).
+//! `synth::generate_real_nocs_data` (real posed BOP frames, `--dataset`),
+//! which writes `synth::NocsDataManifest` beside the crops.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -35,7 +36,7 @@ pub struct NocsDataArgs {
     /// the others with the box shifted (±10 %) and scaled (0.85–1.15) at random.
     #[arg(long, default_value_t = 1, requires = "dataset")]
     copies: usize,
-    /// The folder to write (rgb/, mask/, nocs/, samples.csv).
+    /// The folder to write (rgb/, mask/, nocs/, samples.csv, manifest.json).
     #[arg(long)]
     out: PathBuf,
     /// Objects to make crops of, e.g. 1,5,6; the other models become clutter.
@@ -83,17 +84,21 @@ enum Background {
 }
 
 pub fn run(args: &NocsDataArgs) -> Result<()> {
-    let summary = match (&args.dataset, &args.models) {
+    let (summary, manifest) = match (&args.dataset, &args.models) {
         (Some(dataset), _) => real(args, dataset)?,
         (None, Some(models)) => synthetic(args, models)?,
         (None, None) => anyhow::bail!("nocs-data needs --models or --dataset"),
     };
+    manifest.write(&args.out)?;
     let per_object: Vec<String> = summary.samples.iter().map(|(id, n)| format!("{id}: {n}")).collect();
     eprintln!("nocs-data: {} frames, crops per object {{{}}} in {}", summary.frames, per_object.join(", "), args.out.display());
     Ok(())
 }
 
-fn real(args: &NocsDataArgs, dataset_dir: &Path) -> Result<synth::NocsDataSummary> {
+/// The crops written and their manifest.
+type Written = (synth::NocsDataSummary, synth::NocsDataManifest);
+
+fn real(args: &NocsDataArgs, dataset_dir: &Path) -> Result<Written> {
     let dataset = bop::Dataset::open(dataset_dir).with_context(|| format!("opening the BOP dataset {}", dataset_dir.display()))?;
     let list = |path: &Option<PathBuf>| -> Result<Option<BTreeSet<bop::FrameId>>> {
         Ok(path.as_deref().map(recon::read_frame_list_all).transpose()?.map(|frames| frames.into_iter().collect()))
@@ -115,19 +120,21 @@ fn real(args: &NocsDataArgs, dataset_dir: &Path) -> Result<synth::NocsDataSummar
     let summary = synth::generate_real_nocs_data(&dataset, &config, |done, total| bar.update(done as u64, total as u64, ""))
     .with_context(|| format!("writing NOCS crops of {} to {}", dataset_dir.display(), args.out.display()))?;
     bar.finish();
-    Ok(summary)
+    let manifest = synth::NocsDataManifest::real(dataset_dir, &config, &summary, command_line());
+    Ok((summary, manifest))
 }
 
-fn synthetic(args: &NocsDataArgs, models: &Path) -> Result<synth::NocsDataSummary> {
+fn synthetic(args: &NocsDataArgs, models: &Path) -> Result<Written> {
     let scene = synth::SynthConfig { objects: args.objects.clone(), seed: args.seed, light_variation: args.light_variation, ..synth::SynthConfig::new(models, &args.out) };
     let background = match args.background {
         Background::Random => synth::CropBackground::Random,
         Background::Blank => synth::CropBackground::Blank,
     };
+    let strength = if args.no_randomise { 0.0 } else { args.randomise_strength };
     let randomise = if args.no_randomise {
         synth::CropRandomisation::off()
     } else {
-        synth::CropRandomisation { background, ..Default::default() }.scaled(args.randomise_strength)?
+        synth::CropRandomisation { background, ..Default::default() }.scaled(strength)?
     };
     let config = synth::NocsDataConfig {
         scene,
@@ -141,5 +148,37 @@ fn synthetic(args: &NocsDataArgs, models: &Path) -> Result<synth::NocsDataSummar
     let summary = synth::generate_nocs_data(&config, |done, budget| bar.update(done as u64, budget as u64, ""))
     .with_context(|| format!("writing NOCS crops to {}", args.out.display()))?;
     bar.finish();
-    Ok(summary)
+    let manifest = synth::NocsDataManifest::synthetic(&config, strength, &summary, command_line());
+    Ok((summary, manifest))
+}
+
+/// This process's command line as a shell would take it back.
+fn command_line() -> String {
+    std::env::args_os().map(|arg| shell_quote(&arg.to_string_lossy())).collect::<Vec<_>>().join(" ")
+}
+
+/// `arg` as is where a POSIX shell reads it back unchanged, else in single
+/// quotes (a quote inside becomes `'\''`).
+fn shell_quote(arg: &str) -> String {
+    let plain = |c: char| c.is_ascii_alphanumeric() || "_-+=/.,:@%".contains(c);
+    if !arg.is_empty() && arg.chars().all(plain) {
+        arg.to_string()
+    } else {
+        format!("'{}'", arg.replace('\'', "'\\''"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::shell_quote;
+
+    #[test]
+    fn arguments_a_shell_would_split_or_expand_are_quoted() {
+        assert_eq!(shell_quote("--objects"), "--objects");
+        assert_eq!(shell_quote("1,5"), "1,5");
+        assert_eq!(shell_quote("/data/lm o/models"), "'/data/lm o/models'");
+        assert_eq!(shell_quote(""), "''");
+        assert_eq!(shell_quote("it's"), "'it'\\''s'");
+        assert_eq!(shell_quote("$HOME*"), "'$HOME*'");
+    }
 }

@@ -19,6 +19,11 @@ pub fn run_command(command: &RunCommand) -> Result<RunSummary> {
     let dataset = bop::Dataset::open(&args.dataset)?;
     let targets = command.targets(&dataset)?;
     let mut config = args.config(targets)?;
+    if let pipeline::InitSource::Coarse(stage) = &config.init {
+        if let Some(posenet) = &stage.posenet {
+            eprintln!("{}", posenet.provenance_note());
+        }
+    }
     let ctx = render::GpuContext::new()?;
     eprintln!("run: {} targets on {}; stages {}, init {}", config.targets.len(), ctx.describe(), config.options.stages, args.init);
     let mut estimator = Estimator::new(ctx);

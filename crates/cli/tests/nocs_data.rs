@@ -1,12 +1,18 @@
 //! `gs2pose nocs-data` on two LM-O objects: the CSV lists readable crops of
 //! the asked size, and NOCS values sit exactly on the mask, inside [0, 1]
-//! (with `--no-randomise`; randomised crops get a noisy input mask).
+//! (with `--no-randomise`; randomised crops get a noisy input mask), and
+//! `manifest.json` says what the crops were made from.
 
 use std::path::Path;
 
 mod common;
 
 use common::{fresh_dir, gs2pose, lmo_models, path_arg};
+
+fn manifest(dir: &Path) -> serde_json::Value {
+    let path = dir.join("manifest.json");
+    serde_json::from_str(&std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))).unwrap()
+}
 
 fn run(models: &Path, out: &Path, seed: u64, extra: &[&str]) {
     let seed = seed.to_string();
@@ -53,6 +59,34 @@ fn nocs_data_writes_masked_nocs_crops_listed_in_the_csv() {
         // normalised coordinate (8-bit PNGs hold [0, 1] by construction).
         assert!(spread.iter().all(|(lo, hi)| hi - lo > 10), "{}: NOCS barely varies: {spread:?}", row[2]);
     }
+    let randomisation = &manifest(&dir)["randomisation"];
+    assert_eq!((&randomisation["enabled"], &randomisation["strength"]), (&false.into(), &0.0.into()), "{randomisation}");
+    assert_eq!(randomisation["settings"]["occluder_p"], 0.0, "{randomisation}");
+}
+
+/// What a net trained on the crops will carry as `gs2pose.training_data`.
+#[test]
+fn nocs_data_from_models_writes_a_manifest_of_its_objects_counts_seed_randomisation_and_command() {
+    let Some(models) = lmo_models() else { return };
+    let dir = fresh_dir("nocs_data_manifest");
+    run(&models, &dir, 5, &["--randomise-strength", "0.5", "--background", "blank"]);
+    let manifest = manifest(&dir);
+    let rows = std::fs::read_to_string(dir.join("samples.csv")).unwrap().lines().count() - 1;
+    assert_eq!(manifest["source"], "models", "{manifest:#}");
+    assert_eq!(manifest["models_dir"], path_arg(&models));
+    assert_eq!(manifest["object_ids"], serde_json::json!([1, 5]));
+    assert_eq!(manifest["samples"], serde_json::json!({"1": 3, "5": 3}));
+    assert_eq!((manifest["samples_per_object"].as_u64(), manifest["total_samples"].as_u64()), (Some(3), Some(rows as u64)));
+    assert_eq!(rows, 6);
+    assert_eq!((&manifest["seed"], &manifest["size"], &manifest["crop_scale"]), (&5.into(), &32.into(), &1.3.into()));
+    let randomisation = &manifest["randomisation"];
+    assert_eq!((&randomisation["enabled"], &randomisation["strength"], &randomisation["background"]), (&true.into(), &0.5.into(), &"blank".into()));
+    // The defaults' 0.5 occluder probability, halved.
+    assert_eq!((&randomisation["settings"]["occluder_p"], &randomisation["settings"]["background"]), (&0.25.into(), &"blank".into()));
+    assert_eq!(manifest["gs2pose_version"], env!("CARGO_PKG_VERSION"));
+    let command = manifest["command"].as_str().unwrap();
+    let asked = format!("nocs-data --models {} --out {} --objects 1,5 --samples 3 --size 32 --crop-scale 1.3 --seed 5 --randomise-strength 0.5 --background blank", path_arg(&models), path_arg(&dir));
+    assert!(command.ends_with(&asked) && command.contains("gs2pose"), "{command}");
 }
 
 #[test]
@@ -143,6 +177,11 @@ fn nocs_data_from_real_frames_cuts_gt_consistent_crops_of_the_frames_kept() {
         // Nearest-pixel sampling and 8-bit NOCS: within about a crop pixel (0.7 measured).
         assert!(worst_px < 1.5, "{}: a NOCS value projects {worst_px:.2} crop pixels from its pixel", pair[0][2]);
     }
+    // A net trained on these crops must not be scored on this frame.
+    let manifest = manifest(&out);
+    assert_eq!(manifest["source"], "dataset", "{manifest:#}");
+    assert_eq!(manifest["frames_used"], serde_json::json!([{"scene_id": 2, "im_id": 773}]), "{manifest:#}");
+    assert_eq!(manifest["total_samples"].as_u64(), Some(rows.len() as u64));
 }
 
 #[test]

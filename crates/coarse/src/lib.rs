@@ -27,8 +27,8 @@ pub use nocs::{CropWindow, NocsBox, NocsImage};
 pub use templates::{MatchOptions, TemplateBank, TemplateHypothesis, TemplateObservation, TemplateOptions};
 pub use pnp::{solve_pnp_ransac, PoseHypothesis, RansacOptions, RansacResult};
 pub use posenet::{
-    find_runtime_library, prefer_runtime_library, runtime_library_in, NocsPrediction, PoseNet, FORMAT_VERSION, META_CROP_SCALE, META_FORMAT, META_INPUT_SIZE, META_NOCS_BOXES, META_OBJECT_IDS, META_RGB_MEAN,
-    META_RGB_STD,
+    find_runtime_library, prefer_runtime_library, runtime_library_in, NocsPrediction, PoseNet, TrainingSource, FORMAT_VERSION, META_CROP_SCALE, META_FORMAT, META_INPUT_SIZE, META_NOCS_BOXES, META_OBJECT_IDS, META_RGB_MEAN,
+    META_RGB_STD, META_TRAINING_COMMAND, META_TRAINING_DATA,
 };
 
 /// Options of [`estimate_coarse`].

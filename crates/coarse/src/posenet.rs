@@ -7,7 +7,20 @@
 //! - input `obj_index`: i64 `[1]`, the object's position in `gs2pose.object_ids`;
 //! - output `nocs`: f32 `[1, 3, S, S]`, NOCS values in [0, 1];
 //! - output `confidence` (optional): f32 `[1, 1, S, S]`, probabilities;
-//! - the metadata keys `META_*` below, values as strings (JSON where noted).
+//! - the metadata keys `META_*` below, values as strings (JSON where noted);
+//!   all are required but the provenance keys [`META_TRAINING_DATA`] and
+//!   [`META_TRAINING_COMMAND`], which models exported before them lack.
+//!
+//! Provenance: `gs2pose.training_data` is a JSON object
+//! `{"data": [manifest, …], "crops_used": N, "object_ids": […]}`, one
+//! manifest per training folder: the `manifest.json` that `gs2pose
+//! nocs-data` wrote there (`synth::NocsDataManifest`: `"source": "models"`
+//! for crops of the object models, `"dataset"` for crops of real annotated
+//! frames, listed in its `frames_used`), or `{"source": "unknown", "path":
+//! …}` for a folder without one. A net whose data has a `"dataset"`
+//! manifest must not be scored on those frames. `gs2pose.training_command`
+//! is the training command line. Either may be `"unknown"` (an export with
+//! `--allow-unknown-provenance` of a checkpoint that lacks it).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -37,6 +50,11 @@ pub const META_CROP_SCALE: &str = "gs2pose.crop_scale";
 /// metres: the box each object's NOCS values are normalised to.
 pub const META_NOCS_BOXES: &str = "gs2pose.nocs_boxes_m";
 
+/// JSON object: what the net was trained on (see the module docs). Optional.
+pub const META_TRAINING_DATA: &str = "gs2pose.training_data";
+/// The command line that trained the net. Optional.
+pub const META_TRAINING_COMMAND: &str = "gs2pose.training_command";
+
 const INPUT_IMAGE: &str = "image";
 const INPUT_OBJ_INDEX: &str = "obj_index";
 const OUTPUT_NOCS: &str = "nocs";
@@ -51,6 +69,34 @@ pub struct NocsPrediction {
     pub mask: bop::Mask,
 }
 
+/// What a net's [`META_TRAINING_DATA`] says it learned from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TrainingSource {
+    /// Crops of the object models alone: every manifest says `"models"`.
+    ModelsOnly,
+    /// Some crops came from real annotated frames: a manifest says `"dataset"`.
+    RealFrames,
+    /// The key is missing, `"unknown"` or unreadable, or a training folder
+    /// had no manifest.
+    Unknown,
+}
+
+impl TrainingSource {
+    /// The source a [`META_TRAINING_DATA`] value (`None`: absent) tells.
+    pub fn of(training_data: Option<&str>) -> Self {
+        let Some(value) = training_data.and_then(|text| serde_json::from_str::<serde_json::Value>(text).ok()) else { return Self::Unknown };
+        let Some(folders) = value.get("data").and_then(|d| d.as_array()).filter(|d| !d.is_empty()) else { return Self::Unknown };
+        let sources: Vec<Option<&str>> = folders.iter().map(|f| f.get("source").and_then(|s| s.as_str())).collect();
+        if sources.contains(&Some("dataset")) {
+            Self::RealFrames
+        } else if sources.iter().all(|&s| s == Some("models")) {
+            Self::ModelsOnly
+        } else {
+            Self::Unknown
+        }
+    }
+}
+
 /// A loaded Pose-Unet.
 pub struct PoseNet {
     path: PathBuf,
@@ -62,6 +108,8 @@ pub struct PoseNet {
     crop_scale: f64,
     nocs_boxes: BTreeMap<u32, NocsBox>,
     has_confidence: bool,
+    training_data: Option<String>,
+    training_command: Option<String>,
 }
 
 impl std::fmt::Debug for PoseNet {
@@ -118,8 +166,31 @@ impl PoseNet {
             .into_iter()
             .map(|(id, [lo, hi])| Ok((id, NocsBox::new(Vector3::from(lo), Vector3::from(hi)).map_err(|e| bad(META_NOCS_BOXES, format!("object {id}: {e}")))?)))
             .collect::<Result<BTreeMap<_, _>>>()?;
+        let training_data = metadata.custom(META_TRAINING_DATA);
+        let training_command = metadata.custom(META_TRAINING_COMMAND);
         drop(metadata);
-        Ok(Self { path: path.into(), session, input_size, object_ids, rgb_mean, rgb_std, crop_scale, nocs_boxes, has_confidence })
+        Ok(Self { path: path.into(), session, input_size, object_ids, rgb_mean, rgb_std, crop_scale, nocs_boxes, has_confidence, training_data, training_command })
+    }
+
+    /// The ONNX file it was loaded from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// [`META_TRAINING_DATA`] as stored (JSON, or `"unknown"`); `None` for
+    /// a model exported without it.
+    pub fn training_data(&self) -> Option<&str> {
+        self.training_data.as_deref()
+    }
+
+    /// [`META_TRAINING_COMMAND`] as stored; `None` for a model exported without it.
+    pub fn training_command(&self) -> Option<&str> {
+        self.training_command.as_deref()
+    }
+
+    /// Whether [`Self::training_data`] shows real frames among the training crops.
+    pub fn training_source(&self) -> TrainingSource {
+        TrainingSource::of(self.training_data())
     }
 
     /// Side of the square input, pixels.
@@ -265,4 +336,21 @@ pub fn runtime_library_in(package_dir: &Path) -> Result<PathBuf> {
         .unwrap_or_default();
     candidates.sort();
     candidates.pop().ok_or_else(|| CoarseError::RuntimeMissing { searched: format!("no libonnxruntime.so* in {}", capi.display()) })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TrainingSource;
+
+    #[test]
+    fn one_dataset_manifest_among_the_folders_means_real_frames() {
+        let of = |text: &str| TrainingSource::of(Some(text));
+        assert_eq!(of(r#"{"data": [{"source": "models"}, {"source": "dataset", "frames_used": []}]}"#), TrainingSource::RealFrames);
+        assert_eq!(of(r#"{"data": [{"source": "models"}, {"source": "models"}]}"#), TrainingSource::ModelsOnly);
+        // A folder without a manifest may have held anything.
+        assert_eq!(of(r#"{"data": [{"source": "models"}, {"source": "unknown", "path": "/x"}]}"#), TrainingSource::Unknown);
+        assert_eq!(of(r#"{"data": []}"#), TrainingSource::Unknown);
+        assert_eq!(of("unknown"), TrainingSource::Unknown);
+        assert_eq!(TrainingSource::of(None), TrainingSource::Unknown);
+    }
 }

@@ -2,6 +2,8 @@
 coarse crate's tests: `nocs` is the (normalised) RGB input itself and
 `confidence` the mask channel, so a test can check where each crop pixel was
 sampled from. Usage: python3 make_tiny_posenet.py OUT.onnx SIZE
+[TRAINING_DATA TRAINING_COMMAND] (the optional provenance keys; without
+them the model is as exports before those keys were).
 """
 import json
 import sys
@@ -10,7 +12,7 @@ import onnx
 from onnx import TensorProto, helper
 
 
-def main(out_path: str, size: int) -> None:
+def main(out_path: str, size: int, provenance: list[str]) -> None:
     const = lambda name, values: helper.make_tensor(name, TensorProto.INT64, [len(values)], values)
     nodes = [
         helper.make_node("Slice", ["image", "rgb_start", "rgb_end", "channel_axis"], ["rgb"]),
@@ -51,10 +53,12 @@ def main(out_path: str, size: int) -> None:
         "gs2pose.crop_scale": "1.5",
         "gs2pose.nocs_boxes_m": json.dumps({"1": [[-0.04, -0.04, -0.04], [0.04, 0.04, 0.04]]}),
     }
+    if provenance:
+        metadata["gs2pose.training_data"], metadata["gs2pose.training_command"] = provenance
     helper.set_model_props(model, metadata)
     onnx.checker.check_model(model)
     onnx.save(model, out_path)
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], int(sys.argv[2]))
+    main(sys.argv[1], int(sys.argv[2]), sys.argv[3:5])

@@ -6,14 +6,19 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use coarse::{CoarseError, CropWindow, PoseNet};
+use coarse::{CoarseError, CropWindow, PoseNet, TrainingSource};
 
 const SIZE: u32 = 32;
 
 fn tiny_model(dir: &Path) -> PathBuf {
+    tiny_model_with(dir, &[])
+}
+
+/// `provenance`: none, or the training data and command metadata values.
+fn tiny_model_with(dir: &Path, provenance: &[&str]) -> PathBuf {
     let path = dir.join("tiny_posenet.onnx");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/make_tiny_posenet.py");
-    let status = Command::new("python3").arg(&script).arg(&path).arg(SIZE.to_string()).status().expect("python3 runs");
+    let status = Command::new("python3").arg(&script).arg(&path).arg(SIZE.to_string()).args(provenance).status().expect("python3 runs");
     assert!(status.success(), "{} failed; it needs `pip install onnx`", script.display());
     path
 }
@@ -92,4 +97,22 @@ fn a_corrupt_model_is_an_error() {
     std::fs::write(&path, b"this is not a protobuf").unwrap();
     let err = PoseNet::load(&path).unwrap_err();
     assert!(matches!(err, CoarseError::ModelCorrupt { .. }), "{err}");
+}
+
+#[test]
+fn a_model_with_the_provenance_keys_exposes_them_as_stored() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = r#"{"data": [{"source": "models", "models_dir": "/m", "total_samples": 6}], "crops_used": 6, "object_ids": [1, 5]}"#;
+    let command = "python -m gs2pose_training.train --data '/crops a' --objects 1,5";
+    let net = PoseNet::load(&tiny_model_with(dir.path(), &[data, command])).expect("load");
+    assert_eq!((net.training_data(), net.training_command()), (Some(data), Some(command)));
+    assert_eq!(net.training_source(), TrainingSource::ModelsOnly);
+}
+
+#[test]
+fn a_model_without_the_provenance_keys_still_loads() {
+    let dir = tempfile::tempdir().unwrap();
+    let net = PoseNet::load(&tiny_model(dir.path())).expect("a model exported before the provenance keys loads");
+    assert_eq!((net.training_data(), net.training_command()), (None, None));
+    assert_eq!(net.training_source(), TrainingSource::Unknown);
 }

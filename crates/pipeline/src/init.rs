@@ -8,7 +8,7 @@ use std::path::Path;
 use std::str::FromStr;
 
 use bop::{Mask, ResultRow};
-use coarse::{CoarseOptions, CoarsePose, PoseNet};
+use coarse::{CoarseOptions, CoarsePose, PoseNet, TrainingSource};
 use lie::{Intrinsics, Se3, So3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -153,6 +153,19 @@ pub struct CoarseInit {
 impl CoarseInit {
     pub fn load(path: &Path) -> Result<Self> {
         Ok(Self { net: PoseNet::load(path)?, options: CoarseOptions::default() })
+    }
+
+    /// One line for the log: the model file and whether its training data
+    /// names real frames, on which its scores would not be valid.
+    pub fn provenance_note(&self) -> String {
+        let path = self.net.path().display();
+        match self.net.training_source() {
+            TrainingSource::ModelsOnly => format!("coarse model {path}: trained on crops of the object models only, no real frames"),
+            TrainingSource::RealFrames => format!(
+                "coarse model {path}: warning: trained on crops of real annotated frames (a `\"source\": \"dataset\"` manifest in its gs2pose.training_data): scores on those frames are not valid"
+            ),
+            TrainingSource::Unknown => format!("coarse model {path}: training data unknown (gs2pose.training_data missing or incomplete): it may have seen real frames"),
+        }
     }
 
     /// The coarse pose of `obj_id` inside the image's mask.

@@ -10,7 +10,8 @@
 //!   an existing dataset, as bop_toolkit's `calc_gt_masks`/`calc_gt_info`;
 //! - [`generate_nocs_data`]: Pose-Unet training crops of such frames, each
 //!   randomised ([`randomise`]: backgrounds, occluders, box jitter, mask
-//!   noise, camera degradations) so that they transfer to real frames;
+//!   noise, camera degradations) so that they transfer to real frames, and
+//!   the [`NocsDataManifest`] that says what a folder of crops was made from;
 //! - [`overlay`] / [`write_overlays`]: those masks and boxes drawn on the
 //!   frames, for a person to check.
 //!
@@ -27,6 +28,7 @@ mod layout;
 mod masks;
 mod models;
 pub mod nocs_data;
+mod nocs_manifest;
 pub mod randomise;
 mod raster;
 mod shade;
@@ -41,6 +43,7 @@ pub use layout::PoseRanges;
 pub use masks::{compute_masks, frame_gt, MasksSummary};
 pub use models::{copy_models, load_models, model_path, models_info};
 pub use nocs_data::{cut_crop, generate_nocs_data, generate_real_nocs_data, object_nocs, NocsCrop, NocsDataConfig, NocsDataSummary, RealNocsConfig};
+pub use nocs_manifest::{NocsDataManifest, NocsDataSource, RandomisationSettings, MANIFEST_FILE};
 pub use randomise::{CropBackground, CropRandomisation};
 pub use raster::{rasterize, GBuffer, Instance, Model};
 pub use shade::{shade, Light};

@@ -8,7 +8,9 @@
 //! Written to `out_dir`: `rgb/`, `mask/` and `nocs/` PNGs of `size`² pixels
 //! and `samples.csv` (`rgb,mask,nocs,obj_id,visib_fract`, paths relative to
 //! `out_dir`; real crops add `scene_id,im_id`), the layout
-//! `python/training/gs2pose_training/dataset.py` reads.
+//! `python/training/gs2pose_training/dataset.py` reads. `gs2pose nocs-data`
+//! adds `manifest.json` ([`NocsDataManifest`](crate::NocsDataManifest)):
+//! what the crops were made from.
 //! A NOCS value is the object-frame point normalised into the object's
 //! `models_info.json` box, `n = (p − min)/size` (`coarse::NocsBox::nocs`),
 //! stored as `round(255·n)`; pixels off the visible object are 0.
@@ -95,6 +97,9 @@ pub struct NocsDataSummary {
     pub frames: usize,
     /// Crops written per object id.
     pub samples: BTreeMap<u32, usize>,
+    /// The real frames that gave at least one crop, in the order read
+    /// (none for synthetic crops).
+    pub frames_used: Vec<FrameId>,
 }
 
 /// Frames rendered per object and crop asked for, at most: frames where an
@@ -113,7 +118,7 @@ pub fn generate_nocs_data(config: &NocsDataConfig, on_frame: impl Fn(usize, usiz
     let info = models_info(&config.scene.models_dir)?;
     let assets = Assets::load(&config.scene, &info)?;
     let mut writer = CropWriter::create(&config.scene.out_dir, "")?;
-    let mut summary = NocsDataSummary { frames: 0, samples: assets.target_ids().map(|id| (id, 0)).collect() };
+    let mut summary = NocsDataSummary { frames: 0, samples: assets.target_ids().map(|id| (id, 0)).collect(), frames_used: Vec::new() };
     let budget = FRAMES_PER_SAMPLE * config.samples_per_object;
     let done = AtomicUsize::new(0);
     while summary.frames < budget && summary.samples.values().any(|&n| n < config.samples_per_object) {
@@ -281,7 +286,7 @@ pub fn generate_real_nocs_data(dataset: &Dataset, config: &RealNocsConfig, mut o
     }
     let wanted = |obj_id: u32| config.objects.is_empty() || config.objects.contains(&obj_id);
     let mut writer = CropWriter::create(&config.out_dir, ",scene_id,im_id")?;
-    let mut summary = NocsDataSummary { frames: 0, samples: BTreeMap::new() };
+    let mut summary = NocsDataSummary::default();
     for (done, frame) in frames.iter().enumerate() {
         let camera = frame.camera()?;
         let rgb = frame.rgb()?;
@@ -321,6 +326,9 @@ pub fn generate_real_nocs_data(dataset: &Dataset, config: &RealNocsConfig, mut o
                 let window = if copy == 0 { bbox } else { jitter_box(&bbox, 0.1, [0.85, 1.15], camera.width, camera.height, &mut rng) };
                 let crop = cut_crop(&rgb, &mask, &nocs, &window, config.crop_scale, config.size);
                 *summary.samples.entry(gt.obj_id).or_default() += 1;
+                if summary.frames_used.last() != Some(&frame.id()) {
+                    summary.frames_used.push(frame.id());
+                }
                 writer.write(&Sample { obj_id: gt.obj_id, visib_fract, crop }, &format!(",{},{}", frame.scene_id, frame.im_id))?;
             }
         }

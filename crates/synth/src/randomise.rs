@@ -22,7 +22,8 @@ use crate::error::{Result, SynthError};
 use crate::nocs_data::NocsCrop;
 
 /// What a synthetic crop shows around the object.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum CropBackground {
     /// The rendered scene, where the background plane is replaced by a
     /// procedural texture with probability [`CropRandomisation::background_p`].
@@ -36,7 +37,7 @@ pub enum CropBackground {
 /// with its own probability; [`Default`] turns all of them on,
 /// [`CropRandomisation::off`] turns all off (the crops are then exactly the
 /// rendered ones).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct CropRandomisation {
     /// What the crop shows around the object.
     pub background: CropBackground,
