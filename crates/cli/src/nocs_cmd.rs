@@ -1,7 +1,7 @@
 //! `gs2pose nocs-data`: Pose-Unet training crops, a thin shell over
 //! `synth::generate_nocs_data` (synthetic frames from meshes) and
-//! `synth::generate_real_nocs_data` (real posed BOP frames, `--dataset`),
-//! which writes `synth::NocsDataManifest` beside the crops.
+//! `synth::generate_real_nocs_data` (real posed BOP frames, `--dataset`);
+//! it adds `manifest.json` (`synth::NocsDataManifest`) beside the crops.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};

@@ -74,8 +74,9 @@ pub struct NocsPrediction {
 pub enum TrainingSource {
     /// Crops of the object models alone: every manifest says `"models"`.
     ModelsOnly,
-    /// Some crops came from real annotated frames: a manifest says `"dataset"`.
-    RealFrames,
+    /// Some crops came from real annotated frames: a manifest says
+    /// `"dataset"`; `frames` counts the `frames_used` of such manifests.
+    RealFrames { frames: usize },
     /// The key is missing, `"unknown"` or unreadable, or a training folder
     /// had no manifest.
     Unknown,
@@ -88,7 +89,8 @@ impl TrainingSource {
         let Some(folders) = value.get("data").and_then(|d| d.as_array()).filter(|d| !d.is_empty()) else { return Self::Unknown };
         let sources: Vec<Option<&str>> = folders.iter().map(|f| f.get("source").and_then(|s| s.as_str())).collect();
         if sources.contains(&Some("dataset")) {
-            Self::RealFrames
+            let frames = folders.iter().filter(|f| f.get("source").and_then(|s| s.as_str()) == Some("dataset")).filter_map(|f| f.get("frames_used")?.as_array().map(Vec::len)).sum();
+            Self::RealFrames { frames }
         } else if sources.iter().all(|&s| s == Some("models")) {
             Self::ModelsOnly
         } else {
@@ -345,7 +347,8 @@ mod tests {
     #[test]
     fn one_dataset_manifest_among_the_folders_means_real_frames() {
         let of = |text: &str| TrainingSource::of(Some(text));
-        assert_eq!(of(r#"{"data": [{"source": "models"}, {"source": "dataset", "frames_used": []}]}"#), TrainingSource::RealFrames);
+        let real = r#"{"data": [{"source": "models"}, {"source": "dataset", "frames_used": [{"scene_id": 2, "im_id": 3}, {"scene_id": 2, "im_id": 4}]}]}"#;
+        assert_eq!(of(real), TrainingSource::RealFrames { frames: 2 });
         assert_eq!(of(r#"{"data": [{"source": "models"}, {"source": "models"}]}"#), TrainingSource::ModelsOnly);
         // A folder without a manifest may have held anything.
         assert_eq!(of(r#"{"data": [{"source": "models"}, {"source": "unknown", "path": "/x"}]}"#), TrainingSource::Unknown);

@@ -161,8 +161,8 @@ impl CoarseInit {
         let path = self.net.path().display();
         match self.net.training_source() {
             TrainingSource::ModelsOnly => format!("coarse model {path}: trained on crops of the object models only, no real frames"),
-            TrainingSource::RealFrames => format!(
-                "coarse model {path}: warning: trained on crops of real annotated frames (a `\"source\": \"dataset\"` manifest in its gs2pose.training_data): scores on those frames are not valid"
+            TrainingSource::RealFrames { frames } => format!(
+                "coarse model {path}: warning: trained on crops of {frames} real annotated frames (the `frames_used` of a `\"source\": \"dataset\"` manifest in its gs2pose.training_data): scores on those frames are not valid"
             ),
             TrainingSource::Unknown => format!("coarse model {path}: training data unknown (gs2pose.training_data missing or incomplete): it may have seen real frames"),
         }
