@@ -25,21 +25,33 @@
 //! | defaults, crop ≤ 320 px (not downscaled)   | 4.02 / 4.00 | 0.88 / 2.95 | 1.67 / 2.27 | 0.20 / 0.57 |
 //! | defaults, step adaptation                  | 1.68 / 1.84 | 2.93 / 1.22 | 0.73 / 1.00 | 0.35 / 1.42 |
 //! | 175 iterations, step adaptation            | 0.37 / 4.27 | 0.08 / 4.88 | 0.18 / 1.29 | not run     |
+//! | the same, colour L1 on every masked pixel  | 0.38 / 4.02 | 0.11 / 4.53 | 0.16 / 0.67 | 0.09 / 1.99 |
+//! | the same, crop ≤ 320 px (not downscaled)   | 0.07 / 0.81 | 0.12 / 0.16 | 0.02 / 0.64 | 0.08 / 0.24 |
 //!
+//! The last row (at 8d00b9b) passes: with a native-resolution crop, step
+//! adaptation and the reference's 175 iterations, every pose ends within
+//! 0.12° and 0.81 mm (0.11–0.80 mm of it along the ray, farther than the
+//! truth). At the 128² crop the same schedule leaves 1.3–4.9 mm: what is
+//! left there is the downscaled crop's model (each splat widened by the
+//! box filter's variance before compositing makes a silhouette that is a
+//! little larger than the frame's pixels averaged down), not the loss's
+//! L1 mask, which the row above it rules out.
 //! Also tried at 30 iterations and found no better: the pose's learning
 //! rates decaying to 10 % or 3 % over the schedule (1.6–2.8° / 2.8–3.7 mm,
 //! 2.7–4.6° / 3.7–5.9 mm: too short a reach from 10°), and the colour L1
 //! on every pixel instead of those rendered opaque (0.4–1.5° / 0.8–3.3 mm).
 //! The translations still move by about a millimetre per step at the end:
 //! the schedule is too short to settle at the translation rates that bring
-//! a coarse start home. Rendering the crop at the frame's resolution (no
-//! downscale, 2–7× the pixels) is no better: what is left is the schedule,
-//! not the downscaled crop. Rates that follow the gradient's sign
+//! a coarse start home. At 30 iterations, rendering the crop at the frame's
+//! resolution (no downscale, 2–7× the pixels) is no better: the schedule is
+//! too short either way. Rates that follow the gradient's sign
 //! (`refine::StepAdaptation`) bring every translation under 2 mm at 30
 //! iterations but one rotation to 2.9°; at 175 the rotations settle under
-//! 0.4° and the translations end 1.3–4.9 mm off, about where they end at
-//! fixed rates: the loss's minimum lies there, not the steps' size. `GS2POSE_CONVERGENCE_ITERS=N`,
+//! 0.4° and, at 128², the translations end 1.3–4.9 mm off, about where they
+//! end at fixed rates: the downscaled crop's loss has its minimum there
+//! (see below the table). `GS2POSE_CONVERGENCE_ITERS=N`,
 //! `GS2POSE_CONVERGENCE_ADAPT=1`, `GS2POSE_CONVERGENCE_CROP_SIDE=PX`,
+//! `GS2POSE_CONVERGENCE_L1_ALL=1` (the colour L1 on every masked pixel),
 //! `GS2POSE_CONVERGENCE_FILTER_DOWNSCALE=0|1` and
 //! `GS2POSE_CONVERGENCE_OUTLIERS_AFTER=PHASE|none` change those settings.
 
@@ -83,9 +95,11 @@ fn run(depth: bool, options: &PipelineOptions) -> Vec<(f64, f64)> {
         let estimate = estimator.estimate(model, &image, Init::Pose(start), options).unwrap();
         let re = estimate.cam_from_obj.rotation.angle_to(&truth.rotation).to_degrees();
         let te = (estimate.cam_from_obj.translation - truth.translation).norm() * 1e3;
+        // Positive: farther from the camera than the truth, along its ray.
+        let along_ray = (estimate.cam_from_obj.translation - truth.translation).dot(&truth.translation.normalize()) * 1e3;
         let width = mask.chunks(640).map(|row| row.iter().filter(|&&m| m).count()).max().unwrap_or(0);
         let iterations: Vec<u32> = estimate.stages.iter().map(|s| s.iterations).collect();
-        eprintln!("pose {i}: {width} px wide; {re:.2}° {te:.2} mm, refine {:.1} s, iterations {iterations:?}", estimate.refine_seconds.unwrap_or(0.0));
+        eprintln!("pose {i}: {width} px wide; {re:.2}° {te:.2} mm ({along_ray:+.2} mm along the ray), refine {:.1} s, iterations {iterations:?}", estimate.refine_seconds.unwrap_or(0.0));
         errors.push((re, te));
     }
     errors
@@ -98,6 +112,9 @@ fn options() -> PipelineOptions {
     }
     if std::env::var("GS2POSE_CONVERGENCE_ADAPT").is_ok_and(|v| v == "1") {
         options.refine.step_adaptation = Some(refine::StepAdaptation::default());
+    }
+    if std::env::var("GS2POSE_CONVERGENCE_L1_ALL").is_ok_and(|v| v == "1") {
+        options.refine.loss.min_rendered_alpha = None;
     }
     if let Ok(v) = std::env::var("GS2POSE_CONVERGENCE_CROP_SIDE") {
         options.refine.max_crop_side = v.parse().unwrap();
