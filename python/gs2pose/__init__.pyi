@@ -145,6 +145,11 @@ class PoseNet:
     ONNX Runtime is loaded on first use from ``ORT_DYLIB_PATH``, else from the
     ``onnxruntime`` package of the running interpreter, else from the one
     that ``python3`` imports (``pip install onnxruntime==1.31.1``).
+
+    What it learned from is in ``training_data``, ``training_command``,
+    ``training_source`` and ``training_frames``: a net that saw real annotated
+    frames must not be scored on them. ``Estimator.estimate`` writes
+    ``gs2pose run``'s line about it to stderr the first time it uses the net.
     """
 
     @staticmethod
@@ -162,6 +167,29 @@ class PoseNet:
     @property
     def input_size(self) -> int:
         """Side in pixels of the square crop the net reads."""
+    @property
+    def training_data(self) -> Optional[str]:
+        """The ``gs2pose.training_data`` metadata as stored: JSON of the
+        ``manifest.json`` of each crop folder the net was trained from
+        (``"source": "models"`` for crops of the object models, ``"dataset"``
+        for crops of real annotated frames, listed in its ``frames_used``), or
+        ``"unknown"``; None for a model exported without it."""
+    @property
+    def training_command(self) -> Optional[str]:
+        """The ``gs2pose.training_command`` metadata: the command line that
+        trained the net, or ``"unknown"``; None for a model exported without
+        it."""
+    @property
+    def training_source(self) -> Literal["models", "real_frames", "unknown"]:
+        """What ``training_data`` tells: ``"models"`` (crops of the object
+        models only), ``"real_frames"`` (some crops came from real annotated
+        frames: scores on those frames are not valid) or ``"unknown"`` (no or
+        unreadable ``training_data``, or a crop folder without a manifest: it
+        may have seen real frames)."""
+    @property
+    def training_frames(self) -> Optional[int]:
+        """How many real annotated frames the net was trained on when
+        ``training_source`` is ``"real_frames"``, else None."""
     def nocs_box(self, obj_id: int) -> Optional[Tuple[_Vec3, _Vec3]]:
         """The box, (min, max) corners in the object's frame in mm, that the
         net's NOCS values of ``obj_id`` are normalised to; pass it as
@@ -472,7 +500,10 @@ class DatasetRunner:
         """``options`` are ``gs2pose run``'s flags as keywords (``crop_side=32``
         for ``--crop-side 32``, ``no_depth=True`` for ``--no-depth``, a list
         for a comma list), but ``out`` and ``log``, which each ``run`` gets.
-        ValueError for a bad option, with ``gs2pose run``'s message."""
+        ValueError for a bad option, with ``gs2pose run``'s message. With a
+        Pose-Unet (``coarse="posenet"`` or ``"both"``, ``coarse_model=FILE``)
+        it writes ``gs2pose run``'s line on the net's training data to
+        stderr."""
     @staticmethod
     def from_args(args: Sequence[str]) -> "DatasetRunner":
         """A runner from a ``gs2pose run`` command line (without ``run``); its

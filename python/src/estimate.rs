@@ -190,7 +190,11 @@ impl PyEstimator {
         let source: CoarseSource = coarse.parse().map_err(|e| PyValueError::new_err(format!("coarse: {e}")))?;
         let mut net = match (source, posenet) {
             (CoarseSource::Templates, _) => None,
-            (_, Some(net)) => Some(net.try_borrow_mut()?),
+            (_, Some(net)) => {
+                let mut net = net.try_borrow_mut()?;
+                net.note_provenance_once(py);
+                Some(net)
+            }
             (_, None) => {
                 return Err(PyValueError::new_err(format!("coarse=\"{coarse}\" needs posenet=PoseNet")))
             }

@@ -4,6 +4,7 @@
 
 use std::path::PathBuf;
 
+use coarse::TrainingSource;
 use pipeline::CoarseInit;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -25,10 +26,18 @@ type Corner = (f64, f64, f64);
 /// ``ORT_DYLIB_PATH``, else from the ``onnxruntime`` package of the running
 /// interpreter, else from the one ``python3`` imports (``pip install
 /// onnxruntime==1.31.1``).
+///
+/// What it learned from is in ``training_data``, ``training_command``,
+/// ``training_source`` and ``training_frames``: a net that saw real
+/// annotated frames must not be scored on them. ``Estimator.estimate``
+/// writes ``gs2pose run``'s line about it to stderr the first time it
+/// uses the net.
 #[pyclass(module = "gs2pose", name = "PoseNet")]
 pub struct PyPoseNet {
     pub(crate) coarse: CoarseInit,
     path: PathBuf,
+    /// Once per net, not per target: `estimate` runs once per object.
+    provenance_noted: bool,
 }
 
 #[pymethods]
@@ -43,7 +52,7 @@ impl PyPoseNet {
             coarse::prefer_runtime_library(library);
         }
         let coarse = py.detach(|| CoarseInit::load(&path)).py()?;
-        Ok(Self { coarse, path })
+        Ok(Self { coarse, path, provenance_noted: false })
     }
 
     /// The ONNX file it was loaded from.
@@ -62,6 +71,49 @@ impl PyPoseNet {
     #[getter]
     fn input_size(&self) -> u32 {
         self.coarse.net.input_size()
+    }
+
+    /// The ``gs2pose.training_data`` metadata as stored: JSON of the
+    /// ``manifest.json`` of each crop folder the net was trained from
+    /// (``"source": "models"`` for crops of the object models,
+    /// ``"dataset"`` for crops of real annotated frames, listed in its
+    /// ``frames_used``), or ``"unknown"``; None for a model exported
+    /// without it.
+    #[getter]
+    fn training_data(&self) -> Option<String> {
+        self.coarse.net.training_data().map(str::to_owned)
+    }
+
+    /// The ``gs2pose.training_command`` metadata: the command line that
+    /// trained the net, or ``"unknown"``; None for a model exported without
+    /// it.
+    #[getter]
+    fn training_command(&self) -> Option<String> {
+        self.coarse.net.training_command().map(str::to_owned)
+    }
+
+    /// What ``training_data`` tells: ``"models"`` (crops of the object
+    /// models only), ``"real_frames"`` (some crops came from real annotated
+    /// frames: scores on those frames are not valid) or ``"unknown"`` (no
+    /// or unreadable ``training_data``, or a crop folder without a
+    /// manifest: it may have seen real frames).
+    #[getter]
+    fn training_source(&self) -> &'static str {
+        match self.coarse.net.training_source() {
+            TrainingSource::ModelsOnly => "models",
+            TrainingSource::RealFrames { .. } => "real_frames",
+            TrainingSource::Unknown => "unknown",
+        }
+    }
+
+    /// How many real annotated frames the net was trained on when
+    /// ``training_source`` is ``"real_frames"``, else None.
+    #[getter]
+    fn training_frames(&self) -> Option<usize> {
+        match self.coarse.net.training_source() {
+            TrainingSource::RealFrames { frames } => Some(frames),
+            _ => None,
+        }
     }
 
     /// The box, (min, max) corners in the object's frame in mm, that the
@@ -158,6 +210,28 @@ impl PyPoseNet {
             self.coarse.net.input_size()
         )
     }
+}
+
+impl PyPoseNet {
+    /// `CoarseInit::provenance_note` on the first call, as `gs2pose run`
+    /// prints it before a run.
+    pub(crate) fn note_provenance_once(&mut self, py: Python<'_>) {
+        if !self.provenance_noted {
+            self.provenance_noted = true;
+            write_stderr(py, &self.coarse.provenance_note());
+        }
+    }
+}
+
+/// A line on Python's `sys.stderr` rather than the process's: that is what a
+/// notebook shows and what `contextlib.redirect_stderr` and pytest capture.
+/// A log line must not fail the work it describes, so a missing or broken
+/// `sys.stderr` (pythonw) is ignored.
+pub(crate) fn write_stderr(py: Python<'_>, line: &str) {
+    let _ = py
+        .import("sys")
+        .and_then(|sys| sys.getattr("stderr"))
+        .and_then(|stderr| stderr.call_method1("write", (format!("{line}\n"),)));
 }
 
 /// The ONNX Runtime library of the ``onnxruntime`` package this interpreter

@@ -16,6 +16,7 @@ use pyo3::types::{PyDict, PyList, PyTuple};
 use render::GpuContext;
 
 use crate::errors::IntoPyResult;
+use crate::posenet::write_stderr;
 
 /// `gs2pose run` over chosen images of a BOP split, in this process.
 ///
@@ -37,7 +38,10 @@ impl PyDatasetRunner {
     /// ``options`` are ``gs2pose run``'s flags as keywords (``crop_side=32``
     /// for ``--crop-side 32``, ``no_depth=True`` for ``--no-depth``, a list
     /// for a comma list), but ``out`` and ``log``, which each ``run`` gets.
-    /// ValueError for a bad option, with ``gs2pose run``'s message.
+    /// ValueError for a bad option, with ``gs2pose run``'s message. With a
+    /// Pose-Unet (``coarse="posenet"`` or ``"both"``, ``coarse_model=FILE``)
+    /// it writes ``gs2pose run``'s line on the net's training data to
+    /// stderr.
     #[new]
     #[pyo3(signature = (dataset, models, **options))]
     fn new(
@@ -155,7 +159,7 @@ impl PyDatasetRunner {
 
 impl PyDatasetRunner {
     fn from_command(py: Python<'_>, command: RunCommand) -> PyResult<Self> {
-        py.detach(|| {
+        let runner = py.detach(|| {
             let dataset = bop::Dataset::open(&command.run.dataset)?;
             let targets = command.targets(&dataset)?;
             let config = command.run.config(Vec::new())?;
@@ -169,7 +173,14 @@ impl PyDatasetRunner {
                 targets,
             })
         })
-        .py()
+        .py()?;
+        // Once per runner, as `gs2pose run` prints it once per run.
+        if let pipeline::InitSource::Coarse(stage) = &runner.config.init {
+            if let Some(posenet) = &stage.posenet {
+                write_stderr(py, &posenet.provenance_note());
+            }
+        }
+        Ok(runner)
     }
 }
 

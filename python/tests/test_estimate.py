@@ -5,6 +5,7 @@ hypotheses of the shipped models on the two real LM-O frames of
 assets/lmo, then the refiner; PoseNet on a tiny ONNX model with the
 Pose-Unet's signature."""
 
+import json
 import math
 import os
 import re
@@ -222,6 +223,18 @@ def posenet(tiny_posenet_path):
     return gs2pose.PoseNet.load(tiny_posenet_path)
 
 
+def tiny_posenet_with_provenance(folder, training_data, training_command="python -m gs2pose_training.train --data crops"):
+    """The tiny net with the `gs2pose.training_data` (a dict, as JSON, or a
+    string as stored) and `gs2pose.training_command` metadata keys."""
+    path = folder / "tiny_posenet_provenance.onnx"
+    text = training_data if isinstance(training_data, str) else json.dumps(training_data)
+    subprocess.run([sys.executable, str(TINY_POSENET_SCRIPT), str(path), "32", text, training_command], check=True, timeout=120)
+    return gs2pose.PoseNet.load(path)
+
+
+REAL_FRAMES = {"data": [{"source": "models"}, {"source": "dataset", "frames_used": [{"scene_id": 2, "im_id": i} for i in (3, 4, 9)]}]}
+
+
 @pytest.fixture(scope="module")
 def lmo_targets():
     """Every annotated instance of frames 402 and 773 of scene 2: the frame's
@@ -263,6 +276,30 @@ def test_posenet_reads_its_metadata(posenet, tiny_posenet_path):
     np.testing.assert_allclose(hi, [40.0] * 3)
     assert posenet.nocs_box(2) is None
     assert "objects [1, 5]" in repr(posenet)
+
+
+def test_a_posenet_exported_without_provenance_has_unknown_training_data(posenet):
+    assert posenet.training_data is None and posenet.training_command is None
+    assert posenet.training_source == "unknown" and posenet.training_frames is None
+
+
+@pytest.mark.parametrize(
+    "training_data, source, frames",
+    [
+        ({"data": [{"source": "models"}, {"source": "models"}]}, "models", None),
+        (REAL_FRAMES, "real_frames", 3),
+        # A crop folder without a manifest may have held real frames.
+        ({"data": [{"source": "models"}, {"source": "unknown", "path": "/crops"}]}, "unknown", None),
+        # What an export with --allow-unknown-provenance writes.
+        ("unknown", "unknown", None),
+    ],
+)  # fmt: skip
+def test_posenet_reads_its_training_data_and_command(tmp_path, training_data, source, frames):
+    net = tiny_posenet_with_provenance(tmp_path, training_data, "python -m gs2pose_training.train --data 'a b'")
+    stored = training_data if isinstance(training_data, str) else json.dumps(training_data)
+    assert net.training_data == stored
+    assert net.training_command == "python -m gs2pose_training.train --data 'a b'"
+    assert (net.training_source, net.training_frames) == (source, frames)
 
 
 def test_posenet_finds_onnxruntime_from_the_running_interpreter(tmp_path, tiny_posenet_path):
@@ -387,6 +424,22 @@ def test_both_sources_give_the_templates_and_the_nets_hypotheses(estimator, lmo_
         assert len(both["starts"]) == 3
     else:
         assert len(both["starts"]) == 3 + max(1, len(net_only["starts"]))
+
+
+def test_estimate_writes_the_nets_provenance_line_once_per_net(estimator, lmo_models, lmo_targets, tmp_path, capsys):
+    """As `gs2pose run` does once per run: on Python's stderr, the first
+    time a net is used, not once per target."""
+    net = tiny_posenet_with_provenance(tmp_path, REAL_FRAMES)
+    ape = next(t for t in lmo_targets if t["obj_id"] == 1)
+    capsys.readouterr()
+    for _ in range(2):
+        coarse_outcome(estimator, lmo_models, ape, ape["mask"], coarse="posenet", posenet=net, starts=1)
+    err = capsys.readouterr().err
+    assert err.count(f"coarse model {net.path}:") == 1, err
+    assert "trained on crops of 3 real annotated frames" in err and "scores on those frames are not valid" in err
+    # The templates alone use no net and say nothing of one.
+    coarse_outcome(estimator, lmo_models, ape, ape["mask"], starts=1)
+    assert "coarse model" not in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

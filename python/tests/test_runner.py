@@ -42,6 +42,20 @@ def test_bad_options_and_images_are_refused_with_gs2pose_runs_messages(runner, t
     assert not (tmp_path / "o.csv").exists()
 
 
+def test_a_runner_with_a_pose_unet_writes_its_provenance_line(tmp_path, capsys):
+    """What `gs2pose run --coarse posenet` prints before a run, once per runner."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "tiny_posenet.onnx"
+    script = REPO / "crates" / "coarse" / "tests" / "make_tiny_posenet.py"
+    subprocess.run([sys.executable, str(script), str(path), "32", json.dumps({"data": [{"source": "models"}]}), "train"], check=True, timeout=120)  # fmt: skip
+    capsys.readouterr()
+    gs2pose.DatasetRunner(LMO, MODELS, coarse="posenet", coarse_model=path, stages="none", objects=[1, 5])
+    err = capsys.readouterr().err
+    assert err == f"coarse model {path}: trained on crops of the object models only, no real frames\n", err
+
+
 def test_keywords_become_gs2pose_runs_flags():
     """A switch is there or not; a boolean flag with a value is told true or false."""
     from gs2pose import _gs2pose

@@ -17,7 +17,10 @@ into ONNX.
 The checkpoint, and so the ONNX export, records what the net learned from:
 `training_data` (the `manifest.json` that `gs2pose nocs-data` wrote in
 each `--data` folder, or `{"source": "unknown", "path": ...}` where there
-is none, the crops used and the object ids) and `training_command`.
+is none, the crops used and the object ids) and `training_command`. A
+folder whose manifest says `"source": "dataset"` (crops of real annotated
+frames) is named on stderr at the start, with the count of its frames: the
+net must not be scored on them.
 
 python -m gs2pose_training.train --data DIR [DIR ...] --objects 1,5,6 --boxes models_info.json --out pose_unet.onnx
 """
@@ -134,6 +137,20 @@ def training_data(folders: list[Path], repeat: list[int] | None, data: ConcatDat
     }
 
 
+def warn_of_real_frames(manifests: list[dict]) -> None:
+    """On stderr, before any step: each folder whose manifest says
+    `"source": "dataset"` holds crops of real annotated frames, and a score
+    of the net on any of them would be a score on its training data."""
+    for manifest in manifests:
+        if manifest.get("source") != "dataset":
+            continue
+        frames = len(manifest.get("frames_used") or [])
+        origin = ", ".join(str(manifest[key]) for key in ("dataset_dir", "split") if manifest.get(key) is not None)
+        print(f"warning: {manifest['path']}: crops of {frames} real annotated frames"
+              f"{f' ({origin})' if origin else ''}, its manifest.json's frames_used: the net will have seen them"
+              " and must not be scored on them", file=sys.stderr, flush=True)
+
+
 def training_command(argv: list[str]) -> str:
     """The command line of this module with the arguments `argv`, quoted
     so that a shell runs it again."""
@@ -178,6 +195,7 @@ def main() -> None:
               "boxes": boxes_from_models_info(args.boxes, object_ids),
               "training_data": training_data(args.data, args.repeat, data, object_ids),
               "training_command": training_command(sys.argv[1:])}
+    warn_of_real_frames(config["training_data"]["data"])
     checkpoint = args.out.with_suffix(args.out.suffix + ".pt")
 
     def save(step: int, recent: float) -> None:

@@ -195,6 +195,42 @@ def test_the_export_refuses_a_checkpoint_without_provenance_unless_allowed():
         assert (stored["gs2pose.training_data"], stored["gs2pose.training_command"]) == ("unknown", "unknown")
 
 
+def test_training_on_real_frames_warns_at_the_start(tmp_path, monkeypatch, capsys):
+    """A `--data` folder of crops of real annotated frames (`"source":
+    "dataset"`) is named on stderr, before the first step, with the count of
+    its frames; a folder of model crops beside it is not."""
+    from gs2pose_training import train
+
+    synthetic, real = tmp_path / "synthetic", tmp_path / "real"
+    write_crops(synthetic, [1, 5], nocs=10)
+    write_crops(real, [5, 1], nocs=200)
+    (synthetic / "manifest.json").write_text(json.dumps({"source": "models", "object_ids": [1, 5]}))
+    frames = [{"scene_id": 2, "im_id": i} for i in (3, 4, 9)]
+    (real / "manifest.json").write_text(json.dumps({"source": "dataset", "dataset_dir": "/bop/lmo", "split": "test", "frames_used": frames}))
+    info = {str(i): {"min_x": -40, "min_y": -40, "min_z": -40, "size_x": 80, "size_y": 80, "size_z": 80} for i in (1, 5)}
+    (tmp_path / "models_info.json").write_text(json.dumps(info))
+    argv = ["--data", str(synthetic), str(real), "--objects", "1,5", "--boxes", str(tmp_path / "models_info.json"),
+            "--out", str(tmp_path / "net.onnx"), "--steps", "1", "--batch", "2", "--width", "8", "--device", "cpu"]
+    monkeypatch.setattr(sys, "argv", ["train.py", *argv])
+    before_steps = []
+    loss_of = train.loss_of
+
+    def first_seeing_stderr(*args):
+        before_steps.append(capsys.readouterr().err)
+        return loss_of(*args)
+
+    monkeypatch.setattr(train, "loss_of", first_seeing_stderr)
+    train.main()
+    err = before_steps[0]
+    warnings = [line for line in err.splitlines() if line.startswith("warning:")]
+    assert len(warnings) == 1, err
+    assert warnings[0].startswith(f"warning: {real}: crops of 3 real annotated frames (/bop/lmo, test)"), warnings[0]
+    assert "must not be scored on them" in warnings[0]
+    # Without a dataset manifest, nothing is said.
+    train.warn_of_real_frames([{"source": "models", "path": str(synthetic)}, {"source": "unknown", "path": str(real)}])
+    assert capsys.readouterr().err == ""
+
+
 def test_masked_l1_ignores_pixels_outside_the_mask():
     nocs = torch.zeros(1, 3, 4, 4)
     target = torch.ones(1, 3, 4, 4)
