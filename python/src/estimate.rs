@@ -85,7 +85,7 @@ impl PyEstimator {
     /// ``stages``: "none" or a comma list of ``align`` (fit the start's
     /// translation to the mask's silhouette), ``icp``, ``camera``,
     /// ``object``, ``light``, ``realign`` (``align`` after the refiner).
-    /// ``iters``: the refiner's whole schedule (30 iterations by default, as ``gs2pose run``)
+    /// ``iters``: the refiner's whole schedule (60 iterations by default, as ``gs2pose run``)
     /// scaled to this many, each phase keeping its share; phases of stages
     /// that are off do not run.
     /// ``crop_side``: the longer side in pixels of the crop the refiner

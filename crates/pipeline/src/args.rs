@@ -118,8 +118,8 @@ pub struct EstimateArgs {
     pub filter_downscale: bool,
     /// The refiner's pose learning rates follow the gradient's sign per twist
     /// component: halved where it turns around, grown back while it holds
-    /// (`refine::StepAdaptation`). Off by default.
-    #[arg(long)]
+    /// (`refine::StepAdaptation`). On by default.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, value_name = "BOOL")]
     pub step_adaptation: bool,
     /// GS-ICP's starts besides the initial pose: `init` (none), or a comma
     /// list of `translation` (the first stage moves only the translation)
@@ -394,9 +394,12 @@ mod tests {
         let given_pose = EstimateArgs::default().options(false);
         assert_eq!(given_pose, PipelineOptions { stages: Stages::all(), ..PipelineOptions::default() });
         assert_eq!(EstimateArgs::default().options(true).stages, Stages::from_coarse());
-        let adapted = EstimateArgs { step_adaptation: true, iters: 60, ..EstimateArgs::default() }.options(false);
-        assert_eq!(adapted.refine.step_adaptation, Some(refine::StepAdaptation::default()));
-        assert_eq!(adapted.refine.phases.iter().map(|p| p.iterations).sum::<u32>(), 60);
+        let adapted = EstimateArgs::default().options(false);
+        assert_eq!(adapted.refine.step_adaptation, Some(refine::StepAdaptation::default()), "on by default");
+        assert_eq!(adapted.refine.phases.iter().map(|p| p.iterations).sum::<u32>(), crate::REFINE_ITERATIONS);
+        let fixed = EstimateArgs { step_adaptation: false, iters: 30, ..EstimateArgs::default() }.options(false);
+        assert_eq!(fixed.refine.step_adaptation, None);
+        assert_eq!(fixed.refine.phases.iter().map(|p| p.iterations).sum::<u32>(), 30);
     }
 
     #[test]
@@ -408,6 +411,9 @@ mod tests {
         let off = RunCommand::parse_args(["--dataset", "d", "--models", "m", "--out", "o.csv", "--filter-downscale", "false"].map(String::from)).unwrap();
         let on = RunCommand::parse_args(["--dataset", "d", "--models", "m", "--out", "o.csv"].map(String::from)).unwrap();
         assert!(!off.run.estimate.filter_downscale && on.run.estimate.filter_downscale && on.run.estimate.iters == crate::REFINE_ITERATIONS);
+        assert_eq!(RunCommand::is_switch("step-adaptation"), Some(false));
+        let fixed = RunCommand::parse_args(["--dataset", "d", "--models", "m", "--out", "o.csv", "--step-adaptation", "false"].map(String::from)).unwrap();
+        assert!(!fixed.run.estimate.step_adaptation && on.run.estimate.step_adaptation);
     }
 
     fn target(scene_id: u32, im_id: u32, obj_id: u32) -> Target {

@@ -136,8 +136,12 @@ pub const LIGHT_SCHEDULE: LightSchedule = LightSchedule::Reference;
 
 /// The refiner's iterations in all, the reference's 175-iteration schedule
 /// shrunk to this ([`PipelineOptions::with_refine_iterations`]): what every
-/// table of the README is made with, at a sixth of the reference's time.
-pub const REFINE_ITERATIONS: u32 = 30;
+/// table of the README is made with, at a third of the reference's time.
+/// With the step adaptation, 60 instead of 30 raised R<5° on a fixed
+/// 74-target LM-O sample from 0.608 to 0.743 and R<5° & t<1 cm from 0.568
+/// to 0.662, no column lower (`docs/results/studies.md`, "The refiner on
+/// a fixed LM-O sample"), at twice the refiner's time.
+pub const REFINE_ITERATIONS: u32 = 60;
 
 impl PipelineOptions {
     /// The defaults, but with the reference's translation learning rates
@@ -145,6 +149,7 @@ impl PipelineOptions {
     pub fn with_translation_lr_scale(scale: f64) -> Self {
         let mut refine = RefineOptions::default().with_light_schedule(LIGHT_SCHEDULE);
         refine.loss.depth_weight = DEPTH_WEIGHT_PER_M;
+        refine.step_adaptation = Some(refine::StepAdaptation::default());
         for phase in &mut refine.phases {
             phase.lr_translation *= scale;
         }
