@@ -79,6 +79,14 @@ pub struct RandomisationSettings {
     pub settings: CropRandomisation,
 }
 
+/// The crop settings both kinds of manifest record.
+struct Crops {
+    size: u32,
+    crop_scale: f64,
+    min_visib_fract: f64,
+    seed: u64,
+}
+
 impl NocsDataManifest {
     /// The manifest of [`generate_nocs_data`](crate::generate_nocs_data)'s
     /// `summary` under `config`, whose randomisation is the defaults scaled
@@ -91,38 +99,33 @@ impl NocsDataManifest {
             settings: config.randomise.clone(),
         };
         let source = NocsDataSource::Models { samples_per_object: config.samples_per_object, light_variation: config.scene.light_variation, randomisation };
-        Self {
-            source,
-            models_dir: config.scene.models_dir.clone(),
-            object_ids: summary.samples.keys().copied().collect(),
-            samples: summary.samples.clone(),
-            total_samples: summary.samples.values().sum(),
-            frames: summary.frames,
-            size: config.size,
-            crop_scale: config.crop_scale,
-            min_visib_fract: config.min_visib_fract,
-            seed: config.scene.seed,
-            gs2pose_version: env!("CARGO_PKG_VERSION").into(),
-            command,
-        }
+        let crops = Crops { size: config.size, crop_scale: config.crop_scale, min_visib_fract: config.min_visib_fract, seed: config.scene.seed };
+        Self::of(source, config.scene.models_dir.clone(), summary.samples.keys().copied().collect(), summary, crops, command)
     }
 
     /// The manifest of [`generate_real_nocs_data`](crate::generate_real_nocs_data)'s
     /// `summary` on the dataset at `dataset_dir` under `config`.
     pub fn real(dataset_dir: &Path, config: &RealNocsConfig, summary: &NocsDataSummary, command: String) -> Self {
         let source = NocsDataSource::Dataset { dataset_dir: dataset_dir.to_path_buf(), split: config.split.clone(), copies: config.copies, frames_used: summary.frames_used.clone() };
+        let models_dir = config.models_dir.clone().unwrap_or_else(|| dataset_dir.join("models"));
+        // Every annotated object when none was named: those that gave crops.
+        let object_ids = if config.objects.is_empty() { summary.samples.keys().copied().collect() } else { config.objects.clone() };
+        let crops = Crops { size: config.size, crop_scale: config.crop_scale, min_visib_fract: config.min_visib_fract, seed: config.seed };
+        Self::of(source, models_dir, object_ids, summary, crops, command)
+    }
+
+    fn of(source: NocsDataSource, models_dir: PathBuf, object_ids: Vec<u32>, summary: &NocsDataSummary, crops: Crops, command: String) -> Self {
         Self {
             source,
-            models_dir: config.models_dir.clone().unwrap_or_else(|| dataset_dir.join("models")),
-            // Every annotated object when none was named: those that gave crops.
-            object_ids: if config.objects.is_empty() { summary.samples.keys().copied().collect() } else { config.objects.clone() },
+            models_dir,
+            object_ids,
             samples: summary.samples.clone(),
             total_samples: summary.samples.values().sum(),
             frames: summary.frames,
-            size: config.size,
-            crop_scale: config.crop_scale,
-            min_visib_fract: config.min_visib_fract,
-            seed: config.seed,
+            size: crops.size,
+            crop_scale: crops.crop_scale,
+            min_visib_fract: crops.min_visib_fract,
+            seed: crops.seed,
             gs2pose_version: env!("CARGO_PKG_VERSION").into(),
             command,
         }
