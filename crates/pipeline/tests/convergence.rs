@@ -4,16 +4,20 @@
 //! downscaled, RGB only and with depth, stages camera and object; every
 //! pose must end within 1° and 2 mm (issue #31's acceptance test).
 //!
-//! It fails at the defaults, so it is ignored: run it with `cargo test
-//! --release -p pipeline --test convergence -- --ignored --nocapture`. On
-//! lavapipe (2 cores, shared), errors per pose (° / mm), RGB only unless
-//! said; "outliers after" is the phase after which the refiner drops the
-//! mask's unexplained pixels, "filter" `filter_downscaled`:
+//! With depth it passes at the defaults (60 iterations with step
+//! adaptation since 2026-12-24; about 2 minutes on lavapipe). RGB only it
+//! does not, so that test is ignored: run it with `cargo test --release -p
+//! pipeline --test convergence -- --ignored --nocapture`. On lavapipe (2
+//! cores, shared), errors per pose (° / mm), RGB only unless said;
+//! "outliers after" is the phase after which the refiner drops the mask's
+//! unexplained pixels, "filter" `filter_downscaled`:
 //!
 //! | settings (30 iterations unless said)       | pose 0      | pose 1      | pose 2      | pose 3      |
 //! |--------------------------------------------|-------------|-------------|-------------|-------------|
-//! | **defaults**: filter, outliers after 1     | 1.00 / 3.87 | 1.91 / 2.11 | 0.85 / 3.63 | 1.20 / 0.99 |
-//! | **defaults**, RGB-D                        | 3.01 / 1.15 | 0.28 / 0.78 | 3.75 / 2.72 | 0.50 / 1.14 |
+//! | **defaults** (60, step adaptation, filter, outliers after 1) | 0.36 / 1.94 | 0.29 / 3.80 | 0.08 / 0.37 | 2.17 / 4.84 |
+//! | **defaults**, RGB-D                        | 0.41 / 0.66 | 0.20 / 0.32 | 0.49 / 0.38 | 0.19 / 0.40 |
+//! | filter, outliers after 1 (the defaults before 2026-12-24) | 1.00 / 3.87 | 1.91 / 2.11 | 0.85 / 3.63 | 1.20 / 0.99 |
+//! | the same, RGB-D                            | 3.01 / 1.15 | 0.28 / 0.78 | 3.75 / 2.72 | 0.50 / 1.14 |
 //! | filter, outliers after 2                   | 1.00 / 3.87 | 1.14 / 1.12 | 0.85 / 3.76 | 1.20 / 0.99 |
 //! | filter, no outlier rejection               | 1.00 / 3.87 | 0.99 / 2.37 | 0.85 / 3.76 | 1.20 / 0.99 |
 //! | filter, outliers after 0 (before a5b48fc)  | 2.55 / 5.29 | 0.84 / 1.97 | 0.84 / 2.84 | 9.08 / 0.75 |
@@ -138,13 +142,12 @@ fn assert_converges(depth: bool) {
 }
 
 #[test]
-#[ignore = "fails at the defaults (#31): 0.85–1.91° / 0.99–3.87 mm; 2 min on lavapipe"]
+#[ignore = "fails at the defaults (#31): 0.08–2.17° / 0.37–4.84 mm; 2 min on lavapipe"]
 fn rgb_only_from_ten_degrees_and_ten_millimetres() {
     assert_converges(false);
 }
 
 #[test]
-#[ignore = "fails at the defaults (#31): 0.28–3.75° / 0.78–2.72 mm; 1 min on lavapipe"]
 fn with_depth_from_ten_degrees_and_ten_millimetres() {
     assert_converges(true);
 }
