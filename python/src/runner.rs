@@ -175,10 +175,8 @@ impl PyDatasetRunner {
         })
         .py()?;
         // Once per runner, as `gs2pose run` prints it once per run.
-        if let pipeline::InitSource::Coarse(stage) = &runner.config.init {
-            if let Some(posenet) = &stage.posenet {
-                write_stderr(py, &posenet.provenance_note());
-            }
+        if let Some(note) = runner.config.init.provenance_note() {
+            write_stderr(py, &note);
         }
         Ok(runner)
     }

@@ -19,10 +19,8 @@ pub fn run_command(command: &RunCommand) -> Result<RunSummary> {
     let dataset = bop::Dataset::open(&args.dataset)?;
     let targets = command.targets(&dataset)?;
     let mut config = args.config(targets)?;
-    if let pipeline::InitSource::Coarse(stage) = &config.init {
-        if let Some(posenet) = &stage.posenet {
-            eprintln!("{}", posenet.provenance_note());
-        }
+    if let Some(note) = config.init.provenance_note() {
+        eprintln!("{note}");
     }
     let ctx = render::GpuContext::new()?;
     eprintln!("run: {} targets on {}; stages {}, init {}", config.targets.len(), ctx.describe(), config.options.stages, args.init);

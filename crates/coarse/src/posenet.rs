@@ -87,11 +87,14 @@ impl TrainingSource {
     pub fn of(training_data: Option<&str>) -> Self {
         let Some(value) = training_data.and_then(|text| serde_json::from_str::<serde_json::Value>(text).ok()) else { return Self::Unknown };
         let Some(folders) = value.get("data").and_then(|d| d.as_array()).filter(|d| !d.is_empty()) else { return Self::Unknown };
-        let sources: Vec<Option<&str>> = folders.iter().map(|f| f.get("source").and_then(|s| s.as_str())).collect();
-        if sources.contains(&Some("dataset")) {
-            let frames = folders.iter().filter(|f| f.get("source").and_then(|s| s.as_str()) == Some("dataset")).filter_map(|f| f.get("frames_used")?.as_array().map(Vec::len)).sum();
+        fn source(folder: &serde_json::Value) -> Option<&str> {
+            folder.get("source")?.as_str()
+        }
+        let real: Vec<&serde_json::Value> = folders.iter().filter(|f| source(f) == Some("dataset")).collect();
+        if !real.is_empty() {
+            let frames = real.iter().filter_map(|f| f.get("frames_used")?.as_array().map(Vec::len)).sum();
             Self::RealFrames { frames }
-        } else if sources.iter().all(|&s| s == Some("models")) {
+        } else if folders.iter().all(|f| source(f) == Some("models")) {
             Self::ModelsOnly
         } else {
             Self::Unknown

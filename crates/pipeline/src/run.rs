@@ -35,6 +35,14 @@ pub enum InitSource {
 }
 
 impl InitSource {
+    /// [`crate::CoarseInit::provenance_note`] of the coarse stage's Pose-Unet, where it has one.
+    pub fn provenance_note(&self) -> Option<String> {
+        match self {
+            Self::Coarse(stage) => stage.posenet.as_ref().map(|posenet| posenet.provenance_note()),
+            _ => None,
+        }
+    }
+
     fn name(&self) -> &'static str {
         match self {
             Self::Coarse(_) => "coarse",
