@@ -302,6 +302,7 @@ class Estimator:
         iters: Optional[int] = None,
         crop_side: int = 128,
         filter_downscale: bool = True,
+        native_render_side: int = 512,
         obj_id: int = 0,
     ) -> EstimateResult:
         """Refines the pose of ``model`` in one image, starting from ``init``.
@@ -333,6 +334,10 @@ class Estimator:
         ``filter_downscale``: render a downscaled crop as the frame's pixels
         averaged down (``Renderer.render``'s ``pixel_scale``), as ``gs2pose run
         --filter-downscale true`` does; on by default.
+        ``native_render_side``: a downscaled crop whose window is at most this
+        many pixels on its longer side is rendered at the frame's resolution
+        and binned into the crop as the observation is (``gs2pose run
+        --native-render-side``; 0: never).
         ``obj_id``: names the object in error messages.
 
         Raises ValueError for bad input (shapes, dtypes, an empty mask, a
@@ -356,6 +361,7 @@ class Estimator:
         iters: Optional[int] = None,
         crop_side: int = 128,
         filter_downscale: bool = True,
+        native_render_side: int = 512,
         starts: int = 8,
     ) -> EstimateResult:
         """Estimates the pose of object ``obj_id`` (its ``model``) in one

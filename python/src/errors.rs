@@ -148,6 +148,7 @@ impl Classify for refine::RefineError {
             | E::EmptyMask
             | E::BehindCamera { .. }
             | E::CropOutsideImage { .. }
+            | E::Crop(_)
             | E::InvalidOption { .. }
             | E::Camera(_) => Kind::Value,
             E::Render(inner) => inner.kind(),
@@ -155,6 +156,7 @@ impl Classify for refine::RefineError {
             E::ModelMismatch { .. }
             | E::EmptyTrace
             | E::Loss(_)
+            | E::Binning(_)
             | E::Backward(_)
             | E::TraceImage { .. } => Kind::Runtime,
         }

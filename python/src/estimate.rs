@@ -93,6 +93,10 @@ impl PyEstimator {
     /// ``filter_downscale``: render a downscaled crop as the frame's pixels
     /// averaged down (``Renderer.render``'s ``pixel_scale``), as ``gs2pose
     /// run --filter-downscale true`` does; on by default.
+    /// ``native_render_side``: a downscaled crop whose window is at most this
+    /// many pixels on its longer side is rendered at the frame's resolution
+    /// and binned into the crop as the observation is (``gs2pose run
+    /// --native-render-side``; 512 by default, 0: never).
     /// ``obj_id``: names the object in error messages.
     ///
     /// Returns a dict: ``cam_from_obj`` (4, 4) float64, t in mm; ``score``,
@@ -108,7 +112,7 @@ impl PyEstimator {
     /// None when it did not run; ``coarse``, None, and ``starts``, [] (see
     /// ``estimate``).
     /// ValueError for bad input. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, refine_occluders=false, stages="icp,camera,object,light", iters=None, crop_side=128, filter_downscale=true, obj_id=0))]
+    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, refine_occluders=false, stages="icp,camera,object,light", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, obj_id=0))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn refine<'py>(
         &mut self,
@@ -125,12 +129,13 @@ impl PyEstimator {
         iters: Option<u32>,
         crop_side: u32,
         filter_downscale: bool,
+        native_render_side: u32,
         obj_id: u32,
     ) -> PyResult<Bound<'py, PyDict>> {
         let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
         let init = pose_from_mm("init", init)?;
         let options =
-            pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale)?;
+            pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale, native_render_side)?;
         let model = model.get();
         let estimate = py
             .detach(|| self.run(model, obj_id, &target.image(), Init::Pose(init), &options))
@@ -160,7 +165,7 @@ impl PyEstimator {
     /// NoPoseError when no source yields a pose, ValueError for bad input
     /// or an object the net does not know. The GIL is released while it
     /// runs.
-    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, starts=8))]
+    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, starts=8))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -179,11 +184,12 @@ impl PyEstimator {
         iters: Option<u32>,
         crop_side: u32,
         filter_downscale: bool,
+        native_render_side: u32,
         starts: usize,
     ) -> PyResult<Bound<'py, PyDict>> {
         let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
         let options =
-            pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale)?;
+            pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale, native_render_side)?;
         if !(1..=64).contains(&starts) {
             return Err(PyValueError::new_err(format!("starts must be 1 to 64, got {starts}")));
         }
@@ -380,6 +386,7 @@ fn pipeline_options(
     crop_side: u32,
     refine_occluders: bool,
     filter_downscale: bool,
+    native_render_side: u32,
 ) -> PyResult<PipelineOptions> {
     let stages: Stages = stages
         .parse()
@@ -396,6 +403,7 @@ fn pipeline_options(
         crop_side,
         refine_occluders,
         filter_downscale,
+        native_render_side,
         ..defaults
     };
     Ok(args.options(false))

@@ -139,19 +139,28 @@ def test_refine_occluders_leaves_hidden_pixels_out_of_the_loss(estimator, ape, f
     assert max(errors["told"][0], errors["blind"][0]) < 5.0, errors
 
 
-def test_filter_downscale_keeps_a_downscaled_crop_at_the_truth(estimator, ape, frame):
-    """RGB only, from the truth, the crop rendered at about a third of its
-    window: rendered as the frame's pixels averaged down
-    (filter_downscale=True) the ape stays nearer the truth than rendered as
-    if its pixels were native, where its splats grow and it backs away.
-    Measured (lavapipe): plain 28.5° 12.5 mm, filtered 2.3° 6.7 mm."""
+def test_a_downscaled_crop_keeps_the_truth_binned_or_filtered(estimator, ape, frame):
+    """RGB only, from the truth, the crop at about a third of its window.
+    Rendered at the frame's resolution and binned as the observation is
+    (the default) or rendered as the frame's pixels averaged down
+    (filter_downscale=True, native_render_side=0), the ape stays nearer the
+    truth than rendered as if its pixels were native, where its splats grow
+    and it backs away. Measured (lavapipe): plain 28.5° 12.5 mm, filtered
+    2.3° 6.7 mm."""
+    modes = {
+        "plain": dict(filter_downscale=False, native_render_side=0),
+        "filtered": dict(filter_downscale=True, native_render_side=0),
+        "binned": {},
+    }
     errors = {}
-    for filtered in (False, True):
-        result = estimator.refine(ape, frame["rgb"], frame["mask"], K, TRUTH, stages="camera,object", iters=30, crop_side=32, obj_id=1, filter_downscale=filtered)  # fmt: skip
-        errors[filtered] = rotation_error_deg(result["cam_from_obj"], TRUTH), translation_error_mm(result["cam_from_obj"], TRUTH)  # fmt: skip
-    print({("filtered" if k else "plain"): np.round(v, 2) for k, v in errors.items()})
-    assert errors[True][0] < 0.5 * errors[False][0]
-    assert errors[True][1] < 0.6 * errors[False][1]
+    for mode, flags in modes.items():
+        result = estimator.refine(ape, frame["rgb"], frame["mask"], K, TRUTH, stages="camera,object", iters=30, crop_side=32, obj_id=1, **flags)  # fmt: skip
+        errors[mode] = rotation_error_deg(result["cam_from_obj"], TRUTH), translation_error_mm(result["cam_from_obj"], TRUTH)  # fmt: skip
+    print({mode: np.round(v, 2) for mode, v in errors.items()})
+    assert errors["filtered"][0] < 0.5 * errors["plain"][0]
+    assert errors["filtered"][1] < 0.6 * errors["plain"][1]
+    assert errors["binned"][0] < 0.5 * errors["plain"][0]
+    assert errors["binned"][1] < 0.6 * errors["plain"][1]
 
 
 def test_no_stage_returns_the_start(estimator, ape, frame):

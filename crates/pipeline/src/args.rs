@@ -116,6 +116,13 @@ pub struct EstimateArgs {
     /// (`refine::RefineOptions::filter_downscaled`). On by default.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set, value_name = "BOOL")]
     pub filter_downscale: bool,
+    /// A downscaled refiner crop whose window is at most PX frame pixels on
+    /// its longer side is rendered at the frame's resolution and binned into
+    /// the crop exactly as the observation is
+    /// (`refine::RefineOptions::max_native_render_side`); larger windows use
+    /// --filter-downscale's model. 0: never.
+    #[arg(long, default_value_t = refine::MAX_NATIVE_RENDER_SIDE, value_name = "PX")]
+    pub native_render_side: u32,
     /// The refiner's pose learning rates follow the gradient's sign per twist
     /// component: halved where it turns around, grown back while it holds
     /// (`refine::StepAdaptation`). On by default.
@@ -157,6 +164,7 @@ impl EstimateArgs {
         let mut options = PipelineOptions { stages, ..PipelineOptions::with_translation_lr_scale(self.translation_lr_scale) }.with_refine_iterations(self.iters);
         options.refine.max_crop_side = self.crop_side;
         options.refine.filter_downscaled = self.filter_downscale;
+        options.refine.max_native_render_side = self.native_render_side;
         options.refine.step_adaptation = self.step_adaptation.then(refine::StepAdaptation::default);
         options.icp_starts = self.icp_starts.clone();
         options.refine_occluders = self.refine_occluders;
@@ -400,6 +408,9 @@ mod tests {
         let fixed = EstimateArgs { step_adaptation: false, iters: 30, ..EstimateArgs::default() }.options(false);
         assert_eq!(fixed.refine.step_adaptation, None);
         assert_eq!(fixed.refine.phases.iter().map(|p| p.iterations).sum::<u32>(), 30);
+        assert_eq!(adapted.refine.max_native_render_side, refine::MAX_NATIVE_RENDER_SIDE);
+        let never = RunCommand::parse_args(["--dataset", "d", "--models", "m", "--out", "o.csv", "--native-render-side", "0"].map(String::from)).unwrap();
+        assert_eq!(never.run.estimate.options(false).refine.max_native_render_side, 0);
     }
 
     #[test]

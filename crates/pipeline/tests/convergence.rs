@@ -5,17 +5,25 @@
 //! pose must end within 1° and 2 mm (issue #31's acceptance test).
 //!
 //! With depth it passes at the defaults (60 iterations with step
-//! adaptation since 2026-12-24; about 2 minutes on lavapipe). RGB only it
-//! does not, so that test is ignored: run it with `cargo test --release -p
-//! pipeline --test convergence -- --ignored --nocapture`. On lavapipe (2
-//! cores, shared), errors per pose (° / mm), RGB only unless said;
-//! "outliers after" is the phase after which the refiner drops the mask's
-//! unexplained pixels, "filter" `filter_downscaled`:
+//! adaptation since 2026-12-24, the crop rendered at the frame's resolution
+//! and binned; about 2.5 minutes on lavapipe). RGB only it does not (one
+//! pose of four), so that test is ignored: run it with `cargo test
+//! --release -p pipeline --test convergence -- --ignored --nocapture`. On
+//! lavapipe (2 cores, shared), errors per pose (° / mm), RGB only unless
+//! said; "outliers after" is the phase after which the refiner drops the
+//! mask's unexplained pixels, "filter" `filter_downscaled`, "binned" the
+//! native render binned into the crop (`max_native_render_side`, on by
+//! default since 2026-12-24; "not binned" is `GS2POSE_CONVERGENCE_NATIVE_SIDE=0`):
 //!
 //! | settings (30 iterations unless said)       | pose 0      | pose 1      | pose 2      | pose 3      |
 //! |--------------------------------------------|-------------|-------------|-------------|-------------|
-//! | **defaults** (60, step adaptation, filter, outliers after 1) | 0.36 / 1.94 | 0.29 / 3.80 | 0.08 / 0.37 | 2.17 / 4.84 |
-//! | **defaults**, RGB-D                        | 0.41 / 0.66 | 0.20 / 0.32 | 0.49 / 0.38 | 0.19 / 0.40 |
+//! | **defaults** (60, step adaptation, binned, filter, outliers after 1) | 0.16 / 0.13 | 0.19 / 0.51 | 0.26 / 0.50 | 0.31 / 2.85 |
+//! | **defaults**, RGB-D                        | 0.35 / 0.34 | 0.69 / 0.79 | 0.36 / 0.32 | 0.38 / 0.56 |
+//! | defaults, 175 iterations                   | 0.08 / 0.66 | 0.09 / 2.37 | 0.05 / 1.98 | 0.17 / 0.89 |
+//! | defaults, mask where alpha ≥ 0.02 (not 0.5) | 0.26 / 1.08 | 0.08 / 0.72 | 0.12 / 1.32 | 0.52 / 1.58 |
+//! | defaults, not binned                       | 0.36 / 1.94 | 0.29 / 3.80 | 0.08 / 0.37 | 2.17 / 4.84 |
+//! | the same, RGB-D                            | 0.41 / 0.66 | 0.20 / 0.32 | 0.49 / 0.38 | 0.19 / 0.40 |
+//! | defaults, crop ≤ 320 px (not downscaled)   | 0.17 / 0.90 | 0.23 / 0.43 | 0.16 / 0.36 | 1.42 / 2.06 |
 //! | filter, outliers after 1 (the defaults before 2026-12-24) | 1.00 / 3.87 | 1.91 / 2.11 | 0.85 / 3.63 | 1.20 / 0.99 |
 //! | the same, RGB-D                            | 3.01 / 1.15 | 0.28 / 0.78 | 3.75 / 2.72 | 0.50 / 1.14 |
 //! | filter, outliers after 2                   | 1.00 / 3.87 | 1.14 / 1.12 | 0.85 / 3.76 | 1.20 / 0.99 |
@@ -32,9 +40,22 @@
 //! | the same, colour L1 on every masked pixel  | 0.38 / 4.02 | 0.11 / 4.53 | 0.16 / 0.67 | 0.09 / 1.99 |
 //! | the same, crop ≤ 320 px (not downscaled)   | 0.07 / 0.81 | 0.12 / 0.16 | 0.02 / 0.64 | 0.08 / 0.24 |
 //!
-//! The last row (at 8d00b9b) passes: with a native-resolution crop, step
-//! adaptation and the reference's 175 iterations, every pose ends within
-//! 0.12° and 0.81 mm (0.11–0.80 mm of it along the ray, farther than the
+//! Binning a native render makes render and observation the same function
+//! of the pose: three poses end within 0.51 mm at the defaults, where the
+//! crop-sized render with the box filter left 1.9–4.8 mm. What is left is
+//! pose 3 (the largest, 220 px), still on its way at 60 iterations (0.89 mm
+//! at 175; a native 320 px crop is no better at 60, 1.42° / 2.06 mm), and a
+//! bias of the binary mask: the observed colour is black outside the mask
+//! (alpha < 0.5) while the render's faint edge is not, which at 175
+//! iterations pulls poses 1 and 2 about 2 mm away from the camera; with a
+//! mask at alpha ≥ 0.02 every pose passes at 60 iterations (the errors then
+//! lean towards the camera). The test keeps the 0.5 mask, the analogue of a
+//! segmenter's or BOP's visible-surface mask.
+//!
+//! The rows from "not binned" down are without binning; "defaults" below
+//! them are those before 2026-12-24 (30 iterations, fixed rates). The last
+//! row (at 8d00b9b) passes: with a native-resolution crop, step adaptation
+//! and the reference's 175 iterations, every pose ends within 0.12° and 0.81 mm (0.11–0.80 mm of it along the ray, farther than the
 //! truth). At the 128² crop the same schedule leaves 1.3–4.9 mm: what is
 //! left there is the downscaled crop's model (each splat widened by the
 //! box filter's variance before compositing makes a silhouette that is a
@@ -57,7 +78,10 @@
 //! `GS2POSE_CONVERGENCE_ADAPT=1`, `GS2POSE_CONVERGENCE_CROP_SIDE=PX`,
 //! `GS2POSE_CONVERGENCE_L1_ALL=1` (the colour L1 on every masked pixel),
 //! `GS2POSE_CONVERGENCE_FILTER_DOWNSCALE=0|1` and
-//! `GS2POSE_CONVERGENCE_OUTLIERS_AFTER=PHASE|none` change those settings.
+//! `GS2POSE_CONVERGENCE_OUTLIERS_AFTER=PHASE|none`,
+//! `GS2POSE_CONVERGENCE_NATIVE_SIDE=PX` (`max_native_render_side`) and
+//! `GS2POSE_CONVERGENCE_MASK_ALPHA=A` (the mask's alpha threshold, 0.5)
+//! change those settings.
 
 use std::path::PathBuf;
 
@@ -90,7 +114,7 @@ fn run(depth: bool, options: &PipelineOptions) -> Vec<(f64, f64)> {
     for (i, truth) in case_poses().into_iter().enumerate() {
         let (ctx, renderer) = estimator.gpu();
         let rendered = renderer.render(ctx, &model.gpu, &truth, &camera, &RenderSettings::default()).unwrap().read(ctx).unwrap();
-        let mask: Vec<bool> = rendered.alpha.iter().map(|&a| a >= 0.5).collect();
+        let mask: Vec<bool> = rendered.alpha.iter().map(|&a| a >= mask_alpha()).collect();
         // The render's depth is alpha-weighted: the surface's is that over alpha.
         let depth_m: Vec<f32> =
             rendered.depth.iter().zip(&rendered.alpha).zip(&mask).map(|((&d, &a), &m)| if m { d / a } else { 0.0 }).collect();
@@ -107,6 +131,11 @@ fn run(depth: bool, options: &PipelineOptions) -> Vec<(f64, f64)> {
         errors.push((re, te));
     }
     errors
+}
+
+/// The rendered alpha from which a pixel is in the object's mask.
+fn mask_alpha() -> f32 {
+    std::env::var("GS2POSE_CONVERGENCE_MASK_ALPHA").map_or(0.5, |v| v.parse().unwrap())
 }
 
 fn options() -> PipelineOptions {
@@ -126,6 +155,9 @@ fn options() -> PipelineOptions {
     if let Ok(v) = std::env::var("GS2POSE_CONVERGENCE_FILTER_DOWNSCALE") {
         options.refine.filter_downscaled = v == "1";
     }
+    if let Ok(v) = std::env::var("GS2POSE_CONVERGENCE_NATIVE_SIDE") {
+        options.refine.max_native_render_side = v.parse().unwrap();
+    }
     if let Ok(v) = std::env::var("GS2POSE_CONVERGENCE_OUTLIERS_AFTER") {
         options.refine.outliers = match v.as_str() {
             "none" => None,
@@ -142,7 +174,7 @@ fn assert_converges(depth: bool) {
 }
 
 #[test]
-#[ignore = "fails at the defaults (#31): 0.08–2.17° / 0.37–4.84 mm; 2 min on lavapipe"]
+#[ignore = "fails at the defaults (#31): pose 3 ends 2.85 mm off, the others within 0.51 mm; 2 min on lavapipe"]
 fn rgb_only_from_ten_degrees_and_ten_millimetres() {
     assert_converges(false);
 }

@@ -7,9 +7,10 @@
 //! inwards). It is rendered at its native pixels (`Camera::crop`) unless its
 //! longer side exceeds the cap; then the crop camera's intrinsics are scaled
 //! by `render / window` per axis and every render pixel averages the image
-//! pixels whose centres fall inside it (a box filter).
+//! pixels whose centres fall inside it (`splat::binning`).
 
 use lie::{Camera, Intrinsics, Se3, Vector3};
+use splat::binning::Binning;
 
 use crate::error::{RefineError, Result};
 
@@ -44,6 +45,8 @@ pub struct CropWindow {
     /// The camera the refiner renders with: the window, downscaled to at
     /// most `max_crop_side` pixels on its longer side.
     pub camera: Camera,
+    /// The window at the frame's resolution (`width × height`).
+    pub native: Camera,
 }
 
 impl CropWindow {
@@ -89,7 +92,7 @@ impl CropWindow {
         // Pixel centres are integers: the window pixel c spans [c − ½, c + ½),
         // which is [(c − ½)·s, (c + ½)·s) in render pixels, centre (c + ½)·s − ½.
         let intrinsics = Intrinsics::new(k.fx * sx, k.fy * sy, (k.cx + 0.5) * sx - 0.5, (k.cy + 0.5) * sy - 0.5)?;
-        Ok(Self { x0: cx0, y0: cy0, width, height, camera: Camera::new(intrinsics, render_width, render_height) })
+        Ok(Self { x0: cx0, y0: cy0, width, height, camera: Camera::new(intrinsics, render_width, render_height), native })
     }
 
     /// Window pixels per render pixel along x and y (1 when not downscaled):
@@ -99,12 +102,16 @@ impl CropWindow {
         [f64::from(self.width) / f64::from(self.camera.width), f64::from(self.height) / f64::from(self.camera.height)]
     }
 
+    /// How the window's pixels bin into the render's.
+    pub fn binning(&self) -> Result<Binning> {
+        Binning::new([self.width, self.height], [self.camera.width, self.camera.height]).map_err(RefineError::Crop)
+    }
+
     /// The render pixel that image pixel (x, y) of the window falls into.
-    fn render_index(&self, x: i64, y: i64) -> usize {
-        let (rw, rh) = (self.camera.width, self.camera.height);
-        let col = (((x - self.x0) as f64 + 0.5) * f64::from(rw) / f64::from(self.width)) as u32;
-        let row = (((y - self.y0) as f64 + 0.5) * f64::from(rh) / f64::from(self.height)) as u32;
-        (row.min(rh - 1) * rw + col.min(rw - 1)) as usize
+    fn render_index(&self, binning: &Binning, x: i64, y: i64) -> usize {
+        let col = binning.coarse_of(0, (x - self.x0) as u32);
+        let row = binning.coarse_of(1, (y - self.y0) as u32);
+        (row * self.camera.width + col) as usize
     }
 
     /// The observation inside the window at render resolution. The colour
@@ -119,8 +126,9 @@ impl CropWindow {
     /// side of the mask, so silhouettes do not blend the object's depth
     /// with the background's. A render pixel outside the mask is unknown
     /// when most of its pixels are occluders.
-    pub(crate) fn resample(&self, observed: &ObservedFrame, masked_average: bool) -> CroppedObservation {
+    pub(crate) fn resample(&self, observed: &ObservedFrame, masked_average: bool) -> Result<CroppedObservation> {
         let n = (self.camera.width * self.camera.height) as usize;
+        let binning = self.binning()?;
         let mut rgb_sum = vec![[0.0f64; 3]; n];
         let mut count = vec![0u32; n];
         let mut masked = vec![0u32; n];
@@ -129,7 +137,7 @@ impl CropWindow {
         let index = |x: i64, y: i64| (y * image_width + x) as usize;
         for y in self.y0..self.y0 + i64::from(self.height) {
             for x in self.x0..self.x0 + i64::from(self.width) {
-                let (r, s) = (self.render_index(x, y), index(x, y));
+                let (r, s) = (self.render_index(&binning, x, y), index(x, y));
                 if observed.mask[s] || !masked_average {
                     for (sum, &c) in rgb_sum[r].iter_mut().zip(&observed.rgb[s]) {
                         *sum += f64::from(c);
@@ -153,7 +161,7 @@ impl CropWindow {
             let mut valid = vec![0u32; n];
             for y in self.y0..self.y0 + i64::from(self.height) {
                 for x in self.x0..self.x0 + i64::from(self.width) {
-                    let (r, s) = (self.render_index(x, y), index(x, y));
+                    let (r, s) = (self.render_index(&binning, x, y), index(x, y));
                     let d = depth[s];
                     if d.is_finite() && d > 0.0 && observed.mask[s] == mask[r] {
                         sum[r] += f64::from(d);
@@ -163,7 +171,7 @@ impl CropWindow {
             }
             (0..n).map(|r| if valid[r] > 0 { (sum[r] / f64::from(valid[r])) as f32 } else { 0.0 }).collect()
         });
-        CroppedObservation { rgb, depth, mask, unknown }
+        Ok(CroppedObservation { rgb, depth, mask, unknown })
     }
 }
 
@@ -199,6 +207,7 @@ mod tests {
         // The near face projects to ±0.05/0.95·500 ≈ ±26.3 px around the centre.
         assert!(w.x0 <= 320 - 29 && w.x0 >= 320 - 36, "{w:?}");
         assert_eq!(w.camera, camera().crop(w.x0, w.y0, w.width, w.height).unwrap());
+        assert_eq!(w.native, w.camera);
     }
 
     #[test]
@@ -236,12 +245,13 @@ mod tests {
             width: 4,
             height: 4,
             camera: Camera::new(Intrinsics::new(5.0, 5.0, 0.75, 0.75).unwrap(), 2, 2),
+            native: cam,
         };
         let rgb: Vec<[f32; 3]> = (0..16).map(|i| [i as f32 / 16.0; 3]).collect();
         let mask: Vec<bool> = (0..16).map(|i| i % 4 < 2).collect();
         let depth: Vec<f32> = (0..16).map(|i| if i == 0 { 0.0 } else { 1.0 }).collect();
         let observed = ObservedFrame { rgb: &rgb, depth: Some(&depth), mask: &mask, occluders: None, camera: cam };
-        let out = window.resample(&observed, true);
+        let out = window.resample(&observed, true).unwrap();
         assert_eq!(out.mask, vec![true, false, true, false]);
         // Top-left block: pixels 0, 1, 4, 5.
         assert!((out.rgb[0][0] - 10.0 / 64.0).abs() < 1e-6);
@@ -253,7 +263,7 @@ mod tests {
         // the mask wins where they overlap, and a render pixel is unknown
         // where most of its pixels are hidden.
         let occluders: Vec<bool> = (0..16).map(|i| i == 0 || (i < 8 && i % 4 >= 2) || i == 14).collect();
-        let out = window.resample(&ObservedFrame { occluders: Some(&occluders), ..observed }, true);
+        let out = window.resample(&ObservedFrame { occluders: Some(&occluders), ..observed }, true).unwrap();
         assert_eq!(out.mask, vec![true, false, true, false]);
         assert_eq!(out.unknown, vec![false, true, false, false]);
 
@@ -262,7 +272,7 @@ mod tests {
         // block is black.
         let mask: Vec<bool> = (0..16).map(|i| i % 4 == 0).collect();
         let observed = ObservedFrame { mask: &mask, ..observed };
-        let (averaged, blanked) = (window.resample(&observed, true), window.resample(&observed, false));
+        let (averaged, blanked) = (window.resample(&observed, true).unwrap(), window.resample(&observed, false).unwrap());
         assert_eq!(averaged.mask, vec![false; 4]);
         assert!((averaged.rgb[0][0] - 4.0 / 64.0).abs() < 1e-6, "{:?}", averaged.rgb[0]);
         assert!((averaged.rgb[2][0] - 20.0 / 64.0).abs() < 1e-6, "{:?}", averaged.rgb[2]);

@@ -19,6 +19,8 @@ pub enum RefineError {
     BehindCamera { z_m: f64, near_m: f64 },
     #[error("the crop [{x0}, {x1}) x [{y0}, {y1}) around the object lies outside the {width}x{height} image")]
     CropOutsideImage { x0: i64, x1: i64, y0: i64, y1: i64, width: u32, height: u32 },
+    #[error("crop window: {0}")]
+    Crop(String),
     #[error("option `{field}` = {value} is out of range")]
     InvalidOption { field: &'static str, value: f64 },
     #[error("the trace is empty: set `trace_iterations` before refining")]
@@ -29,6 +31,8 @@ pub enum RefineError {
     Render(#[from] render::RenderError),
     #[error("loss: {0}")]
     Loss(#[from] render::loss::LossError),
+    #[error("binning the render: {0}")]
+    Binning(#[from] render::BinningError),
     #[error("backward: {0}")]
     Backward(#[from] render::BackwardError),
     #[error("writing trace {path}: {source}")]

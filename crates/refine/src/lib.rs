@@ -45,6 +45,18 @@
 //! SH), `light: false` freezes the SH. GS-ICP runs before the refiner, in
 //! the `pipeline` crate.
 //!
+//! # The crop
+//!
+//! A window larger than [`RefineOptions::max_crop_side`] is compared at that
+//! size: the observation is binned into it ([`CropWindow::binning`]), and so
+//! is a render made at the frame's resolution while the window is at most
+//! [`RefineOptions::max_native_render_side`] pixels across (the GPU's
+//! `render::GpuBinning`, the transposed binning in the backward). Render and
+//! observation are then the same function of the pose; a per-splat filter
+//! at the coarse size (`RenderSettings::pixel_scale`, the fallback for larger
+//! windows) widens each splat before compositing and grows the silhouette,
+//! which left the RGB-only convergence test 1.9–4.8 mm off.
+//!
 //! # Guard, outliers, units
 //!
 //! The result is the pose of lowest loss seen, the initial pose included,
@@ -65,6 +77,6 @@ pub mod trace;
 
 pub use crop::{CropWindow, ObservedFrame};
 pub use error::{RefineError, Result};
-pub use options::{LightOptions, LightSchedule, OutlierRejection, Perturbation, Phase, PlannedPhase, RefineOptions, StageKind, Stages, StepAdaptation};
+pub use options::{LightOptions, MAX_NATIVE_RENDER_SIDE, LightSchedule, OutlierRejection, Perturbation, Phase, PlannedPhase, RefineOptions, StageKind, Stages, StepAdaptation};
 pub use refiner::{IterationRecord, RefineResult, Refiner};
 pub use trace::{Trace, TraceFrame};

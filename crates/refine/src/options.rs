@@ -215,11 +215,23 @@ pub struct RefineOptions {
     /// the demo's real frames gained R<5° 0.56 → 0.75 (refiner alone) and
     /// 0.62 → 0.69 (full pipeline), no column lost (README).
     pub filter_downscaled: bool,
+    /// A downscaled crop whose window is at most this many frame pixels on
+    /// its longer side is rendered at the frame's resolution and binned into
+    /// the crop exactly as the observation is (`splat::binning`): render and
+    /// observation are then the same function of the pose, with no filter
+    /// model in between. Larger windows are rendered at the crop's size with
+    /// `filter_downscaled`'s model. 0: never. The render's cost grows with
+    /// the window's pixels.
+    pub max_native_render_side: u32,
     pub outliers: Option<OutlierRejection>,
     /// Iterations (global, from 0) whose render goes into the trace; the
     /// final pose is always added when this is not empty.
     pub trace_iterations: Vec<u32>,
 }
+
+/// The default [`RefineOptions::max_native_render_side`]: every LM-O
+/// window at 640×480 (the largest objects span about 300 px with the margin).
+pub const MAX_NATIVE_RENDER_SIDE: u32 = 512;
 
 impl Default for RefineOptions {
     /// The reference's 175 iterations, stages starting at 0/45/140/160.
@@ -247,6 +259,7 @@ impl Default for RefineOptions {
             crop_margin: 0.15,
             max_crop_side: 128,
             filter_downscaled: true,
+            max_native_render_side: MAX_NATIVE_RENDER_SIDE,
             outliers: Some(OutlierRejection::default()),
             trace_iterations: Vec::new(),
         }

@@ -6,7 +6,8 @@ use std::time::{Duration, Instant};
 
 use lie::{Se3, Vector6};
 use render::loss::{Exposure, GpuLoss, GpuObservation, LossValues, RenderedPixels};
-use render::{Backward, BackwardOptions, GpuContext, GpuFrame, GpuGradients, GpuModel, Renderer};
+use render::{Backward, BackwardOptions, GpuBinning, GpuContext, GpuFrame, GpuGradients, GpuModel, Renderer};
+use splat::binning::Binning;
 use splat::model::sh_coeffs_for_degree;
 use splat::loss::Observation;
 use splat::{GaussianModel, RenderSettings};
@@ -77,6 +78,10 @@ struct Pipelines {
     backward: Backward,
     frame: GpuFrame,
     grads: GpuGradients,
+    binning: GpuBinning,
+    /// Whether the last evaluation binned a native render (`binning` then
+    /// holds the images the loss saw).
+    binned: bool,
 }
 
 /// The pose and exposure the loop is at, with the exposure's optimiser.
@@ -119,6 +124,8 @@ impl Refiner {
                 backward: Backward::new(ctx),
                 frame: GpuFrame::new(ctx),
                 grads: GpuGradients::new(ctx),
+                binning: GpuBinning::new(ctx),
+                binned: false,
             },
             light_model: None,
         }
@@ -172,7 +179,7 @@ impl Refiner {
             options.max_crop_side,
             settings.near,
         )?;
-        let mut target = crop.resample(observed, options.filter_downscaled);
+        let mut target = crop.resample(observed, options.filter_downscaled)?;
         if !target.mask.iter().any(|&m| m) {
             return Err(RefineError::EmptyMask);
         }
@@ -231,7 +238,10 @@ impl Refiner {
 
                 let evaluated_at = current.cam_from_obj;
                 let wanted = BackwardOptions { pose: planned.moves_pose, geometry: false, sh: light.is_some(), nocs_image: false };
-                let v_images = gpu.loss.image_gradients()?;
+                let mut v_images = gpu.loss.image_gradients()?;
+                if gpu.binned {
+                    v_images = gpu.binning.spread(ctx, v_images)?;
+                }
                 gpu.backward.run_into(ctx, &mut gpu.grads, render_model, &gpu.frame, v_images, &wanted)?;
                 let step_norm = if planned.moves_pose {
                     let (left, right) = gpu.grads.read_twists(ctx)?;
@@ -344,15 +354,27 @@ impl Pipelines {
         observation: &GpuObservation,
         options: &RefineOptions,
     ) -> Result<LossValues> {
+        if let Some(binning) = native_binning(crop, options)? {
+            self.renderer.render_into(ctx, &mut self.frame, model, &at.cam_from_obj, &crop.native, &RenderSettings::default())?;
+            let rendered = self.binning.bin(ctx, &self.frame, binning)?;
+            self.binned = true;
+            return Ok(self.loss.evaluate(ctx, rendered, observation, &options.loss, &at.exposure)?);
+        }
         let pixel_scale = if options.filter_downscaled { crop.pixel_scale() } else { [1.0; 2] };
         let settings = RenderSettings { pixel_scale, ..RenderSettings::default() };
         self.renderer.render_into(ctx, &mut self.frame, model, &at.cam_from_obj, &crop.camera, &settings)?;
+        self.binned = false;
         let rendered = RenderedPixels::of_frame(&self.frame)?;
         Ok(self.loss.evaluate(ctx, rendered, observation, &options.loss, &at.exposure)?)
     }
 
+    /// The images the last evaluation's loss saw, at the crop's size.
+    fn read_images(&self, ctx: &GpuContext) -> Result<splat::RenderOutput> {
+        Ok(if self.binned { self.binning.read(ctx)? } else { self.frame.read(ctx)? })
+    }
+
     fn trace_frame(&self, ctx: &GpuContext, iteration: u32, exposure: &Exposure) -> Result<TraceFrame> {
-        let images = self.frame.read(ctx)?;
+        let images = self.read_images(ctx)?;
         let rgb = images.rgb.iter().map(|c| std::array::from_fn(|k| exposure.scale[k] * c[k] + exposure.offset[k])).collect();
         Ok(TraceFrame { iteration, rgb })
     }
@@ -367,7 +389,7 @@ impl Pipelines {
         target: &mut CroppedObservation,
         rejection: &OutlierRejection,
     ) -> Result<usize> {
-        let images = self.frame.read(ctx)?;
+        let images = self.read_images(ctx)?;
         let n = (crop.camera.width * crop.camera.height) as usize;
         let exposed = |p: usize, k: usize| at.exposure.scale[k] * images.rgb[p][k] + at.exposure.offset[k];
         let residual = |p: usize| (0..3).map(|k| (exposed(p, k) - target.rgb[p][k]).abs()).sum::<f32>() / 3.0;
@@ -398,6 +420,15 @@ impl Pipelines {
         }
         Ok(outliers.len())
     }
+}
+
+/// The binning of a native render into the crop, where
+/// [`RefineOptions::max_native_render_side`] asks for one: the crop is
+/// downscaled and its window no longer than that.
+fn native_binning(crop: &CropWindow, options: &RefineOptions) -> Result<Option<Binning>> {
+    let binning = crop.binning()?;
+    let fits = crop.width.max(crop.height) <= options.max_native_render_side;
+    Ok((binning.downscales() && fits).then_some(binning))
 }
 
 /// Uploads `host` as GS-light's private copy (reusing its buffers when the

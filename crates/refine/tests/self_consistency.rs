@@ -65,18 +65,20 @@ fn adapted_steps_end_nearer_than_fixed_rates() {
     assert!(r < 0.75 * r_fixed && t < 2e-3, "adapted {r}° {t} m against fixed {r_fixed}° {t_fixed} m");
 }
 
-/// RGB only, from the truth, with the crop rendered 2–4× smaller than its
-/// window of the frame: the shipped ape model (many splats smaller than a
-/// render pixel) stays nearer it when the render stands for the frame's
-/// pixels averaged down (`filter_downscaled`), and drifts away from the
-/// camera when it is rendered as if its pixels were native (the default).
-/// The error is ADD (mean displacement of the model's Gaussian centres),
-/// since the plain run's error goes into rotation as well as translation.
-/// Measured with the ape shipped at ff374d1 (30 iterations, lavapipe): at 3.6×
-/// 2.45° / 6.5 mm (ADD 6.8 mm) with, 22.9° / 8.7 mm (ADD 15.7 mm)
-/// without; at 2.4× 1.42° / 5.1 mm (ADD 5.1 mm) with, 5.24° / 17.5 mm
-/// (ADD 18.3 mm) without. (The ape shipped at 2f31e23: 3.7 and 4.4 mm
-/// with, 13.0 and 12.9 mm without.)
+/// RGB only, from the truth, with the crop 2–4× smaller than its window of
+/// the frame: the shipped ape model (many splats smaller than a render
+/// pixel) stays at the truth when the render is made at the frame's
+/// resolution and binned as the observation is (the default), stays nearer
+/// it when the crop-sized render stands for the frame's pixels averaged
+/// down (`filter_downscaled` without the native render), and drifts away
+/// from the camera when it is rendered as if its pixels were native. The
+/// error is ADD (mean displacement of the model's Gaussian centres), since
+/// the plain run's error goes into rotation as well as translation.
+/// Measured with the ape shipped at ff374d1 (30 iterations, lavapipe): at
+/// 3.6× binned 0.00° / 0.00 mm (no step beat the truth's loss), filtered
+/// 2.46° / 6.5 mm (ADD 6.8 mm), plain 23.9° / 8.4 mm (ADD 16.1 mm); at 2.4×
+/// binned 0.00 mm, filtered 1.41° / 5.1 mm (ADD 5.1 mm), plain 4.80° /
+/// 17.8 mm (ADD 18.6 mm).
 #[test]
 fn a_downscaled_crop_keeps_the_true_pose() {
     let mut gpu = gpu();
@@ -95,8 +97,9 @@ fn a_downscaled_crop_keeps_the_true_pose() {
         host.means.iter().map(moved).sum::<f64>() / host.means.len() as f64
     };
     for max_crop_side in [32, 48] {
-        let mut drift = |filter_downscaled: bool| {
-            let mut options = refine::RefineOptions { filter_downscaled, ..short_options(30, max_crop_side) };
+        let mut drift = |filter_downscaled: bool, max_native_render_side: u32| {
+            let mut options =
+                refine::RefineOptions { filter_downscaled, max_native_render_side, ..short_options(30, max_crop_side) };
             // The pipeline's translation rates (`pipeline::TRANSLATION_LR_SCALE`).
             options.phases.iter_mut().for_each(|phase| phase.lr_translation *= 0.1);
             let Gpu { ctx, refiner, .. } = &mut *gpu;
@@ -105,20 +108,19 @@ fn a_downscaled_crop_keeps_the_true_pose() {
             let away = (result.cam_from_obj.translation - truth.translation).dot(&truth.translation.normalize());
             (r, t, away, result.crop.pixel_scale(), add(&result.cam_from_obj))
         };
-        let (filtered, plain) = (drift(true), drift(false));
+        let (binned, filtered, plain) = (drift(true, u32::MAX), drift(true, 0), drift(false, 0));
+        let show = |d: &(f64, f64, f64, [f64; 2], f64)| {
+            format!("{:.2}° {:.2} mm ({:+.2} mm away, ADD {:.2} mm)", d.0, d.1 * 1e3, d.2 * 1e3, d.4 * 1e3)
+        };
         eprintln!(
-            "crop {max_crop_side}, pixel scale {:.2?}: filtered {:.2}° {:.2} mm ({:+.2} mm away, ADD {:.2} mm), plain {:.2}° {:.2} mm ({:+.2} mm away, ADD {:.2} mm)",
+            "crop {max_crop_side}, pixel scale {:.2?}: binned {}, filtered {}, plain {}",
             filtered.3,
-            filtered.0,
-            filtered.1 * 1e3,
-            filtered.2 * 1e3,
-            filtered.4 * 1e3,
-            plain.0,
-            plain.1 * 1e3,
-            plain.2 * 1e3,
-            plain.4 * 1e3
+            show(&binned),
+            show(&filtered),
+            show(&plain)
         );
         assert!(filtered.3[0] > 1.5, "the crop should be downscaled");
         assert!(filtered.4 < 0.5 * plain.4 && plain.2 > 0.0, "filtered {filtered:?}, plain {plain:?}");
+        assert!(binned.4 < 0.5 * filtered.4, "binned {binned:?}, filtered {filtered:?}");
     }
 }

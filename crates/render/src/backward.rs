@@ -238,6 +238,7 @@ pub struct PixelGradient {
 /// pixel, row-major. A GPU loss writes [`GpuImageGradients::buffer`] directly;
 /// non-finite values written there propagate into the gradients of the
 /// Gaussians that cover those pixels and into the twists.
+#[derive(Debug)]
 pub struct GpuImageGradients {
     buffer: wgpu::Buffer,
     width: u32,

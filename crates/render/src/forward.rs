@@ -48,7 +48,7 @@ pub struct Projected {
 /// One pixel's result (`Pixel` in `shaders/render_common.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
-struct Pixel {
+pub(crate) struct Pixel {
     rgb: [f32; 3],
     depth: f32,
     alpha: f32,
@@ -403,6 +403,22 @@ impl Renderer {
     }
 }
 
+/// Copies a `width × height` buffer of `Pixel`s to the host.
+pub(crate) fn read_pixels(ctx: &GpuContext, buffer: &wgpu::Buffer, width: u32, height: u32) -> Result<RenderOutput> {
+    let count = u64::from(width) * u64::from(height);
+    let pixels: Vec<Pixel> = read_back(ctx, &[Span { buffer, first: 0, count }])?;
+    Ok(RenderOutput {
+        width,
+        height,
+        rgb: pixels.iter().map(|p| p.rgb).collect(),
+        depth: pixels.iter().map(|p| p.depth).collect(),
+        alpha: pixels.iter().map(|p| p.alpha).collect(),
+        nocs: pixels.iter().map(|p| p.nocs).collect(),
+        final_transmittance: pixels.iter().map(|p| p.transmittance).collect(),
+        last_contributor: pixels.iter().map(|p| p.last_contributor).collect(),
+    })
+}
+
 impl GpuFrame {
     /// An empty frame whose buffers grow at the first render.
     pub fn new(ctx: &GpuContext) -> Self {
@@ -500,18 +516,7 @@ impl GpuFrame {
     /// Copies the images to the host.
     pub fn read(&self, ctx: &GpuContext) -> Result<RenderOutput> {
         let camera = self.rendered()?;
-        let count = u64::from(camera.width) * u64::from(camera.height);
-        let pixels: Vec<Pixel> = read_back(ctx, &[Span { buffer: self.pixels.buffer(), first: 0, count }])?;
-        Ok(RenderOutput {
-            width: camera.width,
-            height: camera.height,
-            rgb: pixels.iter().map(|p| p.rgb).collect(),
-            depth: pixels.iter().map(|p| p.depth).collect(),
-            alpha: pixels.iter().map(|p| p.alpha).collect(),
-            nocs: pixels.iter().map(|p| p.nocs).collect(),
-            final_transmittance: pixels.iter().map(|p| p.transmittance).collect(),
-            last_contributor: pixels.iter().map(|p| p.last_contributor).collect(),
-        })
+        read_pixels(ctx, self.pixels.buffer(), camera.width, camera.height)
     }
 
     /// Copies the projected Gaussians to the host, in model order.

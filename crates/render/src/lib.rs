@@ -11,6 +11,7 @@
 //! ```
 
 pub mod backward;
+pub mod binning;
 mod buffers;
 pub mod context;
 pub mod error;
@@ -28,4 +29,5 @@ pub use scan::params_buffer;
 pub use context::{GpuContext, GpuFeatures};
 pub use error::{RenderError, Result};
 pub use forward::{chunk_workgroups, GpuFrame, Projected, Renderer, CHUNK_LEN, TILE_SIZE};
+pub use binning::{BinningError, GpuBinning};
 pub use model::GpuModel;

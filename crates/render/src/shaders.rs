@@ -139,6 +139,26 @@ pub fn loss_kernels() -> Vec<Kernel> {
     vec![loss_pointwise(), loss_blur(), loss_ssim(), loss_gradient(), loss_reduce()]
 }
 
+const BIN_COMMON: &str = shader_file!("bin_common.wgsl");
+
+/// A binning kernel: render_common.wgsl (`Pixel`, `linear_index`), then bin_common.wgsl, then its body.
+fn with_bin_common(name: &'static str, body: &str) -> Kernel {
+    Kernel { name, source: format!("{COMMON}\n{BIN_COMMON}\n{body}") }
+}
+
+pub(crate) fn bin_pixels() -> Kernel {
+    with_bin_common("bin_pixels", shader_file!("bin_pixels.wgsl"))
+}
+
+pub(crate) fn bin_gradients() -> Kernel {
+    with_bin_common("bin_gradients", shader_file!("bin_gradients.wgsl"))
+}
+
+/// Both binning kernels, for validation tests.
+pub fn binning_kernels() -> Vec<Kernel> {
+    vec![bin_pixels(), bin_gradients()]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -69,3 +69,12 @@ fn backward_kernels_validate() {
         validate(kernel.name, &kernel.source);
     }
 }
+
+#[test]
+fn binning_kernels_validate() {
+    let kernels = render::shaders::binning_kernels();
+    assert_eq!(kernels.len(), 2);
+    for kernel in &kernels {
+        validate(kernel.name, &kernel.source);
+    }
+}

@@ -3,6 +3,7 @@
 //! reference rasterizer that the GPU renderer is tested against.
 
 pub mod adam;
+pub mod binning;
 pub mod error;
 pub mod gradients;
 pub mod init;
