@@ -145,8 +145,8 @@ def test_a_downscaled_crop_keeps_the_truth_binned_or_filtered(estimator, ape, fr
     (the default) or rendered as the frame's pixels averaged down
     (filter_downscale=True, native_render_side=0), the ape stays nearer the
     truth than rendered as if its pixels were native, where its splats grow
-    and it backs away. Measured (lavapipe): plain 28.5° 12.5 mm, filtered
-    2.3° 6.7 mm."""
+    and it backs away. Measured (lavapipe, da40d1a): plain 30.3° 13.7 mm,
+    filtered 4.9° 6.1 mm, binned 0.0° 0.0 mm (no step beats the truth)."""
     modes = {
         "plain": dict(filter_downscale=False, native_render_side=0),
         "filtered": dict(filter_downscale=True, native_render_side=0),

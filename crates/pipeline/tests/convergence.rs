@@ -50,7 +50,11 @@
 //! iterations pulls poses 1 and 2 about 2 mm away from the camera; with a
 //! mask at alpha ≥ 0.02 every pose passes at 60 iterations (the errors then
 //! lean towards the camera). The test keeps the 0.5 mask, the analogue of a
-//! segmenter's or BOP's visible-surface mask.
+//! segmenter's or BOP's visible-surface mask. Masking the render's colour
+//! like the observation's instead (each frame pixel outside the mask black
+//! before binning; tried, not landed) is far worse: 0.83° / 3.39, 0.62° /
+//! 12.6, 0.35° / 9.77, 1.87° / 10.1 mm, all nearer the camera. What the
+//! render shows outside the mask is what stops the object growing.
 //!
 //! The rows from "not binned" down are without binning; "defaults" below
 //! them are those before 2026-12-24 (30 iterations, fixed rates). The last
