@@ -54,7 +54,10 @@
 //! like the observation's instead (each frame pixel outside the mask black
 //! before binning; tried, not landed) is far worse: 0.83° / 3.39, 0.62° /
 //! 12.6, 0.35° / 9.77, 1.87° / 10.1 mm, all nearer the camera. What the
-//! render shows outside the mask is what stops the object growing.
+//! render shows outside the mask is what stops the object growing. Counting
+//! the crop pixels just outside the mask (some of their frame pixels in it)
+//! in no term (tried, not landed): 0.16° / 0.12, 0.34° / 2.44, 0.29° / 0.22,
+//! 0.61° / 2.64 mm, no better.
 //!
 //! The rows from "not binned" down are without binning; "defaults" below
 //! them are those before 2026-12-24 (30 iterations, fixed rates). The last
