@@ -214,6 +214,9 @@ mod tests {
     fn large_windows_render_downscaled_with_consistent_intrinsics() {
         let w = CropWindow::around(&camera(), BOX, &at(0.3), 0.1, 64, 0.01).unwrap();
         assert_eq!(w.camera.width.max(w.camera.height), 64);
+        assert_eq!(w.native, camera().crop(w.x0, w.y0, w.width, w.height).unwrap());
+        let binning = w.binning().unwrap();
+        assert!(binning.downscales() && binning.fine() == [w.width, w.height] && binning.coarse() == [w.camera.width, w.camera.height]);
         // The object centre must land on the same spot in both cameras.
         let p = Vector3::new(0.01, -0.02, 0.3);
         let [u, v] = camera().intrinsics.project(&p);
