@@ -1,7 +1,9 @@
 //! The refiner's inner loop on the GPU, timed until its result is on the host:
 //! (0) `refine/iteration/128px/20k`: the real object-refiner loop
-//! (`refine::Refiner`: render into a 128² crop, L1 + D-SSIM loss, backward to
-//! the twist, Adam step), ten iterations per call, reported per iteration
+//! (`refine::Refiner`: render the ≈ 230 px window at the frame's resolution
+//! and bin it into a 128² crop, L1 + D-SSIM loss, backward to the twist,
+//! Adam step; `iteration_crop_render` renders at 128² with the box filter
+//! instead), ten iterations per call, reported per iteration
 //! (each call also crops, uploads and scores the last pose once: ≈ one
 //! forward and loss more); (a) one pose iteration (forward, images to the host, L1 image gradient on
 //! the host and its upload, backward with the twist reduction, twists to the
@@ -57,6 +59,12 @@ fn refine_iteration(c: &mut Criterion) {
     group.throughput(Throughput::Elements(u64::from(LOOP_ITERATIONS)));
     group.bench_function("iteration/128px/20k", |b| {
         b.iter(|| refiner.refine(&ctx, &frame, model, host, init, options).expect("refine"))
+    });
+    // The same crop rendered at 128² with the box filter instead of natively
+    // (≈ 230 px) and binned: what the binning costs.
+    let filtered = refine::RefineOptions { max_native_render_side: 0, ..options.clone() };
+    group.bench_function("iteration_crop_render/128px/20k", |b| {
+        b.iter(|| refiner.refine(&ctx, &frame, model, host, init, &filtered).expect("refine"))
     });
     group.finish();
 }

@@ -2,8 +2,11 @@
 //! of the refine_step bench), from the renderer's pass timestamps:
 //!
 //! ```sh
-//! GS2POSE_GPU_PROFILE=1 WGPU_BACKEND=vulkan cargo run --release -p benches --example profile_refine
+//! GS2POSE_GPU_PROFILE=1 WGPU_BACKEND=vulkan cargo run --release -p benches --example profile_refine [-- --crop-render]
 //! ```
+//!
+//! `--crop-render` renders the crop at 128² with the box filter instead of
+//! natively and binned (`iteration_crop_render` of the bench).
 
 use benches::RefineCase;
 use refine::Refiner;
@@ -21,7 +24,10 @@ fn main() -> anyhow::Result<()> {
     let ctx = GpuContext::new()?;
     eprintln!("adapter: {}", ctx.describe());
     let mut refiner = Refiner::new(&ctx);
-    let case = RefineCase::new(&ctx, &mut refiner, ITERATIONS);
+    let mut case = RefineCase::new(&ctx, &mut refiner, ITERATIONS);
+    if std::env::args().any(|a| a == "--crop-render") {
+        case.options.max_native_render_side = 0;
+    }
     // The warm-up's passes include shader compilation.
     render::profile::take(&ctx)?;
     let started = std::time::Instant::now();

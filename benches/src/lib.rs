@@ -28,7 +28,7 @@ pub fn object_model(rng: &mut impl Rng, n: usize) -> GaussianModel {
 
 /// `refine/iteration/128px/20k`: a 20k-Gaussian object in a 640×480 frame
 /// where it spans ≈ 200 px, so that the crop (the box plus 15 % a side) is
-/// rendered at 128² by a downscaled camera; the refiner starts 0.6° / 1 cm
+/// compared at 128² (rendered natively and binned, by default); the refiner starts 0.6° / 1 cm
 /// off and runs one object-refiner phase without early stop or outlier pass.
 pub struct RefineCase {
     pub host: GaussianModel,
