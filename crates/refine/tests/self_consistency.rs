@@ -41,28 +41,44 @@ fn recovers_a_perturbed_pose_of_a_rendered_model() {
     assert!(t < 2e-3, "translation error {} mm", t * 1e3);
 }
 
-/// With the pose's rates following the gradient's sign, the same case ends
-/// nearer the truth than at the phases' fixed rates (measured: 0.19° /
-/// 0.13 mm against 0.37° / 0.19 mm; the fixed rates' end moves with the
-/// renderer's rounding: 0.72° at 79ac9aa).
-#[test]
-fn adapted_steps_end_nearer_than_fixed_rates() {
+/// The ape refined from 7° / 16 mm (RGB-D, a 96 px crop of a larger window)
+/// at fixed rates and with the rates following the gradient's sign:
+/// (rotation error °, translation error m) of each.
+fn fixed_and_adapted(max_native_render_side: u32) -> Option<[(f64, f64); 2]> {
     let mut gpu = gpu();
-    let Some(RenderedApe { host, model, truth, target }) = rendered_ape(&mut gpu) else { return };
+    let RenderedApe { host, model, truth, target } = rendered_ape(&mut gpu)?;
     let camera = camera();
     let observed =
         ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, occluders: None, camera };
     let init = perturb(&mut ChaCha8Rng::seed_from_u64(3), &truth, 7.0, 0.02 * 0.8, false);
     let Gpu { ctx, refiner, .. } = &mut *gpu;
-    let mut errors = Vec::new();
-    for step_adaptation in [None, Some(refine::StepAdaptation::default())] {
-        let options = refine::RefineOptions { step_adaptation, ..short_options(100, 96) };
+    let errors = [None, Some(refine::StepAdaptation::default())].map(|step_adaptation| {
+        let options = refine::RefineOptions { step_adaptation, max_native_render_side, ..short_options(100, 96) };
         let result = refiner.refine(ctx, &observed, &model, &host, init, &options).unwrap();
-        errors.push(pose_error(&result.cam_from_obj, &truth));
-    }
-    let [(r_fixed, t_fixed), (r, t)] = errors[..] else { unreachable!() };
+        pose_error(&result.cam_from_obj, &truth)
+    });
+    let [(r_fixed, t_fixed), (r, t)] = errors;
     eprintln!("fixed {r_fixed:.3}° {:.2} mm, adapted {r:.3}° {:.2} mm", t_fixed * 1e3, t * 1e3);
+    Some(errors)
+}
+
+/// With the crop rendered at its size through the box filter, the adapted
+/// rates end nearer the truth than the fixed ones (measured: 0.19° /
+/// 0.13 mm against 0.37° / 0.19 mm; the fixed rates' end moves with the
+/// renderer's rounding: 0.72° at 79ac9aa).
+#[test]
+fn adapted_steps_end_nearer_than_fixed_rates_on_a_filtered_crop() {
+    let Some([(r_fixed, t_fixed), (r, t)]) = fixed_and_adapted(0) else { return };
     assert!(r < 0.75 * r_fixed && t < 2e-3, "adapted {r}° {t} m against fixed {r_fixed}° {t_fixed} m");
+}
+
+/// With the window rendered natively and binned (the default), both
+/// schedules end within 0.6° / 1 mm and the adapted rates lose their lead
+/// (measured at da40d1a: fixed 0.46° / 0.35 mm, adapted 0.42° / 0.66 mm).
+#[test]
+fn on_a_binned_crop_fixed_and_adapted_rates_both_end_near_the_truth() {
+    let Some(errors) = fixed_and_adapted(refine::MAX_NATIVE_RENDER_SIDE) else { return };
+    assert!(errors.iter().all(|&(r, t)| r < 0.6 && t < 1e-3), "{errors:?}");
 }
 
 /// RGB only, from the truth, with the crop 2–4× smaller than its window of
