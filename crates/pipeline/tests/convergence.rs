@@ -19,6 +19,7 @@
 //! |--------------------------------------------|-------------|-------------|-------------|-------------|
 //! | **defaults** (60, step adaptation, binned, filter, outliers after 1) | 0.16 / 0.13 | 0.19 / 0.51 | 0.26 / 0.50 | 0.31 / 2.85 |
 //! | **defaults**, RGB-D                        | 0.35 / 0.34 | 0.69 / 0.79 | 0.36 / 0.32 | 0.38 / 0.56 |
+//! | defaults, 90 iterations                    | 0.16 / 0.13 | 0.25 / 2.08 | 0.14 / 1.37 | 0.45 / 1.78 |
 //! | defaults, 175 iterations                   | 0.08 / 0.66 | 0.09 / 2.37 | 0.05 / 1.98 | 0.17 / 0.89 |
 //! | defaults, mask where alpha ≥ 0.02 (not 0.5) | 0.26 / 1.08 | 0.08 / 0.72 | 0.12 / 1.32 | 0.52 / 1.58 |
 //! | defaults, not binned                       | 0.36 / 1.94 | 0.29 / 3.80 | 0.08 / 0.37 | 2.17 / 4.84 |
@@ -46,8 +47,8 @@
 //! pose 3 (the largest, 220 px), still on its way at 60 iterations (0.89 mm
 //! at 175; a native 320 px crop is no better at 60, 1.42° / 2.06 mm), and a
 //! bias of the binary mask: the observed colour is black outside the mask
-//! (alpha < 0.5) while the render's faint edge is not, which at 175
-//! iterations pulls poses 1 and 2 about 2 mm away from the camera; with a
+//! (alpha < 0.5) while the render's faint edge is not, which at 90 and 175
+//! iterations pulls poses 1 and 2 about 1.4–2.4 mm away from the camera; with a
 //! mask at alpha ≥ 0.02 every pose passes at 60 iterations (the errors then
 //! lean towards the camera). The test keeps the 0.5 mask, the analogue of a
 //! segmenter's or BOP's visible-surface mask. Masking the render's colour
