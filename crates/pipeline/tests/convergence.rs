@@ -58,7 +58,12 @@
 //! render shows outside the mask is what stops the object growing. Counting
 //! the crop pixels just outside the mask (some of their frame pixels in it)
 //! in no term (tried, not landed): 0.16° / 0.12, 0.34° / 2.44, 0.29° / 0.22,
-//! 0.61° / 2.64 mm, no better.
+//! 0.61° / 2.64 mm, no better. Leaving the frame pixels within a pixel
+//! outside the mask out of both bin averages, render and observation alike
+//! (tried, not landed): 0.81° / 2.47, 0.25° / 0.41, 0.32° / 5.32 mm (pose 3
+//! not run), nearer the camera. With a binary mask the pixels at its edge
+//! carry both the halo's push and the pull that stops growth; only the
+//! observed pixels' coverage (a soft mask) would tell them apart.
 //!
 //! The rows from "not binned" down are without binning; "defaults" below
 //! them are those before 2026-12-24 (30 iterations, fixed rates). The last
