@@ -6,7 +6,7 @@
 // planes holds plane j at [j·n, (j + 1)·n). Colour quantities come as three
 // consecutive planes r, g, b.
 
-// Per-evaluation constants (`LossUniforms` in src/loss.rs), 64 bytes.
+// Per-evaluation constants (`LossUniforms` in src/loss.rs), 80 bytes.
 struct LossParams {
     // The exposure affine applied to the rendered colour before the loss:
     // x = exposure_scale·rgb + exposure_offset per channel (w unused).
@@ -22,25 +22,37 @@ struct LossParams {
     l1_weight: f32,
     dssim_weight: f32,
     depth_weight: f32,
-    // Pixels whose SSIM the mean counts (those not MASK_UNKNOWN).
+    // Pixels whose SSIM the mean counts (those not MASK_UNKNOWN); the
+    // silhouette mean counts the same.
     ssim_pixels: u32,
+    // σ (the silhouette's (s(alpha) − coverage)², `sharpened_alpha`).
+    silhouette_weight: f32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
-// One observed pixel (`ObservedPixel` in src/loss.rs), 20 bytes.
+// One observed pixel (`ObservedPixel` in src/loss.rs), 24 bytes.
 struct Observed {
     r: f32,
     g: f32,
     b: f32,
     // Model units; ≤ 0 where the sensor has none (or no depth was given).
     depth: f32,
-    // MASK_OUTSIDE, MASK_INSIDE, or MASK_UNKNOWN where another object hides
-    // what lies there (no term counts the pixel).
+    // MASK_OUTSIDE, MASK_INSIDE, MASK_UNKNOWN where another object hides
+    // what lies there (no term counts the pixel), or MASK_HIDDEN where one
+    // may hide the object (outside the mask; the silhouette does not count
+    // the pixel, the colour terms count it as outside).
     mask: u32,
+    // The share of the pixel inside the object's mask: the silhouette's
+    // target for the rendered alpha, sharpened.
+    coverage: f32,
 }
 
 const MASK_OUTSIDE: u32 = 0u;
 const MASK_INSIDE: u32 = 1u;
 const MASK_UNKNOWN: u32 = 2u;
+const MASK_HIDDEN: u32 = 3u;
 
 // Planes of the rendered colour's moments before and after the blur
 // (9 planes), and of the SSIM map's derivatives with respect to them.
@@ -59,8 +71,9 @@ const SUM_L1_PIXELS: u32 = 1u;
 const SUM_DEPTH: u32 = 2u;
 const SUM_DEPTH_PIXELS: u32 = 3u;
 const SUM_DSSIM: u32 = 4u;
-const SUM_V_SCALE: u32 = 5u;
-const SUM_V_OFFSET: u32 = 8u;
+const SUM_SILHOUETTE: u32 = 5u;
+const SUM_V_SCALE: u32 = 6u;
+const SUM_V_OFFSET: u32 = 9u;
 
 const SSIM_C1: f32 = 0.0001;
 const SSIM_C2: f32 = 0.0009;
@@ -84,6 +97,21 @@ fn exposed(params: LossParams, rgb: vec3<f32>) -> vec3<f32> {
 // Whether the colour L1 counts this pixel.
 fn colour_counted(params: LossParams, p: Pixel, o: Observed) -> bool {
     return o.mask == MASK_INSIDE && (params.use_min_alpha == 0u || p.alpha > params.min_alpha);
+}
+
+// k of `sharpened_alpha` (SILHOUETTE_SHARPNESS in splat::loss, whose
+// documentation says why the alpha is sharpened).
+const SILHOUETTE_SHARPNESS: f32 = 12.0;
+
+// s(alpha) = 1 / (1 + exp(−k·(alpha − ½))), the alpha the silhouette term
+// compares with the coverage.
+fn sharpened_alpha(alpha: f32) -> f32 {
+    return 1.0 / (1.0 + exp(-SILHOUETTE_SHARPNESS * (alpha - 0.5)));
+}
+
+// Whether the silhouette term counts this pixel.
+fn silhouette_counted(o: Observed) -> bool {
+    return o.mask == MASK_OUTSIDE || o.mask == MASK_INSIDE;
 }
 
 // Whether the depth L1 counts this pixel.

@@ -6,8 +6,9 @@
 //           SUM_L1_PIXELS and SUM_DEPTH_PIXELS (the L1 terms' pixel counts).
 // Outputs:  v_pixels[8p .. 8p + 8]: ∂L/∂(rgb, depth, alpha, nocs) of pixel p,
 //           the layout of `PixelGradient` in backward_rasterize.wgsl that the
-//           backward pass reads (∂L/∂alpha and ∂L/∂nocs are 0: the alpha
-//           threshold of the colour L1 is a constant mask);
+//           backward pass reads (∂L/∂alpha is the silhouette term's alone:
+//           the alpha threshold of the colour L1 is a constant mask;
+//           ∂L/∂nocs is 0);
 //           partials planes 0..2: ∂L/∂x·rgb, planes 3..5: ∂L/∂x per channel
 //           (x the exposed colour), the pixel's shares of ∂L/∂scale, ∂L/∂offset.
 // Dispatch: ceil(n / 256) workgroups of 256 threads (one per pixel), folded
@@ -63,5 +64,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         v_d = params.depth_weight * sign(px.depth - o.depth) / sums[SUM_DEPTH_PIXELS];
     }
     v_pixels[V_PIXEL_STRIDE * p + V_PIXEL_DEPTH] = v_d;
-    v_pixels[V_PIXEL_STRIDE * p + V_PIXEL_ALPHA] = 0.0;
+    var v_alpha = 0.0;
+    if silhouette_counted(o) {
+        let sharp = sharpened_alpha(px.alpha);
+        let slope = SILHOUETTE_SHARPNESS * sharp * (1.0 - sharp);
+        v_alpha = params.silhouette_weight * 2.0 * (sharp - o.coverage) * slope / f32(params.ssim_pixels);
+    }
+    v_pixels[V_PIXEL_STRIDE * p + V_PIXEL_ALPHA] = v_alpha;
 }

@@ -2,9 +2,11 @@
 // Inputs:   params; pixels[n] (the render, `Pixel` layout); observed[n].
 // Outputs:  moments: the 9 planes x, x², x·y per channel, x the exposed
 //           rendered colour and y the observed one (blurred next);
-//           partials planes SUM_L1, SUM_L1_PIXELS, SUM_DEPTH, SUM_DEPTH_PIXELS:
-//           the pixel's |x − y| summed over channels and 1 where the colour L1
-//           counts it, |depth − observed depth| and 1 where the depth L1 counts it.
+//           partials planes SUM_L1, SUM_L1_PIXELS, SUM_DEPTH, SUM_DEPTH_PIXELS,
+//           SUM_SILHOUETTE: the pixel's |x − y| summed over channels and 1
+//           where the colour L1 counts it, |depth − observed depth| and 1
+//           where the depth L1 counts it, (s(alpha) − coverage)² where the
+//           silhouette counts it.
 // Dispatch: ceil(n / 256) workgroups of 256 threads (one per pixel), folded
 //           into the 2D grid that `linear_index` unfolds.
 
@@ -38,4 +40,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let depth = depth_counted(o);
     partials[SUM_DEPTH * n + p] = select(0.0, abs(px.depth - o.depth), depth);
     partials[SUM_DEPTH_PIXELS * n + p] = select(0.0, 1.0, depth);
+    let residual = sharpened_alpha(px.alpha) - o.coverage;
+    partials[SUM_SILHOUETTE * n + p] = select(0.0, residual * residual, silhouette_counted(o));
 }

@@ -303,6 +303,7 @@ class Estimator:
         crop_side: int = 128,
         filter_downscale: bool = True,
         native_render_side: int = 512,
+        silhouette_weight: float = 8.0,
         obj_id: int = 0,
     ) -> EstimateResult:
         """Refines the pose of ``model`` in one image, starting from ``init``.
@@ -319,7 +320,8 @@ class Estimator:
         None for RGB only (GS-ICP is then skipped).
         ``occluders``: (H, W) bool or uint8, the other objects' masks in the
         image: the object may be hidden behind them, so the silhouette fits
-        (``align``, the choice between ICP starts) do not count them.
+        (``align``, the choice between ICP starts) and the refiner's
+        silhouette term do not count them.
         ``refine_occluders``: also leave the occluders' pixels out of the
         refiner's loss (what ``gs2pose run --refine-occluders`` does). Off by
         default: on the demo's 16 real targets it lowered R<5° (0.50 → 0.38).
@@ -338,6 +340,10 @@ class Estimator:
         many pixels on its longer side is rendered at the frame's resolution
         and binned into the crop as the observation is (``gs2pose run
         --native-render-side``; 0: never).
+        ``silhouette_weight``: weight of the refiner's silhouette term, the
+        render's alpha sharpened about ½ against each crop pixel's share of
+        the mask (``gs2pose run --silhouette-weight``; 8 by default, 0: none;
+        ``occluders`` are left out of it).
         ``obj_id``: names the object in error messages.
 
         Raises ValueError for bad input (shapes, dtypes, an empty mask, a
@@ -362,6 +368,7 @@ class Estimator:
         crop_side: int = 128,
         filter_downscale: bool = True,
         native_render_side: int = 512,
+        silhouette_weight: float = 8.0,
         starts: int = 8,
     ) -> EstimateResult:
         """Estimates the pose of object ``obj_id`` (its ``model``) in one

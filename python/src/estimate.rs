@@ -78,7 +78,8 @@ impl PyEstimator {
     /// None for RGB only (GS-ICP is then skipped).
     /// ``occluders``: (H, W) bool or uint8, the other objects' masks in the
     /// image: the object may be hidden behind them, so the silhouette fits
-    /// (``align``, the choice between ICP starts) do not count them.
+    /// (``align``, the choice between ICP starts) and the refiner's
+    /// silhouette term do not count them.
     /// ``refine_occluders``: also leave the occluders' pixels out of the
     /// refiner's loss (what ``gs2pose run --refine-occluders`` does). Off by
     /// default: on the demo's 16 real targets it lowered R<5° (0.50 → 0.38).
@@ -97,6 +98,9 @@ impl PyEstimator {
     /// many pixels on its longer side is rendered at the frame's resolution
     /// and binned into the crop as the observation is (``gs2pose run
     /// --native-render-side``; 512 by default, 0: never).
+    /// ``silhouette_weight``: weight of the refiner's silhouette term, the
+    /// render's sharpened alpha against each crop pixel's share of the mask
+    /// (``gs2pose run --silhouette-weight``; 8 by default, 0: none).
     /// ``obj_id``: names the object in error messages.
     ///
     /// Returns a dict: ``cam_from_obj`` (4, 4) float64, t in mm; ``score``,
@@ -112,7 +116,7 @@ impl PyEstimator {
     /// None when it did not run; ``coarse``, None, and ``starts``, [] (see
     /// ``estimate``).
     /// ValueError for bad input. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, refine_occluders=false, stages="icp,camera,object,light", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, obj_id=0))]
+    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, refine_occluders=false, stages="icp,camera,object,light", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=refine::SILHOUETTE_WEIGHT, obj_id=0))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn refine<'py>(
         &mut self,
@@ -130,12 +134,13 @@ impl PyEstimator {
         crop_side: u32,
         filter_downscale: bool,
         native_render_side: u32,
+        silhouette_weight: f64,
         obj_id: u32,
     ) -> PyResult<Bound<'py, PyDict>> {
         let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
         let init = pose_from_mm("init", init)?;
         let options =
-            pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale, native_render_side)?;
+            pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale, native_render_side, silhouette_weight)?;
         let model = model.get();
         let estimate = py
             .detach(|| self.run(model, obj_id, &target.image(), Init::Pose(init), &options))
@@ -165,7 +170,7 @@ impl PyEstimator {
     /// NoPoseError when no source yields a pose, ValueError for bad input
     /// or an object the net does not know. The GIL is released while it
     /// runs.
-    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, starts=8))]
+    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=refine::SILHOUETTE_WEIGHT, starts=8))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -185,11 +190,12 @@ impl PyEstimator {
         crop_side: u32,
         filter_downscale: bool,
         native_render_side: u32,
+        silhouette_weight: f64,
         starts: usize,
     ) -> PyResult<Bound<'py, PyDict>> {
         let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
         let options =
-            pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale, native_render_side)?;
+            pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale, native_render_side, silhouette_weight)?;
         if !(1..=64).contains(&starts) {
             return Err(PyValueError::new_err(format!("starts must be 1 to 64, got {starts}")));
         }
@@ -387,10 +393,16 @@ fn pipeline_options(
     refine_occluders: bool,
     filter_downscale: bool,
     native_render_side: u32,
+    silhouette_weight: f64,
 ) -> PyResult<PipelineOptions> {
     let stages: Stages = stages
         .parse()
         .map_err(|e: String| PyValueError::new_err(format!("stages: {e}")))?;
+    if !(silhouette_weight.is_finite() && silhouette_weight >= 0.0) {
+        return Err(PyValueError::new_err(format!(
+            "silhouette_weight must be a finite number ≥ 0, got {silhouette_weight}"
+        )));
+    }
     if iters == Some(0) {
         return Err(PyValueError::new_err(
             "iters must be at least 1 (use stages=\"none\" to skip the refiner)",
@@ -404,6 +416,7 @@ fn pipeline_options(
         refine_occluders,
         filter_downscale,
         native_render_side,
+        silhouette_weight,
         ..defaults
     };
     Ok(args.options(false))

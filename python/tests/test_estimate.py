@@ -106,10 +106,12 @@ def test_refine_moves_towards_the_truth(estimator, ape, frame):
 
 def test_refine_occluders_leaves_hidden_pixels_out_of_the_loss(estimator, ape, frame):
     """A grey plate in front of the left half of the ape, the refiner
-    started at the truth. The plate reaches the refiner's loss only when
-    asked: refine_occluders=False gives the pose of a call without
-    occluders (no align stage here reads them), up to the order of the
-    GPU's float atomics, and refine_occluders=True another pose.
+    started at the truth. Without refine_occluders the plate reaches only
+    the refiner's silhouette term, which leaves its pixels out: with that
+    term off (silhouette_weight=0) refine_occluders=False gives the pose of
+    a call without occluders (no align stage here reads them), up to the
+    order of the GPU's float atomics; at the default weight the plate
+    changes the pose; refine_occluders=True gives another pose again.
 
     Whether being told helps depends on the model: with the ape shipped at 2f31e23
     (30 iterations, 64 px crop, lavapipe) blind 1.08° 0.37 mm, told 0.54°
@@ -132,7 +134,9 @@ def test_refine_occluders_leaves_hidden_pixels_out_of_the_loss(estimator, ape, f
     )["cam_from_obj"]  # fmt: skip
     blind = refine(occluders=plate)
     told = refine(occluders=plate, refine_occluders=True)
-    np.testing.assert_allclose(refine(), blind, rtol=0, atol=1e-3)
+    no_silhouette = refine(occluders=plate, silhouette_weight=0.0)
+    np.testing.assert_allclose(refine(silhouette_weight=0.0), no_silhouette, rtol=0, atol=1e-3)
+    assert rotation_error_deg(refine(), blind) > 0.01 or translation_error_mm(refine(), blind) > 0.01, "the silhouette term leaves the plate out"
     errors = {name: (rotation_error_deg(p, TRUTH), translation_error_mm(p, TRUTH)) for name, p in (("blind", blind), ("told", told))}  # fmt: skip
     print({name: np.round(e, 2) for name, e in errors.items()})
     assert rotation_error_deg(told, blind) > 0.1 or translation_error_mm(told, blind) > 0.1, "the plate should change the loss"
@@ -200,6 +204,8 @@ def test_uint8_rgb_without_depth_skips_icp(estimator, ape, frame):
         (dict(stages="icp,gravity"), r"stages: unknown stage `gravity`"),
         (dict(iters=0), r"iters must be at least 1"),
         (dict(crop_side=4), r"max_crop_side"),
+        (dict(silhouette_weight=-1.0), r"silhouette_weight must be a finite number ≥ 0, got -1"),
+        (dict(silhouette_weight=float("nan")), r"silhouette_weight must be a finite number ≥ 0, got NaN"),
         (dict(occluders=np.zeros((120, 161), bool)), r"occluders must be a bool or uint8 numpy array of shape \(120, 160\)"),
     ],
 )  # fmt: skip

@@ -123,6 +123,12 @@ pub struct EstimateArgs {
     /// --filter-downscale's model. 0: never.
     #[arg(long, default_value_t = refine::MAX_NATIVE_RENDER_SIDE, value_name = "PX")]
     pub native_render_side: u32,
+    /// Weight of the refiner's silhouette term: the mean squared difference
+    /// between the render's alpha, sharpened about ½, and the share of each
+    /// crop pixel in the mask (`splat::loss::LossConfig::silhouette_weight`).
+    /// 0: none.
+    #[arg(long, default_value_t = refine::SILHOUETTE_WEIGHT, value_name = "W", value_parser = non_negative)]
+    pub silhouette_weight: f64,
     /// The refiner's pose learning rates follow the gradient's sign per twist
     /// component: halved where it turns around, grown back while it holds
     /// (`refine::StepAdaptation`). On by default.
@@ -140,10 +146,20 @@ pub struct EstimateArgs {
     #[arg(long, default_value_t = crate::LIGHT_SCHEDULE)]
     pub light_schedule: refine::LightSchedule,
     /// Leave the other annotated objects' masks out of the refiner's loss too
-    /// (they are always left out of the silhouette fits): the object may extend
+    /// (they are always left out of the silhouette fits and the refiner's
+    /// silhouette term): the object may extend
     /// under them unpunished. Off by default (README: no gain on the demo).
     #[arg(long)]
     pub refine_occluders: bool,
+}
+
+/// A finite weight ≥ 0.
+fn non_negative(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(w) if w.is_finite() && w >= 0.0 => Ok(w),
+        Ok(w) => Err(format!("{w} is not a finite number ≥ 0")),
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 impl Default for EstimateArgs {
@@ -165,6 +181,7 @@ impl EstimateArgs {
         options.refine.max_crop_side = self.crop_side;
         options.refine.filter_downscaled = self.filter_downscale;
         options.refine.max_native_render_side = self.native_render_side;
+        options.refine.loss.silhouette_weight = self.silhouette_weight;
         options.refine.step_adaptation = self.step_adaptation.then(refine::StepAdaptation::default);
         options.icp_starts = self.icp_starts.clone();
         options.refine_occluders = self.refine_occluders;
@@ -411,6 +428,18 @@ mod tests {
         assert_eq!(adapted.refine.max_native_render_side, refine::MAX_NATIVE_RENDER_SIDE);
         let never = RunCommand::parse_args(["--dataset", "d", "--models", "m", "--out", "o.csv", "--native-render-side", "0"].map(String::from)).unwrap();
         assert_eq!(never.run.estimate.options(false).refine.max_native_render_side, 0);
+        assert_eq!(adapted.refine.loss.silhouette_weight, refine::SILHOUETTE_WEIGHT);
+        let run = |flags: &[&str]| {
+            let args = ["--dataset", "d", "--models", "m", "--out", "o.csv"].iter().chain(flags);
+            RunCommand::parse_args(args.map(|s| s.to_string()))
+        };
+        let weighted = run(&["--silhouette-weight", "2.5"]).unwrap();
+        assert_eq!(weighted.run.estimate.options(false).refine.loss.silhouette_weight, 2.5);
+        for bad in ["-1", "nan", "inf", "heavy"] {
+            let flag = format!("--silhouette-weight={bad}");
+            let err = run(&[flag.as_str()]).err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(err.contains("--silhouette-weight"), "{bad}: {err}");
+        }
     }
 
     #[test]

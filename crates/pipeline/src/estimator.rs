@@ -107,7 +107,8 @@ pub struct PipelineOptions {
     /// start the registration is taken as it is.
     pub max_icp_fit_loss: Option<f64>,
     /// The refiner leaves `TargetImage::occluders` out of its loss too
-    /// (`refine::ObservedFrame::occluders`). Off by default: on the demo's 16
+    /// (`refine::RefineOptions::occluders_unknown`; its silhouette term
+    /// leaves them out either way). Off by default: on the demo's 16
     /// targets it changed ADD(-S) of the full pipeline 0.50 → 0.56 but R<5°
     /// 0.50 → 0.38, and R<5° of the refiner from GT + 10°/10 mm 0.75 → 0.69;
     /// on a half-hidden synthetic object it is what keeps the pose.
@@ -325,10 +326,14 @@ impl Estimator {
                 rgb: image.rgb,
                 depth: image.depth_m,
                 mask: image.mask,
-                occluders: image.occluders.filter(|_| options.refine_occluders),
+                occluders: image.occluders,
                 camera: image.camera,
             };
-            let refine_options = RefineOptions { stages: options.stages.refine, ..options.refine.clone() };
+            let refine_options = RefineOptions {
+                stages: options.stages.refine,
+                occluders_unknown: options.refine_occluders,
+                ..options.refine.clone()
+            };
             let result = self.refiner.refine(&self.ctx, &observed, &model.gpu, &model.host, pose, &refine_options)?;
             stages.extend(refine_stage_records(&result));
             pose = result.cam_from_obj;

@@ -252,7 +252,7 @@ pub fn reconstruct_on(
     let mut loss = GpuLoss::new(ctx);
     let alpha = AlphaMask::new(ctx);
     let gpu_views = upload_views(ctx, &mut loss, views)?;
-    let config = LossConfig { l1_weight: 1.0 - options.dssim_weight, depth_weight: options.depth_weight, min_rendered_alpha: None };
+    let config = LossConfig { l1_weight: 1.0 - options.dssim_weight, depth_weight: options.depth_weight, min_rendered_alpha: None, silhouette_weight: 0.0 };
 
     let sh_degree = init.sh_degree;
     let mut gaussians = init.len();
@@ -364,7 +364,7 @@ fn upload_views<'a>(ctx: &GpuContext, loss: &mut GpuLoss, views: &'a [View]) -> 
         .map(|view| {
             let rgb = view.masked_rgb();
             let depth = view.masked_depth();
-            let observation = Observation { rgb: &rgb, depth: depth.as_deref(), mask: None, unknown: None };
+            let observation = Observation { rgb: &rgb, depth: depth.as_deref(), mask: None, unknown: None, hidden: None, coverage: None };
             let observation = loss.upload_observation(ctx, view.camera.width, view.camera.height, &observation)?;
             Ok(GpuView { view, observation, target: AlphaTarget::upload(ctx, &view.mask) })
         })

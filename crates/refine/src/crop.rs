@@ -24,9 +24,11 @@ pub struct ObservedFrame<'a> {
     pub depth: Option<&'a [f32]>,
     pub mask: &'a [bool],
     /// Pixels outside the mask where something else stands in front (the
-    /// other objects' masks): what lies behind them is unknown, so no loss
-    /// term counts them, and the object may extend under them unpunished.
-    /// `None`: nothing is known to hide the object.
+    /// other objects' masks): whether the object lies behind them is
+    /// unknown, so the silhouette term never counts them, and with
+    /// [`crate::RefineOptions::occluders_unknown`] no loss term does (the
+    /// object may then extend under them unpunished). `None`: nothing is
+    /// known to hide the object.
     pub occluders: Option<&'a [bool]>,
     pub camera: Camera,
 }
@@ -124,9 +126,16 @@ impl CropWindow {
     /// the mask) or black, which makes a downscaled silhouette look
     /// smaller. Depth is averaged over valid pixels on the render pixel's
     /// side of the mask, so silhouettes do not blend the object's depth
-    /// with the background's. A render pixel outside the mask is unknown
-    /// when most of its pixels are occluders.
-    pub(crate) fn resample(&self, observed: &ObservedFrame, masked_average: bool) -> Result<CroppedObservation> {
+    /// with the background's. A render pixel outside the mask is hidden when
+    /// any of its pixels is an occluder, and with `occluders_unknown`
+    /// unknown when most of them are. The coverage is the share of its frame
+    /// pixels in the mask.
+    pub(crate) fn resample(
+        &self,
+        observed: &ObservedFrame,
+        masked_average: bool,
+        occluders_unknown: bool,
+    ) -> Result<CroppedObservation> {
         let n = (self.camera.width * self.camera.height) as usize;
         let binning = self.binning()?;
         let mut rgb_sum = vec![[0.0f64; 3]; n];
@@ -149,7 +158,7 @@ impl CropWindow {
             }
         }
         let mask: Vec<bool> = (0..n).map(|r| 2 * masked[r] > count[r]).collect();
-        let unknown = (0..n).map(|r| !mask[r] && 2 * hidden[r] > count[r]).collect();
+        let unknown = (0..n).map(|r| occluders_unknown && !mask[r] && 2 * hidden[r] > count[r]).collect();
         let rgb = (0..n)
             .map(|r| match (mask[r] || masked_average, count[r]) {
                 (true, c) if c > 0 => rgb_sum[r].map(|v| (v / f64::from(c)) as f32),
@@ -171,7 +180,9 @@ impl CropWindow {
             }
             (0..n).map(|r| if valid[r] > 0 { (sum[r] / f64::from(valid[r])) as f32 } else { 0.0 }).collect()
         });
-        Ok(CroppedObservation { rgb, depth, mask, unknown })
+        let coverage = (0..n).map(|r| if count[r] > 0 { masked[r] as f32 / count[r] as f32 } else { 0.0 }).collect();
+        let hidden = (0..n).map(|r| !mask[r] && hidden[r] > 0).collect();
+        Ok(CroppedObservation { rgb, depth, mask, unknown, hidden, coverage })
     }
 }
 
@@ -184,6 +195,13 @@ pub(crate) struct CroppedObservation {
     pub mask: Vec<bool>,
     /// Outside the mask and hidden by occluders: counted by no loss term.
     pub unknown: Vec<bool>,
+    /// Outside the mask, some of it an occluder's: not counted by the
+    /// silhouette term.
+    pub hidden: Vec<bool>,
+    /// The share of each pixel's frame pixels in the mask (the silhouette
+    /// term's target). The outlier rejection leaves it as it is: a pixel
+    /// it drops from the mask is the object's behind an occluder.
+    pub coverage: Vec<f32>,
 }
 
 #[cfg(test)]
@@ -254,29 +272,39 @@ mod tests {
         let mask: Vec<bool> = (0..16).map(|i| i % 4 < 2).collect();
         let depth: Vec<f32> = (0..16).map(|i| if i == 0 { 0.0 } else { 1.0 }).collect();
         let observed = ObservedFrame { rgb: &rgb, depth: Some(&depth), mask: &mask, occluders: None, camera: cam };
-        let out = window.resample(&observed, true).unwrap();
+        let out = window.resample(&observed, true, true).unwrap();
         assert_eq!(out.mask, vec![true, false, true, false]);
+        assert_eq!(out.coverage, vec![1.0, 0.0, 1.0, 0.0]);
         // Top-left block: pixels 0, 1, 4, 5.
         assert!((out.rgb[0][0] - 10.0 / 64.0).abs() < 1e-6);
         assert_eq!(out.rgb[1], [0.0; 3]);
         assert_eq!(out.depth.unwrap()[0], 1.0);
         assert_eq!(out.unknown, vec![false; 4]);
+        assert_eq!(out.hidden, vec![false; 4]);
 
         // Occluders over columns 2–3 of the top rows and over mask pixel 0:
-        // the mask wins where they overlap, and a render pixel is unknown
-        // where most of its pixels are hidden.
+        // the mask wins where they overlap; a render pixel outside the mask
+        // is hidden where any of its pixels is an occluder, and (when
+        // occluders are unknown) unknown where most are.
         let occluders: Vec<bool> = (0..16).map(|i| i == 0 || (i < 8 && i % 4 >= 2) || i == 14).collect();
-        let out = window.resample(&ObservedFrame { occluders: Some(&occluders), ..observed }, true).unwrap();
+        let occluded = ObservedFrame { occluders: Some(&occluders), ..observed };
+        let out = window.resample(&occluded, true, true).unwrap();
         assert_eq!(out.mask, vec![true, false, true, false]);
         assert_eq!(out.unknown, vec![false, true, false, false]);
+        assert_eq!(out.hidden, vec![false, true, false, true]);
+        let known = window.resample(&occluded, true, false).unwrap();
+        assert_eq!(known.unknown, vec![false; 4]);
+        assert_eq!(known.hidden, out.hidden);
 
         // A mask of column 0 only: half of each left block, not a majority.
         // The masked average darkens the edge by that half; without it the
         // block is black.
         let mask: Vec<bool> = (0..16).map(|i| i % 4 == 0).collect();
         let observed = ObservedFrame { mask: &mask, ..observed };
-        let (averaged, blanked) = (window.resample(&observed, true).unwrap(), window.resample(&observed, false).unwrap());
+        let (averaged, blanked) =
+            (window.resample(&observed, true, false).unwrap(), window.resample(&observed, false, false).unwrap());
         assert_eq!(averaged.mask, vec![false; 4]);
+        assert_eq!(averaged.coverage, vec![0.5, 0.0, 0.5, 0.0]);
         assert!((averaged.rgb[0][0] - 4.0 / 64.0).abs() < 1e-6, "{:?}", averaged.rgb[0]);
         assert!((averaged.rgb[2][0] - 20.0 / 64.0).abs() < 1e-6, "{:?}", averaged.rgb[2]);
         assert_eq!(averaged.rgb[1], [0.0; 3]);

@@ -8,8 +8,9 @@
 //! ```
 //!
 //! Each iteration renders the model into a crop around the object
-//! ([`CropWindow`]), evaluates `λ·L1 + (1−λ)·D-SSIM + β·L1_depth` on the GPU
-//! (`render::loss`, the reference's masks and weights) of the exposed render
+//! ([`CropWindow`]), evaluates `λ·L1 + (1−λ)·D-SSIM + β·L1_depth + σ·silhouette` on the GPU
+//! (`render::loss`, the reference's masks and weights, σ the silhouette
+//! term's against each crop pixel's share of the mask, docs/renderer.md) of the exposed render
 //! `scale·rgb + offset` (a learned per-image affine), backpropagates it to
 //! the pose twist and takes an Adam step on that twist, applied as
 //! `exp(Δτ)·T` (camera refiner) or `T·exp(Δτ)` (object refiner).
@@ -77,6 +78,6 @@ pub mod trace;
 
 pub use crop::{CropWindow, ObservedFrame};
 pub use error::{RefineError, Result};
-pub use options::{LightOptions, MAX_NATIVE_RENDER_SIDE, LightSchedule, OutlierRejection, Perturbation, Phase, PlannedPhase, RefineOptions, StageKind, Stages, StepAdaptation};
+pub use options::{LightOptions, MAX_NATIVE_RENDER_SIDE, SILHOUETTE_WEIGHT, LightSchedule, OutlierRejection, Perturbation, Phase, PlannedPhase, RefineOptions, StageKind, Stages, StepAdaptation};
 pub use refiner::{IterationRecord, RefineResult, Refiner};
 pub use trace::{Trace, TraceFrame};

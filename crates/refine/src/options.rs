@@ -223,6 +223,10 @@ pub struct RefineOptions {
     /// `filter_downscaled`'s model. 0: never. The render's cost grows with
     /// the window's pixels.
     pub max_native_render_side: u32,
+    /// No loss term counts the pixels of [`crate::ObservedFrame::occluders`]
+    /// (the silhouette term never does): the object may extend under them
+    /// unpunished. Off by default (see `pipeline::PipelineOptions::refine_occluders`).
+    pub occluders_unknown: bool,
     pub outliers: Option<OutlierRejection>,
     /// Iterations (global, from 0) whose render goes into the trace; the
     /// final pose is always added when this is not empty.
@@ -232,6 +236,9 @@ pub struct RefineOptions {
 /// The default [`RefineOptions::max_native_render_side`]: every LM-O
 /// window at 640×480 (the largest objects span about 300 px with the margin).
 pub const MAX_NATIVE_RENDER_SIDE: u32 = 512;
+
+/// The refiner's default [`LossConfig::silhouette_weight`].
+pub const SILHOUETTE_WEIGHT: f64 = 8.0;
 
 impl Default for RefineOptions {
     /// The reference's 175 iterations, stages starting at 0/45/140/160.
@@ -251,7 +258,7 @@ impl Default for RefineOptions {
                 phase(Perturbation::Right, 15, 0.01, 0.01, true),
             ],
             stages: Stages::default(),
-            loss: LossConfig::default(),
+            loss: LossConfig { silhouette_weight: SILHOUETTE_WEIGHT, ..LossConfig::default() },
             lr_exposure: 0.01,
             light: LightOptions::default(),
             min_step: 1e-4,
@@ -260,6 +267,7 @@ impl Default for RefineOptions {
             max_crop_side: 128,
             filter_downscaled: true,
             max_native_render_side: MAX_NATIVE_RENDER_SIDE,
+            occluders_unknown: false,
             outliers: Some(OutlierRejection::default()),
             trace_iterations: Vec::new(),
         }

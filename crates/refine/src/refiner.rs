@@ -179,7 +179,7 @@ impl Refiner {
             options.max_crop_side,
             settings.near,
         )?;
-        let mut target = crop.resample(observed, options.filter_downscaled)?;
+        let mut target = crop.resample(observed, options.filter_downscaled, options.occluders_unknown)?;
         if !target.mask.iter().any(|&m| m) {
             return Err(RefineError::EmptyMask);
         }
@@ -339,6 +339,8 @@ impl Pipelines {
             depth: target.depth.as_deref(),
             mask: Some(&target.mask),
             unknown: Some(&target.unknown),
+            hidden: Some(&target.hidden),
+            coverage: Some(&target.coverage),
         };
         Ok(self.loss.upload_observation(ctx, crop.camera.width, crop.camera.height, &observation)?)
     }

@@ -1,14 +1,15 @@
 //! An object half hidden by something in front (RGB-D, a render of the
 //! model itself, start 4° / 5 mm off): the refiner told where the occluder
-//! is leaves those pixels out of its loss and converges; blind to it, it
-//! reads the hidden half as empty background and turns the object away.
+//! is, with `occluders_unknown`, leaves those pixels out of its loss and
+//! converges; blind to it, it reads the hidden half as empty background and
+//! turns the object away.
 
 mod common;
 
 use common::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use refine::ObservedFrame;
+use refine::{ObservedFrame, RefineOptions};
 
 #[test]
 fn pixels_hidden_by_an_occluder_do_not_pull_the_pose() {
@@ -32,7 +33,7 @@ fn pixels_hidden_by_an_occluder_do_not_pull_the_pose() {
     }
 
     let init = perturb(&mut ChaCha8Rng::seed_from_u64(5), &truth, 4.0, 0.005, true);
-    let options = short_options(60, 64);
+    let options = RefineOptions { occluders_unknown: true, ..short_options(60, 64) };
     let mut refine = |occluders: Option<&[bool]>| {
         let observed =
             ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, occluders, camera };

@@ -1,6 +1,6 @@
 //! The image losses of the render-and-compare refiner and of 3DGS
 //! reconstruction on the GPU, with their gradients:
-//! `λ·L1(x) + (1 − λ)·(1 − SSIM(x)) + β·L1(depth)` of the exposed render
+//! `λ·L1(x) + (1 − λ)·(1 − SSIM(x)) + β·L1(depth) + σ·L2(s(alpha) − coverage)` of the exposed render
 //! `x = scale·rgb + offset` against an observation. The semantics are those
 //! of [`splat::loss`] (same [`LossConfig`], same [`LossTerms`]), whose f64 CPU
 //! reference `splat::reference::loss` is the oracle of the tests; the
@@ -8,13 +8,13 @@
 //!
 //! One evaluation is one compute pass:
 //! ```text
-//! pointwise   render, observation → planes x, x², x·y; L1 and depth partials
+//! pointwise   render, observation → planes x, x², x·y; L1, depth, silhouette partials
 //! blur ×2     horizontal, then vertical: the SSIM window on those 9 planes
 //! ssim        the SSIM map → its derivatives w.r.t. the blurred moments
 //! blur ×2     the blur's adjoint (the same blur) on those derivatives
-//! reduce      L1 and depth sums and pixel counts, Σ(1 − SSIM) → sums[0..5]
+//! reduce      L1 and depth sums and pixel counts, Σ(1 − SSIM), Σ silhouette → sums[0..6]
 //! gradient    ∂L/∂images (the backward pass's input), exposure partials
-//! reduce      ∂L/∂scale, ∂L/∂offset → sums[5..11]
+//! reduce      ∂L/∂scale, ∂L/∂offset → sums[6..12]
 //! ```
 //! The observation's own blurred moments (blur(y), blur(y²)) depend on
 //! nothing else, so [`GpuLoss::upload_observation`] computes them once per
@@ -24,11 +24,12 @@
 //!
 //! Buffer layouts (all row-major, origin top-left, n = width·height):
 //! - the render: [`GpuFrame::pixels`], `Pixel` of `shaders/render_common.wgsl`;
-//! - the observation: 5 × 4 bytes per pixel, `Observed` of `shaders/loss_common.wgsl`;
+//! - the observation: 6 × 4 bytes per pixel, `Observed` of `shaders/loss_common.wgsl`;
 //! - the gradient images: a [`GpuImageGradients`], one [`PixelGradient`] per
-//!   pixel (∂L/∂rgb, ∂L/∂depth, ∂L/∂alpha, ∂L/∂nocs); alpha and NOCS are 0,
-//!   as in the reference (the alpha threshold is a constant mask);
-//! - the sums: 11 f32, the slots `SUM_*` of `shaders/loss_common.wgsl`.
+//!   pixel (∂L/∂rgb, ∂L/∂depth, ∂L/∂alpha, ∂L/∂nocs); alpha's is the
+//!   silhouette term's alone and NOCS's 0, as in the reference (the alpha
+//!   threshold is a constant mask);
+//! - the sums: 12 f32, the slots `SUM_*` of `shaders/loss_common.wgsl`.
 //!
 //! ```text
 //! let mut loss = GpuLoss::new(&ctx);
@@ -77,9 +78,10 @@ mod slot {
     pub const DEPTH: usize = 2;
     pub const DEPTH_PIXELS: usize = 3;
     pub const DSSIM: usize = 4;
-    pub const V_SCALE: usize = 5;
-    pub const V_OFFSET: usize = 8;
-    pub const COUNT: usize = 11;
+    pub const SILHOUETTE: usize = 5;
+    pub const V_SCALE: usize = 6;
+    pub const V_OFFSET: usize = 9;
+    pub const COUNT: usize = 12;
 }
 
 /// The per-image exposure affine the refiner learns, applied to the rendered
@@ -143,6 +145,8 @@ pub enum LossError {
     NoRender,
     #[error("nothing evaluated yet: record or evaluate a loss first")]
     NotEvaluated,
+    #[error("observed coverage is {value} at pixel ({x}, {y}): not in [0, 1]")]
+    CoverageRange { x: u32, y: u32, value: f32 },
     #[error("loss setting `{field}` is {value}: not finite")]
     NonFiniteSetting { field: &'static str, value: f64 },
     #[error(transparent)]
@@ -207,6 +211,7 @@ impl GpuObservation {
 const MASK_OUTSIDE: u32 = 0;
 const MASK_INSIDE: u32 = 1;
 const MASK_UNKNOWN: u32 = 2;
+const MASK_HIDDEN: u32 = 3;
 
 /// `Observed` in `shaders/loss_common.wgsl`.
 #[repr(C)]
@@ -215,6 +220,7 @@ struct ObservedPixel {
     rgb: [f32; 3],
     depth: f32,
     mask: u32,
+    coverage: f32,
 }
 
 /// `LossParams` in `shaders/loss_common.wgsl`.
@@ -231,6 +237,8 @@ struct LossUniforms {
     dssim_weight: f32,
     depth_weight: f32,
     ssim_pixels: u32,
+    silhouette_weight: f32,
+    _pad: [u32; 3],
 }
 
 /// `Blur` in `shaders/loss_blur.wgsl`.
@@ -261,6 +269,7 @@ struct Recorded {
     ssim_pixels: u32,
     l1_weight: f64,
     depth_weight: f64,
+    silhouette_weight: f64,
 }
 
 /// The compiled loss kernels and the buffers of one evaluation, reused (and
@@ -342,6 +351,12 @@ impl GpuLoss {
         if let Some(unknown) = observation.unknown {
             check_len("unknown", unknown.len())?;
         }
+        if let Some(hidden) = observation.hidden {
+            check_len("hidden", hidden.len())?;
+        }
+        if let Some(coverage) = observation.coverage {
+            check_len("coverage", coverage.len())?;
+        }
         let non_finite = |field, p: usize, value: f32| LossError::NonFinite {
             field,
             x: p as u32 % width,
@@ -358,6 +373,11 @@ impl GpuLoss {
         {
             return Err(non_finite("depth", p, value));
         }
+        if let Some((p, &value)) =
+            observation.coverage.unwrap_or_default().iter().enumerate().find(|(_, c)| !(0.0..=1.0).contains(*c))
+        {
+            return Err(LossError::CoverageRange { x: p as u32 % width, y: p as u32 / width, value });
+        }
 
         let unknown = |p: usize| observation.unknown.is_some_and(|u| u[p]);
         let observed: Vec<ObservedPixel> = (0..expected)
@@ -368,9 +388,12 @@ impl GpuLoss {
                     MASK_UNKNOWN
                 } else if observation.mask.is_none_or(|m| m[p]) {
                     MASK_INSIDE
+                } else if observation.hidden.is_some_and(|h| h[p]) {
+                    MASK_HIDDEN
                 } else {
                     MASK_OUTSIDE
                 },
+                coverage: observation.coverage_at(p),
             })
             .collect();
         let known_pixels = (0..expected).filter(|&p| !unknown(p)).count() as u32;
@@ -495,7 +518,7 @@ impl GpuLoss {
         self.record_per_pixel(&mut pass, &self.ssim, &ssim, n);
         // loss_ssim wrote the derivatives into `scratch`; their blur stays there.
         self.record_blur(ctx, &mut pass, size, self.scratch.buffer(), self.moments.buffer(), MOMENT_PLANES);
-        self.record_sum(ctx, &mut pass, n, slot::L1 as u32, (slot::DSSIM + 1) as u32);
+        self.record_sum(ctx, &mut pass, n, slot::L1 as u32, (slot::SILHOUETTE + 1) as u32);
         self.record_per_pixel(&mut pass, &self.gradient, &gradient, n);
         self.record_sum(ctx, &mut pass, n, slot::V_SCALE as u32, PARTIAL_PLANES);
         drop(pass);
@@ -505,6 +528,7 @@ impl GpuLoss {
             ssim_pixels: observed.known_pixels,
             l1_weight: config.l1_weight,
             depth_weight: config.depth_weight,
+            silhouette_weight: config.silhouette_weight,
         });
         Ok(())
     }
@@ -543,9 +567,13 @@ impl GpuLoss {
         let l1 = mean(sum(slot::L1), 3.0 * sum(slot::L1_PIXELS));
         let depth_l1 = mean(sum(slot::DEPTH), sum(slot::DEPTH_PIXELS));
         let dssim = mean(sum(slot::DSSIM), 3.0 * f64::from(recorded.ssim_pixels));
-        let total = recorded.l1_weight * l1 + (1.0 - recorded.l1_weight) * dssim + recorded.depth_weight * depth_l1;
+        let silhouette = mean(sum(slot::SILHOUETTE), f64::from(recorded.ssim_pixels));
+        let total = recorded.l1_weight * l1
+            + (1.0 - recorded.l1_weight) * dssim
+            + recorded.depth_weight * depth_l1
+            + recorded.silhouette_weight * silhouette;
         Ok(LossValues {
-            terms: LossTerms { total, l1, dssim, depth_l1 },
+            terms: LossTerms { total, l1, dssim, depth_l1, silhouette },
             v_exposure: ExposureGradient {
                 v_scale: std::array::from_fn(|c| sum(slot::V_SCALE + c)),
                 v_offset: std::array::from_fn(|c| sum(slot::V_OFFSET + c)),
@@ -680,6 +708,7 @@ fn loss_uniforms(
     let settings = [
         ("l1_weight", config.l1_weight),
         ("depth_weight", config.depth_weight),
+        ("silhouette_weight", config.silhouette_weight),
         ("min_rendered_alpha", config.min_rendered_alpha.unwrap_or(0.0)),
     ];
     let exposure_values = exposure
@@ -704,6 +733,8 @@ fn loss_uniforms(
         dssim_weight: (1.0 - config.l1_weight) as f32,
         depth_weight: config.depth_weight as f32,
         ssim_pixels,
+        silhouette_weight: config.silhouette_weight as f32,
+        _pad: [0; 3],
     })
 }
 
@@ -743,19 +774,22 @@ mod tests {
             ("SUM_DEPTH", slot::DEPTH),
             ("SUM_DEPTH_PIXELS", slot::DEPTH_PIXELS),
             ("SUM_DSSIM", slot::DSSIM),
+            ("SUM_SILHOUETTE", slot::SILHOUETTE),
             ("SUM_V_SCALE", slot::V_SCALE),
             ("SUM_V_OFFSET", slot::V_OFFSET),
         ] {
             assert!(common.contains(&format!("const {name}: u32 = {value}u;")), "{name}");
         }
         for (name, value) in
-            [("MASK_OUTSIDE", MASK_OUTSIDE), ("MASK_INSIDE", MASK_INSIDE), ("MASK_UNKNOWN", MASK_UNKNOWN)]
+            [("MASK_OUTSIDE", MASK_OUTSIDE), ("MASK_INSIDE", MASK_INSIDE), ("MASK_UNKNOWN", MASK_UNKNOWN), ("MASK_HIDDEN", MASK_HIDDEN)]
         {
             assert!(common.contains(&format!("const {name}: u32 = {value}u;")), "{name}");
         }
         assert!(shaders::loss_reduce().source.contains(&format!("const REDUCE_BLOCK: u32 = {REDUCE_BLOCK}u;")));
-        assert_eq!(std::mem::size_of::<LossUniforms>(), 64);
-        assert_eq!(std::mem::size_of::<ObservedPixel>(), 20);
+        let sharpness = format!("const SILHOUETTE_SHARPNESS: f32 = {:.1};", splat::loss::SILHOUETTE_SHARPNESS);
+        assert!(common.contains(&sharpness), "{sharpness}");
+        assert_eq!(std::mem::size_of::<LossUniforms>(), 80);
+        assert_eq!(std::mem::size_of::<ObservedPixel>(), 24);
         assert_eq!(std::mem::size_of::<PixelGradient>(), 32, "loss_gradient.wgsl writes 8 floats per pixel");
     }
 

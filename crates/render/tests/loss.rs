@@ -40,6 +40,8 @@ struct Case {
     observed_depth: Option<Vec<f32>>,
     mask: Option<Vec<bool>>,
     unknown: Option<Vec<bool>>,
+    hidden: Option<Vec<bool>>,
+    coverage: Option<Vec<f32>>,
 }
 
 impl Case {
@@ -49,6 +51,8 @@ impl Case {
             depth: self.observed_depth.as_deref(),
             mask: self.mask.as_deref(),
             unknown: self.unknown.as_deref(),
+            hidden: self.hidden.as_deref(),
+            coverage: self.coverage.as_deref(),
         }
     }
 
@@ -85,7 +89,7 @@ fn random_case(r: &mut ChaCha8Rng, width: u32, height: u32, with_depth: bool, wi
         nocs: vec![[0.0; 3]; n],
         last_contributor: vec![0; n],
     };
-    Case { rendered, observed_rgb, observed_depth, mask, unknown: None }
+    Case { rendered, observed_rgb, observed_depth, mask, unknown: None, hidden: None, coverage: None }
 }
 
 fn upload_rendered(ctx: &GpuContext, images: &RasterImages) -> wgpu::Buffer {
@@ -194,6 +198,7 @@ fn assert_matches(
     assert!(relative(gt.l1, ct.l1, 1e-5), "{what}: l1 {} vs {}", gt.l1, ct.l1);
     assert!(relative(gt.depth_l1, ct.depth_l1, 1e-5), "{what}: depth_l1 {} vs {}", gt.depth_l1, ct.depth_l1);
     assert!((gt.dssim - ct.dssim).abs() <= 2e-6, "{what}: dssim {} vs {}", gt.dssim, ct.dssim);
+    assert!(relative(gt.silhouette, ct.silhouette, 1e-5), "{what}: silhouette {} vs {}", gt.silhouette, ct.silhouette);
     assert!(relative(gt.total, ct.total, 1e-5), "{what}: total {} vs {}", gt.total, ct.total);
 
     let (g_rgb, c_rgb) = (flat(&gv.rgb), flat(&cv.rgb));
@@ -206,7 +211,12 @@ fn assert_matches(
     for (p, (a, b)) in gv.depth.iter().zip(&cv.depth).enumerate() {
         assert!(relative(*a, *b, 1e-6), "{what}: ∂L/∂depth[{p}] GPU {a} CPU {b}");
     }
-    assert!(gv.alpha.iter().chain(&flat(&gv.nocs)).all(|&v| v == 0.0), "{what}: ∂L/∂alpha and ∂L/∂nocs are 0");
+    // ∂L/∂alpha = 2σ(s − coverage)·s′/count, s(alpha) through one f32 exp.
+    let alpha_scale = max_abs(&cv.alpha);
+    for (p, (a, b)) in gv.alpha.iter().zip(&cv.alpha).enumerate() {
+        assert!((a - b).abs() <= 1e-5 * alpha_scale, "{what}: ∂L/∂alpha[{p}] GPU {a} CPU {b}");
+    }
+    assert!(flat(&gv.nocs).iter().all(|&v| v == 0.0), "{what}: ∂L/∂nocs is 0");
 
     let pairs = [
         (g.v_exposure.v_scale, c.v_exposure.v_scale, magnitude.v_scale, "scale"),
@@ -234,6 +244,7 @@ fn random_images_match_the_reference() {
     let tinted = Exposure { scale: [1.1, 0.9, 1.05], offset: [-0.02, 0.03, 0.0] };
     let no_threshold = LossConfig { min_rendered_alpha: None, ..LossConfig::default() };
     let half = LossConfig { min_rendered_alpha: Some(0.5), depth_weight: 0.1, ..LossConfig::default() };
+    let silhouette = LossConfig { silhouette_weight: 0.8, ..LossConfig::default() };
     // (width, height, depth, mask, unknown, config, exposure)
     let cases = [
         (37, 29, false, false, false, LossConfig::default(), Exposure::default()),
@@ -243,6 +254,10 @@ fn random_images_match_the_reference() {
         (37, 29, false, true, false, LossConfig::default(), Exposure::default()),
         (64, 64, true, true, true, LossConfig::default(), tinted),
         (96, 72, true, false, true, half, Exposure::default()),
+        // The silhouette term: against the mask's 0/1, then against a coverage.
+        (64, 48, false, true, true, silhouette.clone(), tinted),
+        (48, 64, true, true, true, silhouette.clone(), Exposure::default()),
+        (37, 29, false, false, false, silhouette, Exposure::default()),
         // Narrower and shorter than the 11-pixel window, and than a blur run.
         (7, 3, false, true, false, LossConfig::default(), Exposure::default()),
     ];
@@ -253,8 +268,17 @@ fn random_images_match_the_reference() {
         case.unknown = with_unknown.then(|| {
             (0..width * height).map(|p| (p % width < width / 3 && p / width > height / 2) || p % 11 == 0).collect()
         });
+        // Pixels another object may hide, for the silhouette term to leave out
+        // where the mask does not claim them.
+        case.hidden = (config.silhouette_weight > 0.0).then(|| (0..width * height).map(|p| p % 13 < 3).collect());
+        // The coverage (a mask binned from a finer one) on the even cases.
+        case.coverage = (config.silhouette_weight > 0.0 && seed % 2 == 0).then(|| {
+            let mut r = rng(100 + seed as u64);
+            (0..width * height).map(|_| if r.random_bool(0.5) { f32::from(r.random_bool(0.5)) } else { r.random() }).collect()
+        });
         let what = format!(
-            "{width}x{height}, depth {with_depth}, mask {with_mask}, unknown {with_unknown}, {config:?}, {exposure:?}"
+            "{width}x{height}, depth {with_depth}, mask {with_mask}, unknown {with_unknown}, coverage {}, {config:?}, {exposure:?}",
+            case.coverage.is_some()
         );
         let observed = gpu_loss_state.upload_observation(ctx, width, height, &case.observation()).expect("upload");
         let rendered = upload_rendered(ctx, &case.rendered);
@@ -339,7 +363,7 @@ fn ssim_of_an_image_with_itself_is_one_with_zero_gradient() {
         *c = c.map(|v| v + r.random_range(-0.05..0.05));
     }
     let perturbed = loss
-        .upload_observation(ctx, width, height, &Observation { rgb: &noisy, depth: None, mask: None, unknown: None })
+        .upload_observation(ctx, width, height, &Observation { rgb: &noisy, depth: None, mask: None, unknown: None, hidden: None, coverage: None })
         .expect("upload");
     let (_, noisy_grads) = gpu_loss(ctx, &mut loss, &rendered, &perturbed, &config, &Exposure::default());
     let (at_minimum, away) = (max_abs(&flat(&grads.rgb)), max_abs(&flat(&noisy_grads.rgb)));
@@ -432,6 +456,20 @@ fn bad_inputs_are_typed_errors() {
     let err =
         loss.upload_observation(ctx, width, height, &Observation { depth: Some(&bad_depth), ..case.observation() });
     assert!(matches!(err, Err(LossError::NonFinite { field: "depth", x: 8, y: 2, .. })), "{err:?}");
+    let err = loss.upload_observation(
+        ctx,
+        width,
+        height,
+        &Observation { coverage: Some(&[0.5f32; 62][..]), ..case.observation() },
+    );
+    assert!(matches!(err, Err(LossError::SizeMismatch { field: "coverage", len: 62, .. })), "{err:?}");
+    for bad in [1.5f32, -0.1, f32::NAN] {
+        let mut coverage = vec![0.5f32; 63];
+        coverage[width as usize + 2] = bad;
+        let err =
+            loss.upload_observation(ctx, width, height, &Observation { coverage: Some(&coverage), ..case.observation() });
+        assert!(matches!(err, Err(LossError::CoverageRange { x: 2, y: 1, .. })), "{bad}: {err:?}");
+    }
 
     let observed = loss.upload_observation(ctx, width, height, &case.observation()).expect("upload");
     let other = random_case(&mut rng(16), 7, 9, false, false);
@@ -487,7 +525,7 @@ fn loss_of_a_gpu_render_matches_the_cpu_loss_of_its_images() {
     let observed_depth: Vec<f32> =
         (0..n).map(|p| if images.alpha[p] > 0.5 { images.depth[p] / images.alpha[p] + 0.01 } else { 0.0 }).collect();
     let mask: Vec<bool> = images.alpha.iter().map(|&a| a > 0.3).collect();
-    let case = Case { rendered, observed_rgb, observed_depth: Some(observed_depth), mask: Some(mask), unknown: None };
+    let case = Case { rendered, observed_rgb, observed_depth: Some(observed_depth), mask: Some(mask), unknown: None, hidden: None, coverage: None };
     let config = LossConfig::default();
     let exposure = Exposure::global(1.1, -0.03);
 

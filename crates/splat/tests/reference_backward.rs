@@ -386,9 +386,11 @@ fn gradients_of_the_refiner_loss_match_finite_differences() {
     let mask: Vec<bool> = (0..obs_rgb.len()).map(|p| p % 5 != 0).collect();
     // The rendered-alpha mask would switch pixels in and out under the
     // perturbation (a jump), so this check uses the observed mask only.
+    // The silhouette term carries ∂L/∂alpha into the backward.
     let config = LossConfig {
         depth_weight: 0.05,
         min_rendered_alpha: None,
+        silhouette_weight: 0.5,
         ..LossConfig::default()
     };
     let objective = move |img: &RasterImages| {
@@ -397,6 +399,7 @@ fn gradients_of_the_refiner_loss_match_finite_differences() {
             depth: Some(&obs_depth),
             mask: Some(&mask),
             unknown: None,
+            hidden: None, coverage: None,
         };
         let (terms, grads) = loss(img, &obs, &config).unwrap();
         (terms.total, grads)

@@ -3,7 +3,7 @@
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use splat::loss::{LossConfig, Observation};
+use splat::loss::{sharpened_alpha, LossConfig, Observation};
 use splat::reference::loss::{loss, LossError};
 use splat::reference::RasterImages;
 use splat::ssim::{masked_ssim, ssim};
@@ -132,6 +132,7 @@ fn l1_terms_count_only_masked_and_valid_pixels() {
         depth: Some(&observed_depth),
         mask: Some(&mask),
         unknown: None,
+        hidden: None, coverage: None,
     };
     let config = LossConfig {
         min_rendered_alpha: Some(0.9),
@@ -161,6 +162,7 @@ fn l1_terms_count_only_masked_and_valid_pixels() {
         depth: Some(&[0.0; 4]),
         mask: Some(&[false; 4]),
         unknown: None,
+        hidden: None, coverage: None,
     };
     let (terms, _) = loss(&img, &nothing, &config).unwrap();
     assert_eq!((terms.l1, terms.depth_l1), (0.0, 0.0));
@@ -194,35 +196,41 @@ fn combined_loss_gradient_matches_finite_differences() {
     let mask: Vec<bool> = (0..n).map(|p| p % 3 != 0).collect();
     // Some unknown pixels, inside the mask and outside it.
     let unknown: Vec<bool> = (0..n).map(|p| p % 7 == 0).collect();
+    let coverage: Vec<f32> = (0..n).map(|_| rng.random_range(0.0..1.0)).collect();
+    let hidden: Vec<bool> = (0..n).map(|p| p % 5 == 0).collect();
     let observation = Observation {
         rgb: &observed_rgb,
         depth: Some(&observed_depth),
         mask: Some(&mask),
         unknown: Some(&unknown),
+        hidden: Some(&hidden),
+        coverage: Some(&coverage),
     };
     let config = LossConfig {
         depth_weight: 0.1,
         min_rendered_alpha: Some(0.5),
+        silhouette_weight: 0.4,
         ..LossConfig::default()
     };
     let (_, grads) = loss(&img, &observation, &config).unwrap();
     let value = |img: &RasterImages| loss(img, &observation, &config).unwrap().0.total;
     let step = 1e-7;
     for p in 0..n {
-        for ch in 0..4 {
+        for ch in 0..5 {
             let shifted = |d: f64| {
                 let mut x = img.clone();
                 match ch {
                     3 => x.depth[p] += d,
+                    4 => x.alpha[p] += d,
                     _ => x.rgb[p][ch] += d,
                 }
                 value(&x)
             };
             let fd = (shifted(step) - shifted(-step)) / (2.0 * step);
-            let analytic = if ch == 3 {
-                grads.depth[p]
-            } else {
-                grads.rgb[p][ch]
+            let analytic = match ch {
+                3 => grads.depth[p],
+                4 => grads.alpha[p],
+                _ => grads.rgb[p][ch],
             };
             assert!(
                 (analytic - fd).abs() <= 1e-5 * fd.abs() + 1e-8,
@@ -238,7 +246,9 @@ fn unknown_pixels_count_in_no_term() {
     let (w, h) = (14u32, 10u32);
     let n = (w * h) as usize;
     let rgb = random_image(&mut rng, n);
-    let img = rendered(w, h, rgb.clone(), vec![1.0; n], vec![2.0; n]);
+    // Alpha below 1 on most pixels, for the silhouette term.
+    let alpha: Vec<f64> = (0..n).map(|p| 0.6 + 0.1 * (p % 5) as f64).collect();
+    let img = rendered(w, h, rgb.clone(), alpha, vec![2.0; n]);
     let observed_rgb: Vec<[f32; 3]> = random_image(&mut rng, n)
         .iter()
         .map(|c| c.map(|v| v as f32))
@@ -252,9 +262,11 @@ fn unknown_pixels_count_in_no_term() {
         depth: Some(&observed_depth),
         mask: Some(&mask),
         unknown: Some(&unknown),
+        hidden: None, coverage: None,
     };
     let config = LossConfig {
         min_rendered_alpha: None,
+        silhouette_weight: 0.5,
         ..LossConfig::default()
     };
     let (terms, grads) = loss(&img, &observation, &config).unwrap();
@@ -286,6 +298,15 @@ fn unknown_pixels_count_in_no_term() {
     )
     .0;
     assert!((terms.dssim - (1.0 - masked)).abs() < 1e-12);
+    // The silhouette: the mean of (s(alpha) − mask)² over the known pixels.
+    let silhouette = known
+        .iter()
+        .map(|&p| (sharpened_alpha(img.alpha[p]).0 - f64::from(u8::from(mask[p]))).powi(2))
+        .sum::<f64>()
+        / known.len() as f64;
+    assert!((terms.silhouette - silhouette).abs() < 1e-12);
+    assert!((0..n).filter(|&p| unknown[p]).all(|p| grads.alpha[p] == 0.0));
+    assert!(known.iter().any(|&p| grads.alpha[p] != 0.0));
     assert!(
         (masked - ssim(&rgb, &observed64, w as usize, h as usize).0).abs() > 1e-4,
         "the test must tell the two apart"
@@ -306,10 +327,10 @@ fn unknown_pixels_count_in_no_term() {
     )
     .unwrap();
     assert_eq!(
-        (terms.l1, terms.dssim, terms.depth_l1, terms.total),
-        (0.0, 0.0, 0.0, 0.0)
+        (terms.l1, terms.dssim, terms.depth_l1, terms.silhouette, terms.total),
+        (0.0, 0.0, 0.0, 0.0, 0.0)
     );
-    assert!(grads.rgb.iter().flatten().all(|&g| g == 0.0));
+    assert!(grads.rgb.iter().flatten().chain(&grads.alpha).all(|&g| g == 0.0));
 }
 
 #[test]
@@ -321,6 +342,7 @@ fn mismatched_sizes_are_an_error() {
         depth: None,
         mask: None,
         unknown: None,
+        hidden: None, coverage: None,
     };
     assert_eq!(
         loss(&img, &observation, &LossConfig::default()).unwrap_err(),
@@ -330,4 +352,51 @@ fn mismatched_sizes_are_an_error() {
             expected: 4
         }
     );
+}
+
+#[test]
+fn hidden_pixels_leave_the_silhouette_term_only_and_only_outside_the_mask() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let (w, h) = (12u32, 12u32);
+    let n = (w * h) as usize;
+    let rgb = random_image(&mut rng, n);
+    let alpha: Vec<f64> = (0..n).map(|_| rng.random_range(0.2..0.9)).collect();
+    let img = rendered(w, h, rgb, alpha, vec![1.0; n]);
+    let observed_rgb: Vec<[f32; 3]> = random_image(&mut rng, n)
+        .iter()
+        .map(|c| c.map(|v| v as f32))
+        .collect();
+    let mask: Vec<bool> = (0..n).map(|p| p % (w as usize) < 6).collect();
+    // Every other row, on both sides of the mask's edge.
+    let hidden: Vec<bool> = (0..n).map(|p| (p / w as usize) % 2 == 0).collect();
+    let config = LossConfig {
+        min_rendered_alpha: None,
+        silhouette_weight: 1.0,
+        ..LossConfig::default()
+    };
+    let plain = Observation {
+        rgb: &observed_rgb,
+        depth: None,
+        mask: Some(&mask),
+        unknown: None,
+        hidden: None,
+        coverage: None,
+    };
+    let with_hidden = Observation {
+        hidden: Some(&hidden),
+        ..plain
+    };
+    let (t0, g0) = loss(&img, &plain, &config).unwrap();
+    let (t1, g1) = loss(&img, &with_hidden, &config).unwrap();
+    assert_eq!((t0.l1, t0.dssim), (t1.l1, t1.dssim), "the colour terms count hidden pixels");
+    assert_eq!(g0.rgb, g1.rgb);
+    assert!(t1.silhouette < t0.silhouette);
+    for p in 0..n {
+        if hidden[p] && !mask[p] {
+            assert_eq!(g1.alpha[p], 0.0, "pixel {p}: hidden outside the mask");
+        } else {
+            assert_eq!(g1.alpha[p], g0.alpha[p], "pixel {p}: the mask wins");
+            assert!(g0.alpha[p] != 0.0);
+        }
+    }
 }

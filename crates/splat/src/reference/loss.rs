@@ -3,7 +3,7 @@
 
 use super::RasterImages;
 use crate::gradients::ImageGradients;
-use crate::loss::{LossConfig, LossTerms, Observation};
+use crate::loss::{sharpened_alpha, LossConfig, LossTerms, Observation};
 use crate::ssim::masked_ssim;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -45,6 +45,12 @@ pub fn loss(
     }
     if let Some(unknown) = observed.unknown {
         check("unknown", unknown.len())?;
+    }
+    if let Some(hidden) = observed.hidden {
+        check("hidden", hidden.len())?;
+    }
+    if let Some(coverage) = observed.coverage {
+        check("coverage", coverage.len())?;
     }
 
     let known = |p: usize| observed.unknown.is_none_or(|u| !u[p]);
@@ -102,14 +108,29 @@ pub fn loss(
         }
     };
 
+    let known_pixels = ssim_counted.iter().filter(|&&k| k).count();
+    let mut silhouette = 0.0;
+    // Hidden counts outside the mask only: the mask wins where both say so.
+    let hidden = |p: usize| observed.hidden.is_some_and(|h| h[p]) && !in_mask(p);
+    for p in (0..n).filter(|&p| known(p) && !hidden(p)) {
+        let (sharp, slope) = sharpened_alpha(rendered.alpha[p]);
+        let residual = sharp - f64::from(observed.coverage_at(p));
+        silhouette += residual * residual / known_pixels as f64;
+        grads.alpha[p] += config.silhouette_weight * 2.0 * residual * slope / known_pixels as f64;
+    }
+
     let dssim = 1.0 - ssim_value;
-    let total = config.l1_weight * l1 + dssim_weight * dssim + config.depth_weight * depth_l1;
+    let total = config.l1_weight * l1
+        + dssim_weight * dssim
+        + config.depth_weight * depth_l1
+        + config.silhouette_weight * silhouette;
     Ok((
         LossTerms {
             total,
             l1,
             dssim,
             depth_l1,
+            silhouette,
         },
         grads,
     ))
