@@ -116,7 +116,7 @@ impl PyEstimator {
     /// None when it did not run; ``coarse``, None, and ``starts``, [] (see
     /// ``estimate``).
     /// ValueError for bad input. The GIL is released while it runs.
-    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, refine_occluders=false, stages="icp,camera,object,light", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=refine::SILHOUETTE_WEIGHT, obj_id=0))]
+    #[pyo3(signature = (model, rgb, mask, K, init, depth=None, *, occluders=None, refine_occluders=false, stages="icp,camera,object,light", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=pipeline::SILHOUETTE_WEIGHT, obj_id=0))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn refine<'py>(
         &mut self,
@@ -170,7 +170,7 @@ impl PyEstimator {
     /// NoPoseError when no source yields a pose, ValueError for bad input
     /// or an object the net does not know. The GIL is released while it
     /// runs.
-    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=refine::SILHOUETTE_WEIGHT, starts=8))]
+    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=pipeline::SILHOUETTE_WEIGHT, starts=8))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,

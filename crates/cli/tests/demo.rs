@@ -9,10 +9,10 @@ mod common;
 
 use common::{fresh_dir, gs2pose, path_arg as s};
 
-/// The README's tables (the defaults of da40d1a): ADD(-S), R<5°, R<5° &
+/// The README's tables (the defaults of 0f1cbe3): ADD(-S), R<5°, R<5° &
 /// t<1 cm, MSSD, MSPD.
-const FULL_PIPELINE: [(&str, f64); 5] = [("ad", 1.0), ("re5", 0.625), ("re5_te1cm", 0.562), ("mssd", 0.875), ("mspd", 0.938)];
-const REFINER_ALONE: [(&str, f64); 5] = [("ad", 0.938), ("re5", 0.750), ("re5_te1cm", 0.688), ("mssd", 1.0), ("mspd", 0.938)];
+const FULL_PIPELINE: [(&str, f64); 5] = [("ad", 1.0), ("re5", 0.812), ("re5_te1cm", 0.688), ("mssd", 0.938), ("mspd", 0.938)];
+const REFINER_ALONE: [(&str, f64); 5] = [("ad", 1.0), ("re5", 0.812), ("re5_te1cm", 0.688), ("mssd", 1.0), ("mspd", 1.0)];
 
 fn overall(json: &Path) -> serde_json::Value {
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();

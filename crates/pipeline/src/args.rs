@@ -127,7 +127,7 @@ pub struct EstimateArgs {
     /// between the render's alpha, sharpened about ½, and the share of each
     /// crop pixel in the mask (`splat::loss::LossConfig::silhouette_weight`).
     /// 0: none.
-    #[arg(long, default_value_t = refine::SILHOUETTE_WEIGHT, value_name = "W", value_parser = non_negative)]
+    #[arg(long, default_value_t = crate::SILHOUETTE_WEIGHT, value_name = "W", value_parser = non_negative)]
     pub silhouette_weight: f64,
     /// The refiner's pose learning rates follow the gradient's sign per twist
     /// component: halved where it turns around, grown back while it holds
@@ -428,7 +428,7 @@ mod tests {
         assert_eq!(adapted.refine.max_native_render_side, refine::MAX_NATIVE_RENDER_SIDE);
         let never = RunCommand::parse_args(["--dataset", "d", "--models", "m", "--out", "o.csv", "--native-render-side", "0"].map(String::from)).unwrap();
         assert_eq!(never.run.estimate.options(false).refine.max_native_render_side, 0);
-        assert_eq!(adapted.refine.loss.silhouette_weight, refine::SILHOUETTE_WEIGHT);
+        assert_eq!(adapted.refine.loss.silhouette_weight, crate::SILHOUETTE_WEIGHT);
         let run = |flags: &[&str]| {
             let args = ["--dataset", "d", "--models", "m", "--out", "o.csv"].iter().chain(flags);
             RunCommand::parse_args(args.map(|s| s.to_string()))

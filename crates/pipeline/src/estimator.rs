@@ -122,6 +122,19 @@ pub struct PipelineOptions {
 /// 0.05, a sixth of a typical photometric loss) they stayed at 2–4 mm.
 pub const DEPTH_WEIGHT_PER_M: f64 = 5.0;
 
+/// Weight of the refiner's silhouette term (`splat::loss::LossConfig::
+/// silhouette_weight`; the reference has none): the render's alpha,
+/// sharpened about ½, against each crop pixel's share of the mask. On the
+/// fixed 74-target LM-O sample (RGB only, GT + 10°/10 mm) it raised R<5°
+/// from 0.730 to 0.932 and took the mean error along the camera ray from
+/// +3.2 to +0.9 mm, no column lower (`docs/results/studies.md`); 8 was
+/// chosen on the donut of `tests/convergence.rs` (4 and 16 tried). Not in
+/// `refine::RefineOptions::default`: at the reference's own rates (fixed,
+/// translations in metres per step) the self-rendered ape of
+/// `refine/tests/self_consistency.rs` ends 1.05° off with it, within 1°
+/// without.
+pub const SILHOUETTE_WEIGHT: f64 = 8.0;
+
 /// The reference's translation learning rates (0.005, 0.01, 0.01, 0.01 per
 /// phase) are scaled by this. Read as metres per Adam step they moved
 /// translations by up to a centimetre per iteration, and real LM-O frames
@@ -150,6 +163,7 @@ impl PipelineOptions {
     pub fn with_translation_lr_scale(scale: f64) -> Self {
         let mut refine = RefineOptions::default().with_light_schedule(LIGHT_SCHEDULE);
         refine.loss.depth_weight = DEPTH_WEIGHT_PER_M;
+        refine.loss.silhouette_weight = SILHOUETTE_WEIGHT;
         refine.step_adaptation = Some(refine::StepAdaptation::default());
         for phase in &mut refine.phases {
             phase.lr_translation *= scale;

@@ -78,6 +78,6 @@ pub mod trace;
 
 pub use crop::{CropWindow, ObservedFrame};
 pub use error::{RefineError, Result};
-pub use options::{LightOptions, MAX_NATIVE_RENDER_SIDE, SILHOUETTE_WEIGHT, LightSchedule, OutlierRejection, Perturbation, Phase, PlannedPhase, RefineOptions, StageKind, Stages, StepAdaptation};
+pub use options::{LightOptions, MAX_NATIVE_RENDER_SIDE, LightSchedule, OutlierRejection, Perturbation, Phase, PlannedPhase, RefineOptions, StageKind, Stages, StepAdaptation};
 pub use refiner::{IterationRecord, RefineResult, Refiner};
 pub use trace::{Trace, TraceFrame};

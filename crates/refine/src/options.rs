@@ -237,9 +237,6 @@ pub struct RefineOptions {
 /// window at 640×480 (the largest objects span about 300 px with the margin).
 pub const MAX_NATIVE_RENDER_SIDE: u32 = 512;
 
-/// The refiner's default [`LossConfig::silhouette_weight`].
-pub const SILHOUETTE_WEIGHT: f64 = 8.0;
-
 impl Default for RefineOptions {
     /// The reference's 175 iterations, stages starting at 0/45/140/160.
     fn default() -> Self {
@@ -258,7 +255,7 @@ impl Default for RefineOptions {
                 phase(Perturbation::Right, 15, 0.01, 0.01, true),
             ],
             stages: Stages::default(),
-            loss: LossConfig { silhouette_weight: SILHOUETTE_WEIGHT, ..LossConfig::default() },
+            loss: LossConfig::default(),
             lr_exposure: 0.01,
             light: LightOptions::default(),
             min_step: 1e-4,
