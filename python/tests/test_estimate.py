@@ -111,7 +111,11 @@ def test_refine_occluders_leaves_hidden_pixels_out_of_the_loss(estimator, ape, f
     term off (silhouette_weight=0) refine_occluders=False gives the pose of
     a call without occluders (no align stage here reads them), up to the
     order of the GPU's float atomics; at the default weight the plate
-    changes the pose; refine_occluders=True gives another pose again.
+    changes the loss, and refine_occluders=True changes it again.
+    Measured at 0f1cbe3: told and blind both stay at the truth (no step
+    beats its loss); without the occluders the silhouette term reads the
+    plate as background and pushes the ape 12.6° / 6.3 mm off (3.8° /
+    1.9 mm without the term).
 
     Whether being told helps depends on the model: with the ape shipped at 2f31e23
     (30 iterations, 64 px crop, lavapipe) blind 1.08° 0.37 mm, told 0.54°
@@ -129,17 +133,25 @@ def test_refine_occluders_leaves_hidden_pixels_out_of_the_loss(estimator, ape, f
     rgb[plate] = (0.5, 0.45, 0.4)
     mask = frame["mask"] & ~plate
     depth = np.where(plate, 0, frame["depth"]).astype(np.float32)
-    refine = lambda **kwargs: estimator.refine(
-        ape, rgb, mask, K, TRUTH, depth, stages="camera,object", iters=30, crop_side=64, obj_id=1, **kwargs
-    )["cam_from_obj"]  # fmt: skip
-    blind = refine(occluders=plate)
-    told = refine(occluders=plate, refine_occluders=True)
-    no_silhouette = refine(occluders=plate, silhouette_weight=0.0)
-    np.testing.assert_allclose(refine(silhouette_weight=0.0), no_silhouette, rtol=0, atol=1e-3)
-    assert rotation_error_deg(refine(), blind) > 0.01 or translation_error_mm(refine(), blind) > 0.01, "the silhouette term leaves the plate out"
-    errors = {name: (rotation_error_deg(p, TRUTH), translation_error_mm(p, TRUTH)) for name, p in (("blind", blind), ("told", told))}  # fmt: skip
+    runs = {
+        "none": {},
+        "blind": dict(occluders=plate),
+        "told": dict(occluders=plate, refine_occluders=True),
+        "none, no silhouette": dict(silhouette_weight=0.0),
+        "blind, no silhouette": dict(occluders=plate, silhouette_weight=0.0),
+    }
+    results = {
+        name: estimator.refine(ape, rgb, mask, K, TRUTH, depth, stages="camera,object", iters=30, crop_side=64, obj_id=1, **kwargs)
+        for name, kwargs in runs.items()
+    }  # fmt: skip
+    pose = lambda name: results[name]["cam_from_obj"]
+    # The object stage's lowest loss: what the refiner's loss made of the frame.
+    loss = lambda name: [s["loss"] for s in results[name]["stages"] if s["stage"] == "object"][-1]
+    np.testing.assert_allclose(pose("none, no silhouette"), pose("blind, no silhouette"), rtol=0, atol=1e-3)
+    for a, b in (("none", "blind"), ("blind", "told")):
+        assert abs(loss(a) - loss(b)) > 1e-4 * loss(a), f"{a} {loss(a)} vs {b} {loss(b)}: the plate should change the loss"
+    errors = {name: (rotation_error_deg(pose(name), TRUTH), translation_error_mm(pose(name), TRUTH)) for name in runs}  # fmt: skip
     print({name: np.round(e, 2) for name, e in errors.items()})
-    assert rotation_error_deg(told, blind) > 0.1 or translation_error_mm(told, blind) > 0.1, "the plate should change the loss"
     assert max(errors["told"][0], errors["blind"][0]) < 5.0, errors
 
 
