@@ -5,7 +5,11 @@ NOCS target (8-bit RGB PNG, value/255 = normalised object coordinate, 0 off
 the visible object) and the BOP object id. The mask is the net's input
 only: synthetic crops get a noisy one, so the loss is taken where the NOCS
 target is non-zero. Extra columns (`gs2pose nocs-data` adds `visib_fract`)
-are ignored. The crops are small, so all of them are decoded once, up front."""
+are ignored. The crops are small, so all of them are decoded once, up front.
+Crops an integer factor larger than the input size are box-filtered down
+to it (the NOCS target averaged over its support only, so the object's
+edge does not blend with the zero outside), which lets one set of crops
+train nets of several input sizes."""
 from __future__ import annotations
 
 import csv
@@ -13,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from PIL import Image
 from torch.utils.data import Dataset
 
@@ -36,6 +41,18 @@ def jitter_colour(rgb: torch.Tensor, generator: torch.Generator | None = None) -
     offset = 0.1 * (2.0 * torch.rand(1, generator=generator) - 1.0)
     noise = 0.02 * torch.randn(rgb.shape, generator=generator)
     return (rgb * gain + offset + noise).clamp(0.0, 1.0)
+
+
+def box_downsample(rgb, mask, nocs, support, factor: int):
+    """[C,S,S] crops → [C,S/factor,S/factor]: colours averaged, mask and
+    support kept where they cover at least half of a block, the NOCS target
+    averaged over the support pixels of its block (0 where none is kept)."""
+    def pool(x):
+        return F.avg_pool2d(x.unsqueeze(0), factor).squeeze(0)
+    support_share = pool(support)
+    nocs_mean = pool(nocs * support) / support_share.clamp(min=1e-6)
+    kept = (support_share >= 0.5).float()
+    return pool(rgb), (pool(mask) >= 0.5).float(), nocs_mean * kept, kept
 
 
 class NocsCrops(Dataset):
@@ -64,8 +81,9 @@ class NocsCrops(Dataset):
     def _read(self, name: str, mode: str) -> torch.Tensor:
         path = self.root / name
         image = Image.open(path).convert(mode)
-        if image.size != (self.size, self.size):
-            raise ValueError(f"{path}: {image.size[0]}x{image.size[1]}, expected {self.size}x{self.size}")
+        width, height = image.size
+        if width != height or width % self.size != 0:
+            raise ValueError(f"{path}: {width}x{height}, expected {self.size}x{self.size} or a multiple of it")
         array = np.asarray(image, dtype=np.float32) / 255.0
         return torch.from_numpy(array if array.ndim == 3 else array[..., None]).permute(2, 0, 1)
 
@@ -74,6 +92,9 @@ class NocsCrops(Dataset):
         mask = (self._read(row["mask"], "L") > 0).float()
         nocs = self._read(row["nocs"], "RGB")
         support = (nocs.amax(dim=0, keepdim=True) > 0).float()
+        factor = rgb.shape[-1] // self.size
+        if factor > 1:
+            rgb, mask, nocs, support = box_downsample(rgb, mask, nocs, support, factor)
         return rgb, torch.tensor(self.index_of[int(row["obj_id"])]), nocs, mask, support
 
     def __getitem__(self, i: int):

@@ -248,3 +248,38 @@ if __name__ == "__main__":
     test_the_export_refuses_a_checkpoint_without_provenance_unless_allowed()
     test_masked_l1_ignores_pixels_outside_the_mask()
     print("ok")
+
+
+def test_crops_twice_the_input_size_are_box_filtered_down_with_the_nocs_averaged_on_its_support(tmp_path):
+    from PIL import Image
+
+    from gs2pose_training.dataset import NocsCrops
+
+    for sub in ("rgb", "mask", "nocs"):
+        (tmp_path / sub).mkdir()
+    rgb = np.zeros((4, 4, 3), np.uint8)
+    rgb[:2, :2] = 200  # the top-left block averages to 200, the one right of it to 50
+    rgb[0, 2] = 200
+    nocs = np.zeros((4, 4, 3), np.uint8)
+    nocs[0, 0], nocs[0, 1], nocs[1, 0] = 30, 60, 90  # three of four support pixels: kept, mean 60
+    nocs[2, 2] = 255  # one of four: the block is off the support
+    mask = np.zeros((4, 4), np.uint8)
+    mask[:2, :] = 255
+    mask[2:, 0] = 255  # half of the bottom-left block
+    Image.fromarray(rgb).save(tmp_path / "rgb" / "0.png")
+    Image.fromarray(mask).save(tmp_path / "mask" / "0.png")
+    Image.fromarray(nocs).save(tmp_path / "nocs" / "0.png")
+    (tmp_path / "samples.csv").write_text("rgb,mask,nocs,obj_id\nrgb/0.png,mask/0.png,nocs/0.png,1\n")
+    image, _, target, support = NocsCrops(tmp_path, [1], size=2)[0]
+    assert image.shape == (4, 2, 2) and target.shape == (3, 2, 2)
+    assert image[3].tolist() == [[1.0, 1.0], [1.0, 0.0]], "the mask kept where it covers half a block or more"
+    raw = network_input(torch.full((3, 2, 2), 0.0), torch.zeros(1, 2, 2))[:3]
+    rgb_back = image[:3] - raw  # undo the normalisation's offset, then its scale
+    rgb_back = rgb_back * torch.tensor([0.229, 0.224, 0.225]).view(3, 1, 1)
+    assert torch.allclose(rgb_back[:, 0, 0], torch.full((3,), 200 / 255), atol=1e-5)
+    assert torch.allclose(rgb_back[:, 0, 1], torch.full((3,), 50 / 255), atol=1e-5)
+    assert support[0].tolist() == [[1.0, 0.0], [0.0, 0.0]]
+    assert torch.allclose(target[:, 0, 0], torch.full((3,), 60 / 255), atol=1e-6)
+    assert target[:, 1, 1].abs().max() == 0.0, "a block off the support has no target"
+    with pytest.raises(ValueError, match="expected 3x3 or a multiple"):
+        NocsCrops(tmp_path, [1], size=3)
