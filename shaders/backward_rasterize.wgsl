@@ -12,10 +12,10 @@
 // Outputs: v_projected[V_STRIDE·g + c] += dL/d(component c of Gaussian g)
 //          (zeroed by the host first); carry[] holds each pixel's walk state
 //          between chunks.
-// Dispatch: (tiles_x, tiles_y) workgroups of 64 threads, each thread four
-//          pixels of the 16 × 16 tile; once per chunk, chunk 0 first,
-//          indirect (zero workgroups for the chunks no list reaches:
-//          render_chunk_args.wgsl).
+// Dispatch: (tiles_x, tiles_y) workgroups of TILE_THREADS threads (64 for
+//          16 × 16 tiles, 16 for 8 × 8), each thread ROWS = 4 pixels of the tile;
+//          once per chunk, chunk 0 first, indirect (zero workgroups for
+//          the chunks no list reaches: render_chunk_args.wgsl).
 
 struct BackwardChunk {
     // Chunk c covers list positions [L − (c+1)·BACKWARD_CHUNK_LEN, L − c·BACKWARD_CHUNK_LEN)
@@ -90,9 +90,6 @@ fn add_components(g: u32, first: u32, v: vec4<f32>) {
     }
 }
 
-// Pixel rows per thread: thread (x, y) owns rows 4y .. 4y + 3 of its tile, so
-// that a subgroup covers a compact block (8 × 4 pixels for 8 lanes).
-const ROWS: u32 = 4u;
 // A chunk stays far below lavapipe's 65,535 loop iterations (which count
 // every loop of a thread): one per entry.
 const BACKWARD_CHUNK_LEN: u32 = 4096u;
@@ -122,7 +119,7 @@ fn replaced(old: mat4x4<f32>, value: vec4<f32>, on: vec4<bool>) -> mat4x4<f32> {
     );
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(TILE_THREADS)
 fn main(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(local_invocation_index) lindex: u32,

@@ -1,7 +1,14 @@
 // Shared declarations of the forward splatting kernels (docs/renderer.md).
 // Prepended from Rust (src/shaders.rs) to every render kernel; never pasted.
 
+// Pixels per tile side: src/shaders.rs sets it per adapter (render::TileSize,
+// 8 on CPU adapters, 16 on GPUs); every kernel of one render shares it.
 const TILE_SIZE: u32 = 16u;
+// Pixel rows per rasterizer thread: thread (x, y) owns rows ROWS·y .. ROWS·y +
+// ROWS − 1 of column x of its tile, so that a subgroup covers a compact block
+// (8 × 4 pixels for 8 lanes); a rasterizer workgroup is one tile.
+const ROWS: u32 = 4u;
+const TILE_THREADS: u32 = TILE_SIZE * TILE_SIZE / ROWS;
 // Entries of one tile's list that a rasterizer dispatch walks at most: lavapipe
 // stops any shader loop after 65,535 iterations, so long lists take several
 // dispatches that carry the per-pixel state in `Pixel`.

@@ -8,9 +8,10 @@
 // Outputs: pixels[] (row-major). A tile's first chunk starts from T = 1;
 //          later ones continue from the stored state; the one that reaches
 //          the end of its list adds T·background, and those past it return.
-// Dispatch: (tiles_x, tiles_y) workgroups of 64 threads, each thread four
-//          pixels of the 16 × 16 tile; once per chunk, indirect (zero
-//          workgroups for the chunks no list reaches: render_chunk_args.wgsl).
+// Dispatch: (tiles_x, tiles_y) workgroups of TILE_THREADS threads (64 for
+//          16 × 16 tiles, 16 for 8 × 8), each thread ROWS = 4 pixels of the tile;
+//          once per chunk, indirect (zero workgroups for the chunks no list
+//          reaches: render_chunk_args.wgsl).
 
 struct Chunk {
     // Offset into every tile's list where this dispatch starts, a multiple of CHUNK_LEN.
@@ -24,9 +25,6 @@ struct Chunk {
 @group(0) @binding(4) var<storage, read_write> pixels: array<Pixel>;
 @group(1) @binding(0) var<storage, read> chunk: Chunk;
 
-// Pixel rows per thread: thread (x, y) owns rows 4y .. 4y + 3 of its tile, so
-// that a subgroup covers a compact block (8 × 4 pixels for 8 lanes).
-const ROWS: u32 = 4u;
 
 // The tile's list is walked in batches of one entry per subgroup lane: each
 // lane loads its entry into registers and the walk takes entry j from lane j.
@@ -41,7 +39,7 @@ fn group_min(v: u32) -> u32 { return subgroupMin(v); }
 fn group_max(v: u32) -> u32 { return subgroupMax(v); }
 fn lanes_where(v: bool) -> vec4<u32> { return subgroupBallot(v); }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(TILE_THREADS)
 fn main(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(local_invocation_index) lindex: u32,

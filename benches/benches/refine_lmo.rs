@@ -3,6 +3,9 @@
 //! 10° / 10 mm from the ground truth, with the pipeline's default options at
 //! 64² and 128² crops (the demo's and the reference's). Per object: the time
 //! of one object-refiner iteration (render, loss, backward, Adam step).
+//! `fit render …`: the same objects at their ground-truth poses rendered into
+//! the frame at half resolution (320×240, the stride of the pipeline's fit
+//! windows for objects of this size), at both tile sizes (`render::TileSize`).
 
 use std::path::Path;
 use std::time::Duration;
@@ -52,5 +55,36 @@ fn refine_lmo(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, refine_lmo);
+fn fit_renders(c: &mut Criterion) {
+    let ctx = render::GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)");
+    let dataset = bop::Dataset::open(Path::new(ASSETS).join("lmo")).expect("assets/lmo");
+    let scene = dataset.split("test").and_then(|s| s.scene(2)).expect("scene 2");
+    let frame = scene.frame(402).expect("frame 402");
+    let full = frame.camera().expect("camera");
+    let k = full.intrinsics;
+    // Stride 2: pixel centres at integers in both images.
+    let half = lie::Intrinsics::new(k.fx / 2.0, k.fy / 2.0, (k.cx + 0.5) / 2.0 - 0.5, (k.cy + 0.5) / 2.0 - 0.5).expect("intrinsics");
+    let camera = lie::Camera::new(half, full.width / 2, full.height / 2);
+    let mut group = c.benchmark_group(format!("fit render LM-O frame 402 on {}", ctx.describe()));
+    group.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
+    for gt in frame.gt.iter().filter(|gt| [1, 5, 8].contains(&gt.obj_id)) {
+        let path = Path::new(ASSETS).join(format!("models/lmo/obj_{:06}.ply", gt.obj_id));
+        let model = ObjectModel::load(&ctx, gt.obj_id, &path, ModelUnits::Millimetres).expect("shipped model");
+        let settings = splat::RenderSettings { pixel_scale: [2.0, 2.0], ..Default::default() };
+        for tile in [render::TileSize::Px8, render::TileSize::Px16] {
+            let mut renderer = render::Renderer::with_tile_size(&ctx, tile);
+            let mut out = renderer.render(&ctx, &model.gpu, &gt.cam_from_obj, &camera, &settings).expect("warm-up render");
+            let id = format!("obj {} ({} Gaussians), {}-px tiles", gt.obj_id, model.host.len(), tile.pixels());
+            group.bench_function(BenchmarkId::new("320x240", id), |b| {
+                b.iter(|| {
+                    renderer.render_into(&ctx, &mut out, &model.gpu, &gt.cam_from_obj, &camera, &settings).expect("render");
+                    out.read(&ctx).expect("read back")
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, refine_lmo, fit_renders);
 criterion_main!(benches);

@@ -257,22 +257,27 @@ impl Estimate {
 pub struct Estimator {
     ctx: GpuContext,
     refiner: Refiner,
+    /// Renders the fit windows (≤ 160 px) and template views: small
+    /// renders, for which lavapipe is faster with smaller tiles
+    /// (`render::TileSize::for_small_renders`; the refiner keeps 16).
+    window_renderer: render::Renderer,
 }
 
 impl Estimator {
     pub fn new(ctx: GpuContext) -> Self {
         let refiner = Refiner::new(&ctx);
-        Self { ctx, refiner }
+        let window_renderer = render::Renderer::with_tile_size(&ctx, render::TileSize::for_small_renders(&ctx));
+        Self { ctx, refiner, window_renderer }
     }
 
     pub fn ctx(&self) -> &GpuContext {
         &self.ctx
     }
 
-    /// The context and the forward renderer, for stages that render
-    /// outside the refiner (the template banks).
+    /// The context and the renderer of small windows, for stages that
+    /// render outside the refiner (the template banks).
     pub fn gpu(&mut self) -> (&GpuContext, &mut render::Renderer) {
-        (&self.ctx, self.refiner.renderer())
+        (&self.ctx, &mut self.window_renderer)
     }
 
     /// Runs the stages of `options` on `image` from `init`. With several
@@ -448,7 +453,7 @@ impl Estimator {
     }
 
     pub(crate) fn render_window(&mut self, model: &ObjectModel, window: &FitWindow, cam_from_obj: &Se3) -> Result<RenderOutput> {
-        Ok(self.refiner.renderer().render(&self.ctx, &model.gpu, cam_from_obj, &window.camera, &window.render_settings())?.read(&self.ctx)?)
+        Ok(self.window_renderer.render(&self.ctx, &model.gpu, cam_from_obj, &window.camera, &window.render_settings())?.read(&self.ctx)?)
     }
 }
 

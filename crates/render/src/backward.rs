@@ -22,7 +22,7 @@ use splat::gradients::{Gradients, Gradients2d, ImageGradients, ModelGradients};
 use crate::buffers::{read_back, GrowBuffer, Span};
 use crate::context::{GpuContext, GpuFeatures};
 use crate::error::RenderError;
-use crate::forward::GpuFrame;
+use crate::forward::{GpuFrame, TileSize};
 use crate::model::GpuModel;
 use crate::scan::{bind_group, compute_pipeline, params_buffer, DispatchGrid};
 use crate::shaders::{
@@ -90,19 +90,21 @@ pub struct BackwardVariant {
     /// walks the list alone (each entry loaded by every thread) and adds its
     /// own sums: correct, but with 8–64 times the loads and atomic adds.
     pub subgroups: bool,
+    /// The tiles of the frames it takes (their renderer's).
+    pub tile_size: TileSize,
 }
 
 impl BackwardVariant {
-    /// The fastest variant the device supports.
+    /// The fastest variant the device supports, for 16-pixel tiles ([`crate::Renderer::new`]'s).
     pub fn for_features(features: GpuFeatures) -> Self {
         let atomics = if features.float32_atomics { FloatAtomics::Native } else { FloatAtomics::CompareExchange };
-        Self { atomics, subgroups: features.subgroups }
+        Self { atomics, subgroups: features.subgroups, tile_size: TileSize::Px16 }
     }
 
     /// The rasterizer kernel in this variant; without `nocs_gradients`,
     /// dL/dnocs is taken as zero and the NOCS blend skipped.
     fn rasterize_kernel(self, nocs_gradients: bool) -> Kernel {
-        let mut source = shaders::backward_rasterize().source;
+        let mut source = shaders::backward_rasterize(self.tile_size).source;
         if !nocs_gradients {
             source = source.replace(NOCS_GRADIENTS, NO_NOCS_GRADIENTS);
         }
@@ -207,6 +209,8 @@ pub enum BackwardError {
     Render(#[from] RenderError),
     #[error("the frame holds no finished render")]
     NoFrame,
+    #[error("the frame was rendered with {frame}-pixel tiles, the backward compiled for {backward}")]
+    TileSizeMismatch { frame: u32, backward: u32 },
     #[error("the frame was rendered from {frame} Gaussians, the model has {model}")]
     ModelMismatch { frame: u32, model: u32 },
     #[error("image gradients are {width}x{height}, the frame is {frame_width}x{frame_height}")]
@@ -596,6 +600,9 @@ impl Backward {
         options: &BackwardOptions,
     ) -> Result<()> {
         let camera = frame.camera().ok_or(BackwardError::NoFrame)?;
+        if frame.tile_size() != self.variant.tile_size {
+            return Err(BackwardError::TileSizeMismatch { frame: frame.tile_size().pixels(), backward: self.variant.tile_size.pixels() });
+        }
         if (v_images.width, v_images.height) != (camera.width, camera.height) {
             return Err(BackwardError::FrameSize {
                 width: v_images.width,
@@ -782,11 +789,13 @@ mod tests {
 
     #[test]
     fn the_fallbacks_rewrite_their_lines() {
-        let fast = shaders::backward_rasterize().source;
+        let fast = shaders::backward_rasterize(TileSize::Px16).source;
         for line in [NOCS_GRADIENTS, NATIVE_ALIAS, NATIVE_ADD, SUBGROUP_SUM, SUBGROUP_LEADER, SUBGROUP_ANY, SUBGROUP_MAX, SUBGROUP_MIN, SUBGROUP_BALLOT, SUBGROUP_SHUFFLE, SUBGROUP_BUILTINS] {
             assert_eq!(fast.matches(line).count(), 1, "{line}");
         }
-        let fallback = BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: false }.rasterize_kernel(true).source;
+        let fallback =
+            BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: false, tile_size: TileSize::Px8 }.rasterize_kernel(true).source;
+        assert!(fallback.contains("const TILE_SIZE: u32 = 8u;"));
         assert!(!fallback.contains("atomic<f32>") && fallback.contains(FALLBACK_ADD));
         for call in ["subgroupAdd(", "subgroupAny(", "subgroupMax(", "subgroupMin(", "subgroupBallot(", "subgroupShuffle(", "subgroupBroadcastFirst(", "@builtin(subgroup"] {
             assert!(!fallback.contains(call), "{call}");
@@ -798,7 +807,7 @@ mod tests {
 
     #[test]
     fn constants_match_the_shaders() {
-        let source = shaders::backward_rasterize().source;
+        let source = shaders::backward_rasterize(TileSize::Px16).source;
         assert!(source.contains(&format!("const BACKWARD_CHUNK_LEN: u32 = {BACKWARD_CHUNK_LEN}u;")));
         assert!(source.contains(&format!("const V_STRIDE: u32 = {V_STRIDE}u;")));
         assert!(source.contains(&format!("const V_OPACITY: u32 = {V_OPACITY}u;")));

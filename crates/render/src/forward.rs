@@ -18,8 +18,51 @@ use crate::scan::{bind_group, compute_pipeline, params_buffer, DispatchGrid, Exc
 use crate::shaders::{self, Kernel};
 use crate::sort::RadixSorter;
 
-/// Pixels per tile side; `TILE_SIZE` in `shaders/render_common.wgsl`.
-pub const TILE_SIZE: u32 = 16;
+/// Pixels per side of the rasterizers' tiles (`TILE_SIZE` in
+/// `shaders/render_common.wgsl`, set when the kernels are built). A
+/// rasterizer workgroup is one tile, each thread four pixel rows of a column,
+/// and each subgroup walks the tile's whole list: smaller tiles walk shorter
+/// lists but put each splat into more of them, so the tile sort grows.
+/// Measured on lavapipe (docs/benchmarks.md): 8-pixel tiles make the
+/// pipeline's fit-window renders (≤ 160 px) and a 128² refiner iteration
+/// faster, and the refiner's native-resolution windows (≈ 230 px, the
+/// default) slower, their sort 2.5 times longer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TileSize {
+    /// 16-thread workgroups: two of lavapipe's 8-lane subgroups, half a
+    /// GPU warp.
+    Px8,
+    /// 64-thread workgroups: [`Renderer::new`]'s.
+    Px16,
+}
+
+impl TileSize {
+    pub const fn pixels(self) -> u32 {
+        match self {
+            Self::Px8 => 8,
+            Self::Px16 => 16,
+        }
+    }
+
+    pub fn from_pixels(pixels: u32) -> Option<Self> {
+        match pixels {
+            8 => Some(Self::Px8),
+            16 => Some(Self::Px16),
+            _ => None,
+        }
+    }
+
+    /// For renders of at most about 160² pixels: 8 on CPU adapters
+    /// (lavapipe), 16 on GPUs.
+    pub fn for_small_renders(ctx: &GpuContext) -> Self {
+        if ctx.adapter_info().device_type == wgpu::DeviceType::Cpu { Self::Px8 } else { Self::Px16 }
+    }
+
+    /// Tiles across and down a `width` × `height` image.
+    pub fn tiles(self, width: u32, height: u32) -> [u32; 2] {
+        [width.div_ceil(self.pixels()), height.div_ceil(self.pixels())]
+    }
+}
 /// Tile-list entries one rasterizer dispatch walks; `CHUNK_LEN` there.
 pub const CHUNK_LEN: u32 = 8192;
 const THREADS_PER_WORKGROUP: u32 = 256;
@@ -131,6 +174,7 @@ pub struct Renderer {
     tile_ranges: wgpu::ComputePipeline,
     chunk_args: wgpu::ComputePipeline,
     rasterize: wgpu::ComputePipeline,
+    tile_size: TileSize,
     sort: RadixSorter,
     scan: ExclusiveScan,
     grid: DispatchGrid,
@@ -141,6 +185,8 @@ pub struct Renderer {
 /// tile ranges). Read back with [`GpuFrame::read`].
 pub struct GpuFrame {
     camera: Option<Camera>,
+    /// The tiles of the last render (the backward's kernels must share them).
+    tile_size: TileSize,
     num_gaussians: u32,
     num_intersections: u32,
     background: [f32; 3],
@@ -164,9 +210,19 @@ pub struct GpuFrame {
 
 impl Renderer {
     /// Compiles the pipelines (lavapipe finishes compiling at the first
-    /// dispatch), with subgroups where the device has them.
+    /// dispatch), with subgroups where the device has them, for 16-pixel tiles.
     pub fn new(ctx: &GpuContext) -> Self {
-        Self::compile(ctx, ctx.features().subgroups)
+        Self::with_tile_size(ctx, TileSize::Px16)
+    }
+
+    /// With tiles of `tile_size` (see [`TileSize`]; frames it renders need
+    /// a [`crate::Backward`] of the same size).
+    pub fn with_tile_size(ctx: &GpuContext, tile_size: TileSize) -> Self {
+        Self::compile(ctx, ctx.features().subgroups, tile_size)
+    }
+
+    pub fn tile_size(&self) -> TileSize {
+        self.tile_size
     }
 
     /// With `subgroups == false`, the rasterizer that every device runs
@@ -175,19 +231,20 @@ impl Renderer {
         if subgroups && !ctx.features().subgroups {
             return Err(RenderError::NoSubgroups(ctx.adapter_info().name.clone()));
         }
-        Ok(Self::compile(ctx, subgroups))
+        Ok(Self::compile(ctx, subgroups, TileSize::Px16))
     }
 
-    fn compile(ctx: &GpuContext, subgroups: bool) -> Self {
+    fn compile(ctx: &GpuContext, subgroups: bool, tile_size: TileSize) -> Self {
         let device = &ctx.device;
         let pipeline = |kernel: Kernel| compute_pipeline(device, kernel.name, &kernel.source);
         Self {
-            project: pipeline(shaders::project()),
+            project: pipeline(shaders::project(tile_size)),
             tile_count: pipeline(shaders::tile_count()),
             emit_intersections: pipeline(shaders::emit_intersections()),
             tile_ranges: pipeline(shaders::tile_ranges()),
             chunk_args: pipeline(shaders::chunk_args()),
-            rasterize: pipeline(shaders::rasterize(subgroups)),
+            rasterize: pipeline(shaders::rasterize(subgroups, tile_size)),
+            tile_size,
             sort: RadixSorter::new(device),
             scan: ExclusiveScan::new(device),
             grid: DispatchGrid::new(device),
@@ -219,9 +276,10 @@ impl Renderer {
         camera: &Camera,
         settings: &RenderSettings,
     ) -> Result<()> {
-        let uniforms = frame_uniforms(model, cam_from_obj, camera, settings)?;
+        let uniforms = frame_uniforms(model, cam_from_obj, camera, settings, self.tile_size)?;
         // Invalidate first: a failed render must not leave an old frame readable.
         frame.camera = None;
+        frame.tile_size = self.tile_size;
         let n = model.len();
         let tiles_x = uniforms.tile_count[0];
         let num_tiles = tiles_x * uniforms.tile_count[1];
@@ -427,6 +485,7 @@ impl GpuFrame {
         let buffer = |label| GrowBuffer::new(ctx, label, storage);
         Self {
             camera: None,
+            tile_size: TileSize::Px16,
             num_gaussians: 0,
             num_intersections: 0,
             background: [0.0; 3],
@@ -453,6 +512,11 @@ impl GpuFrame {
     }
 
     /// The camera of the last successful render (`None` before one).
+    /// The tiles the frame was rendered with.
+    pub fn tile_size(&self) -> TileSize {
+        self.tile_size
+    }
+
     pub fn camera(&self) -> Option<&Camera> {
         self.camera.as_ref()
     }
@@ -528,7 +592,8 @@ impl GpuFrame {
     /// Copies each tile's list of Gaussian indices to the host (row-major tiles).
     pub fn read_tile_lists(&self, ctx: &GpuContext) -> Result<Vec<Vec<u32>>> {
         let camera = self.rendered()?;
-        let num_tiles = u64::from(camera.width.div_ceil(TILE_SIZE) * camera.height.div_ceil(TILE_SIZE));
+        let [tiles_x, tiles_y] = self.tile_size.tiles(camera.width, camera.height);
+        let num_tiles = u64::from(tiles_x * tiles_y);
         let ranges: Vec<u32> = read_back(ctx, &[Span { buffer: self.tile_ranges.buffer(), first: 0, count: 2 * num_tiles }])?;
         let ids: Vec<u32> =
             read_back(ctx, &[Span { buffer: self.isect_ids.buffer(), first: 0, count: u64::from(self.num_intersections) }])?;
@@ -560,7 +625,13 @@ impl GpuFrame {
 }
 
 /// Checks the host-side inputs and packs the per-frame constants.
-fn frame_uniforms(model: &GpuModel, cam_from_obj: &Se3, camera: &Camera, settings: &RenderSettings) -> Result<FrameUniforms> {
+fn frame_uniforms(
+    model: &GpuModel,
+    cam_from_obj: &Se3,
+    camera: &Camera,
+    settings: &RenderSettings,
+    tile_size: TileSize,
+) -> Result<FrameUniforms> {
     if camera.width == 0 || camera.height == 0 {
         return Err(RenderError::EmptyCamera { width: camera.width, height: camera.height });
     }
@@ -588,7 +659,7 @@ fn frame_uniforms(model: &GpuModel, cam_from_obj: &Se3, camera: &Camera, setting
         )));
     }
     let sh_degree = settings.sh_degree.unwrap_or(model.sh_degree()).min(model.sh_degree());
-    let tiles = [camera.width.div_ceil(TILE_SIZE), camera.height.div_ceil(TILE_SIZE)];
+    let tiles = tile_size.tiles(camera.width, camera.height);
     // Pixel indices are u32 on the GPU.
     if u64::from(camera.width) * u64::from(camera.height) > u64::from(u32::MAX) {
         return Err(RenderError::InvalidSettings(format!("camera {}x{} has too many pixels", camera.width, camera.height)));

@@ -28,6 +28,6 @@ pub use buffers::{read_back, Span};
 pub use scan::params_buffer;
 pub use context::{GpuContext, GpuFeatures};
 pub use error::{RenderError, Result};
-pub use forward::{chunk_workgroups, GpuFrame, Projected, Renderer, CHUNK_LEN, TILE_SIZE};
+pub use forward::{chunk_workgroups, GpuFrame, Projected, Renderer, TileSize, CHUNK_LEN};
 pub use binning::{BinningError, GpuBinning};
 pub use model::GpuModel;

@@ -1,6 +1,8 @@
 //! The WGSL sources of the forward kernels, each with the shared declarations
 //! of `shaders/render_common.wgsl` prepended.
 
+use crate::forward::TileSize;
+
 /// One compute kernel: a name for labels and errors, and its full WGSL source.
 #[derive(Clone, Debug)]
 pub struct Kernel {
@@ -15,13 +17,24 @@ macro_rules! shader_file {
 }
 
 const COMMON: &str = shader_file!("render_common.wgsl");
+/// The line of render_common.wgsl that [`Kernel::with_tile_size`] sets.
+const TILE_SIZE_LINE: &str = "const TILE_SIZE: u32 = 16u;";
+
+impl Kernel {
+    /// The kernel for `tile`-pixel tiles (the source says 16).
+    fn with_tile_size(mut self, tile: TileSize) -> Self {
+        debug_assert!(self.source.contains(TILE_SIZE_LINE), "{} has no TILE_SIZE line", self.name);
+        self.source = self.source.replace(TILE_SIZE_LINE, &format!("const TILE_SIZE: u32 = {}u;", tile.pixels()));
+        self
+    }
+}
 
 fn with_common(name: &'static str, body: &str) -> Kernel {
     Kernel { name, source: format!("{COMMON}\n{body}") }
 }
 
-pub(crate) fn project() -> Kernel {
-    with_common("render_project", shader_file!("render_project.wgsl"))
+pub(crate) fn project(tile: TileSize) -> Kernel {
+    with_common("render_project", shader_file!("render_project.wgsl")).with_tile_size(tile)
 }
 
 pub(crate) fn tile_count() -> Kernel {
@@ -61,10 +74,10 @@ pub(crate) const THREAD_MAX: &str = "fn group_max(v: u32) -> u32 { return v; }";
 pub(crate) const THREAD_BALLOT: &str = "fn lanes_where(v: bool) -> vec4<u32> { return vec4<u32>(u32(v), 0u, 0u, 0u); }";
 
 /// The forward rasterizer, with subgroups or (`subgroups == false`) without.
-pub(crate) fn rasterize(subgroups: bool) -> Kernel {
+pub(crate) fn rasterize(subgroups: bool, tile: TileSize) -> Kernel {
     let source = shader_file!("render_rasterize.wgsl");
     if subgroups {
-        return with_common("render_rasterize", source);
+        return with_common("render_rasterize", source).with_tile_size(tile);
     }
     let fallback = source
         .replace(SUBGROUP_BUILTINS, "")
@@ -74,13 +87,14 @@ pub(crate) fn rasterize(subgroups: bool) -> Kernel {
         .replace(SUBGROUP_MIN, THREAD_MIN)
         .replace(SUBGROUP_MAX, THREAD_MAX)
         .replace(SUBGROUP_BALLOT, THREAD_BALLOT);
-    with_common("render_rasterize (per-thread batches)", &fallback)
+    with_common("render_rasterize (per-thread batches)", &fallback).with_tile_size(tile)
 }
 
 /// Every forward kernel as a device with (or without) subgroups compiles
-/// it, for validation tests (naga needs `SUBGROUP` for subgroups).
-pub fn forward_kernels(subgroups: bool) -> Vec<Kernel> {
-    vec![project(), tile_count(), emit_intersections(), tile_ranges(), chunk_args(), rasterize(subgroups)]
+/// it for `tile`-pixel tiles, for validation tests (naga needs `SUBGROUP`
+/// for subgroups).
+pub fn forward_kernels(subgroups: bool, tile: TileSize) -> Vec<Kernel> {
+    vec![project(tile), tile_count(), emit_intersections(), tile_ranges(), chunk_args(), rasterize(subgroups, tile)]
 }
 
 const BACKWARD_COMMON: &str = shader_file!("backward_common.wgsl");
@@ -91,8 +105,8 @@ fn with_backward_common(name: &'static str, body: &str) -> Kernel {
 }
 
 /// With native f32 atomics and subgroups; `backward::BackwardVariant` rewrites it for the fallbacks.
-pub(crate) fn backward_rasterize() -> Kernel {
-    with_backward_common("backward_rasterize", shader_file!("backward_rasterize.wgsl"))
+pub(crate) fn backward_rasterize(tile: TileSize) -> Kernel {
+    with_backward_common("backward_rasterize", shader_file!("backward_rasterize.wgsl")).with_tile_size(tile)
 }
 
 pub(crate) fn backward_project_2d() -> Kernel {
@@ -169,12 +183,23 @@ mod tests {
         for line in [SUBGROUP_BUILTINS, SUBGROUP_SHUFFLE, SUBGROUP_ALL, SUBGROUP_ANY, SUBGROUP_MIN, SUBGROUP_MAX, SUBGROUP_BALLOT] {
             assert_eq!(source.matches(line).count(), 1, "{line}");
         }
-        let fallback = rasterize(false).source;
+        let fallback = rasterize(false, TileSize::Px8).source;
         assert!(!fallback.contains("subgroup_invocation_id") && !fallback.contains("subgroupShuffle"));
         assert!(!fallback.contains("subgroupAll") && !fallback.contains("subgroupAny"));
         assert!(!fallback.contains("subgroupMin") && !fallback.contains("subgroupMax") && !fallback.contains("subgroupBallot"));
         for line in [THREAD_SHUFFLE, THREAD_ALL, THREAD_ANY] {
             assert!(fallback.contains(line), "{line}");
+        }
+    }
+
+    #[test]
+    fn the_tiled_kernels_get_the_tile_size_and_the_common_source_says_16() {
+        assert_eq!(COMMON.matches(TILE_SIZE_LINE).count(), 1);
+        for tile in [TileSize::Px8, TileSize::Px16] {
+            let line = format!("const TILE_SIZE: u32 = {}u;", tile.pixels());
+            for kernel in [project(tile), rasterize(true, tile), rasterize(false, tile), backward_rasterize(tile)] {
+                assert_eq!(kernel.source.matches(&line).count(), 1, "{} at {}", kernel.name, tile.pixels());
+            }
         }
     }
 }

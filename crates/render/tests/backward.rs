@@ -5,12 +5,13 @@
 
 mod common;
 
-use common::{camera_for, gpu, random_model, random_pose, rng, scene_past_the_loop_cap};
+use common::{camera_for, gpu, random_model, random_pose, rng, scene_past_the_loop_cap, SHARED_TILE_SIZE};
 use lie::{Camera, Se3, Vector3, Vector6};
 use rand::Rng;
 use render::backward::{kernels, BackwardError};
 use render::{
     Backward, BackwardOptions, BackwardVariant, FloatAtomics, GpuContext, GpuFrame, GpuGradients, GpuImageGradients, GpuModel, Renderer,
+    TileSize,
 };
 use splat::gradients::{Gradients, ImageGradients};
 use splat::{GaussianModel, RenderSettings};
@@ -145,17 +146,20 @@ fn check_scenes(variant: BackwardVariant, scenes: &[(u32, u32, usize, u32, u64)]
     }
 }
 
-const ALL_VARIANTS: [BackwardVariant; 4] = [
-    BackwardVariant { atomics: FloatAtomics::Native, subgroups: true },
-    BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: true },
-    BackwardVariant { atomics: FloatAtomics::Native, subgroups: false },
-    BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: false },
-];
+/// Every combination of atomics and subgroups, for frames of `tile_size` tiles.
+fn all_variants(tile_size: TileSize) -> [BackwardVariant; 4] {
+    [
+        BackwardVariant { atomics: FloatAtomics::Native, subgroups: true, tile_size },
+        BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: true, tile_size },
+        BackwardVariant { atomics: FloatAtomics::Native, subgroups: false, tile_size },
+        BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: false, tile_size },
+    ]
+}
 
 #[test]
 fn kernels_validate_in_every_variant() {
     use naga::valid::{Capabilities, ShaderStages, SubgroupOperationSet, ValidationFlags, Validator};
-    for variant in ALL_VARIANTS {
+    for variant in [TileSize::Px8, TileSize::Px16].into_iter().flat_map(all_variants) {
         let mut capabilities = Capabilities::default();
         if variant.atomics == FloatAtomics::Native {
             capabilities |= Capabilities::SHADER_FLOAT32_ATOMIC;
@@ -182,7 +186,7 @@ fn random_scenes_match_the_reference_in_every_supported_variant() {
     let features = gpu().0.features();
     let fastest = BackwardVariant::for_features(features);
     check_scenes(fastest, &SCENES, [1.0; 2]);
-    for variant in ALL_VARIANTS {
+    for variant in all_variants(SHARED_TILE_SIZE) {
         let supported =
             (variant.atomics == FloatAtomics::CompareExchange || features.float32_atomics) && (!variant.subgroups || features.subgroups);
         if variant == fastest {
@@ -221,11 +225,14 @@ fn a_tile_list_longer_than_the_loop_cap_is_walked_to_the_front() {
     assert!(max_last > 65_535, "the scene must have contributors past the loop cap, max last = {max_last}");
     let v = random_linear_loss(&mut r, 16, 16);
     let cpu = splat::reference::backward(&model, &frame, &v).expect("reference backward");
-    // Gaussians whose contributions sit at the front of the list (the last chunk) must get them.
-    let mut guard = gpu();
-    let (ctx, renderer) = &mut *guard;
-    let backward = Backward::new(ctx);
-    let gpu = gpu_gradients(ctx, renderer, &backward, &model, &pose, &camera, &settings, &v, &BackwardOptions::ALL);
+    // Gaussians whose contributions sit at the front of the list (the last
+    // chunk) must get them. At 16-pixel tiles, where one tile holds all 70,000.
+    let guard = gpu();
+    let ctx = &guard.0;
+    let mut renderer = Renderer::with_tile_size(ctx, TileSize::Px16);
+    let variant = BackwardVariant { tile_size: TileSize::Px16, ..BackwardVariant::for_features(ctx.features()) };
+    let backward = Backward::with_variant(ctx, variant).expect("backward kernels");
+    let gpu = gpu_gradients(ctx, &mut renderer, &backward, &model, &pose, &camera, &settings, &v, &BackwardOptions::ALL);
     let front = frame.tiles.lists[0][..100].iter().filter(|&&g| cpu.per_gaussian_2d[g as usize].rgb != [0.0; 3]).count();
     assert!(front > 10, "the front of the list must contribute ({front} of 100 do)");
     // 70k Gaussians near the 1/255 cut: f32 flips a few of those decisions.
@@ -470,4 +477,32 @@ fn gradient_descent_on_the_twists_recovers_the_pose() {
     eprintln!("after {STEPS} steps: rotation error {rotation_error:.4}°, translation error {translation_error:.2e}");
     assert!(rotation_error < 0.5, "rotation error {rotation_error}°");
     assert!(translation_error < 1e-3 * distance, "translation error {translation_error}");
+}
+
+/// 8-pixel tiles against the reference; and a frame of one size refused by
+/// a backward of the other.
+#[test]
+fn the_other_tile_size_matches_the_reference_and_a_mismatch_is_refused() {
+    let guard = gpu();
+    let ctx = &guard.0;
+    let (own, other) = (SHARED_TILE_SIZE, TileSize::Px8);
+    let mut renderer = Renderer::with_tile_size(ctx, other);
+    let variant = BackwardVariant { tile_size: other, ..BackwardVariant::for_features(ctx.features()) };
+    let backward = Backward::with_variant(ctx, variant).expect("backward kernels");
+    let mut r = rng(26);
+    let (width, height) = (64, 48);
+    let model = random_model(&mut r, 400, 1);
+    let pose = random_pose(&mut r, 0.5);
+    let camera = camera_for(width, height, 0.5);
+    let settings = RenderSettings::default();
+    let v = random_linear_loss(&mut r, width, height);
+    let cpu = cpu_gradients(&model, &pose, &camera, &settings, &v);
+    let gpu = gpu_gradients(ctx, &mut renderer, &backward, &model, &pose, &camera, &settings, &v, &BackwardOptions::ALL);
+    assert_gradients_close(&gpu, &cpu, &format!("{}-pixel tiles", other.pixels()), 0.003);
+
+    let gpu_model = GpuModel::upload(ctx, &model).expect("upload");
+    let frame = Renderer::with_tile_size(ctx, own).render(ctx, &gpu_model, &pose, &camera, &settings).expect("render");
+    let v_gpu = GpuImageGradients::upload(ctx, &v, width, height).expect("upload image gradients");
+    let refused = backward.run(ctx, &gpu_model, &frame, &v_gpu, &BackwardOptions::ALL);
+    assert!(matches!(refused, Err(BackwardError::TileSizeMismatch { .. })), "{:?}", refused.err());
 }

@@ -3,9 +3,12 @@
 
 mod common;
 
-use common::{assert_identical, assert_matches_reference, camera_for, gpu, random_model, random_pose, rng, scene_past_the_loop_cap};
+use common::{
+    assert_identical, assert_matches_reference, camera_for, gpu, random_model, random_pose, reference_frame, rng, SHARED_TILE_SIZE,
+    scene_past_the_loop_cap,
+};
 use lie::{Camera, Intrinsics, Se3, So3, Vector3};
-use render::{GpuFrame, GpuModel, RenderError, Renderer};
+use render::{GpuFrame, GpuModel, RenderError, Renderer, TileSize};
 use splat::{GaussianModel, RenderOutput, RenderSettings};
 
 fn render_gpu(model: &GaussianModel, pose: &Se3, camera: &Camera, settings: &RenderSettings) -> RenderOutput {
@@ -17,7 +20,7 @@ fn render_gpu(model: &GaussianModel, pose: &Se3, camera: &Camera, settings: &Ren
 }
 
 fn check_against_reference(model: &GaussianModel, pose: &Se3, camera: &Camera, settings: &RenderSettings, what: &str) {
-    let reference = splat::reference::render_frame(model, pose, camera, settings).expect("reference render");
+    let reference = reference_frame(model, pose, camera, settings, SHARED_TILE_SIZE);
     let gpu = render_gpu(model, pose, camera, settings);
     assert_matches_reference(&gpu, &reference, what);
 }
@@ -99,7 +102,7 @@ fn projection_matches_the_reference() {
     let pose = random_pose(&mut r, 0.5);
     let camera = camera_for(100, 80, 0.5);
     let settings = RenderSettings::default();
-    let cpu = splat::reference::project(&model, &pose, &camera, &settings).expect("reference projection");
+    let cpu = splat::reference::project_tiled(&model, &pose, &camera, &settings, SHARED_TILE_SIZE.pixels()).expect("reference projection");
     let mut guard = gpu();
     let (ctx, renderer) = &mut *guard;
     let gpu_model = GpuModel::upload(ctx, &model).expect("upload");
@@ -132,17 +135,44 @@ fn projection_matches_the_reference() {
 
 /// lavapipe stops shader loops after 65,535 iterations: a tile whose list is
 /// longer must still be walked to the end (the rasterizer works in chunks).
+/// At 16-pixel tiles, where the scene's one tile holds all 70,000.
 #[test]
 fn a_tile_list_longer_than_the_loop_cap_is_walked_to_the_end() {
     let (model, camera) = scene_past_the_loop_cap(&mut rng(7));
     let settings = RenderSettings::default();
-    let reference = splat::reference::render_frame(&model, &Se3::identity(), &camera, &settings).expect("reference");
+    let reference = reference_frame(&model, &Se3::identity(), &camera, &settings, TileSize::Px16);
     let cpu = reference.images.to_render_output();
     let max_last = cpu.last_contributor.iter().copied().max().unwrap_or(0);
     assert!(max_last > 65_535, "the scene must have contributors past the loop cap, max last = {max_last}");
     assert!(cpu.alpha.iter().all(|&a| a < 0.99), "no pixel may terminate early");
-    let gpu = render_gpu(&model, &Se3::identity(), &camera, &settings);
+    let guard = gpu();
+    let ctx = &guard.0;
+    let mut renderer = Renderer::with_tile_size(ctx, TileSize::Px16);
+    let gpu_model = GpuModel::upload(ctx, &model).expect("upload");
+    let gpu = renderer.render(ctx, &gpu_model, &Se3::identity(), &camera, &settings).expect("render").read(ctx).expect("read back");
     assert_matches_reference(&gpu, &reference, "70,000 Gaussians on one tile");
+}
+
+/// Both tile sizes against the reference at the same size, whatever the
+/// device's own: the images (and each pixel's last contributor in its list).
+#[test]
+fn both_tile_sizes_match_the_reference() {
+    let mut r = rng(12);
+    let model = random_model(&mut r, 3_000, 2);
+    let pose = random_pose(&mut r, 0.6);
+    let camera = camera_for(100, 72, 0.6);
+    let settings = RenderSettings { background: [0.3, 0.1, 0.6], ..Default::default() };
+    let guard = gpu();
+    let ctx = &guard.0;
+    let gpu_model = GpuModel::upload(ctx, &model).expect("upload");
+    for tile in [TileSize::Px8, TileSize::Px16] {
+        let mut renderer = Renderer::with_tile_size(ctx, tile);
+        let frame = renderer.render(ctx, &gpu_model, &pose, &camera, &settings).expect("render");
+        assert_eq!(frame.tile_size(), tile);
+        assert_eq!(frame.read_tile_lists(ctx).expect("lists").len() as u32, tile.tiles(100, 72).iter().product::<u32>());
+        let reference = reference_frame(&model, &pose, &camera, &settings, tile);
+        assert_matches_reference(&frame.read(ctx).expect("read back"), &reference, &format!("{}-pixel tiles", tile.pixels()));
+    }
 }
 
 /// Devices without subgroups walk each tile's list one entry per batch, each
@@ -162,7 +192,7 @@ fn the_rasterizer_without_subgroups_matches_the_reference() {
         [(&model, pose, camera, "96x80, 5,000 Gaussians"), (&long_model, Se3::identity(), long_camera, "70,000 Gaussians on one tile")]
     {
         let settings = RenderSettings { background: [0.2, 0.5, 0.1], ..Default::default() };
-        let reference = splat::reference::render_frame(model, &pose, &camera, &settings).expect("reference");
+        let reference = reference_frame(model, &pose, &camera, &settings, SHARED_TILE_SIZE);
         let gpu_model = GpuModel::upload(ctx, model).expect("upload");
         let out = renderer.render(ctx, &gpu_model, &pose, &camera, &settings).expect("render").read(ctx).expect("read back");
         assert_matches_reference(&out, &reference, &format!("per-thread batches, {what}"));
@@ -205,7 +235,7 @@ fn reused_and_garbage_filled_frames_render_like_fresh_ones() {
         renderer.render_into(ctx, &mut frame, model, &pose, camera, &settings).expect("render");
         assert_identical(&frame.read(ctx).expect("read"), expected, "a reused frame and a fresh one");
     }
-    let reference = splat::reference::render_frame(&small, &pose, &small_camera, &settings).expect("reference");
+    let reference = reference_frame(&small, &pose, &small_camera, &settings, SHARED_TILE_SIZE);
     assert_matches_reference(&small_fresh, &reference, "garbage-filled frame");
 }
 
@@ -282,7 +312,7 @@ fn bad_input_is_refused_and_the_device_stays_usable() {
 
     let frame = renderer.render(ctx, &gpu_model, &pose, &camera, &settings).expect("a good render after bad ones");
     let out = frame.read(ctx).expect("read");
-    let reference = splat::reference::render_frame(&model, &pose, &camera, &settings).expect("reference");
+    let reference = reference_frame(&model, &pose, &camera, &settings, SHARED_TILE_SIZE);
     assert_matches_reference(&out, &reference, "after refusals");
 }
 
@@ -330,7 +360,7 @@ fn chunk_dispatches_follow_the_longest_tile_list() {
         let frame = renderer.render(ctx, &gpu_model, &pose, &camera, &RenderSettings::default()).expect("render");
         let longest = frame.read_tile_lists(ctx).expect("tile lists").iter().map(|list| list.len() as u32).max().unwrap_or(0);
         let m = frame.num_intersections();
-        let tiles = [camera.width.div_ceil(render::TILE_SIZE), camera.height.div_ceil(render::TILE_SIZE)];
+        let tiles = frame.tile_size().tiles(camera.width, camera.height);
         let (forward, backward) = frame.read_chunk_workgroups(ctx).expect("chunk arguments");
         let forward_chunks = m.div_ceil(render::CHUNK_LEN).max(1);
         let backward_chunks = m.div_ceil(render::BACKWARD_CHUNK_LEN).max(1);

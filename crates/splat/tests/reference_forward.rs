@@ -256,7 +256,7 @@ fn a_nearer_gaussian_occludes_and_ties_go_by_index() {
         Blob::iso([0.0, 0.0, 0.0], 0.3, 0.9, [0.0, 0.0, 1.0]),
     ]);
     let projections = project(&twins, &pose, &cam, &settings).unwrap();
-    let tiles = tile_lists(&projections, &cam);
+    let tiles = tile_lists(&projections, &cam, TILE_SIZE);
     assert!(tiles.lists.iter().all(|l| l == &[0, 1]));
     let img = images(&twins, &pose, &cam, &settings);
     assert!(img.rgb[idx][0] > img.rgb[idx][2]);
@@ -268,7 +268,7 @@ fn tile_lists_are_sorted_by_depth_then_index_and_match_the_rectangles() {
     let model = random_scene(7, 200, 0);
     let pose = tilted_pose(3.0);
     let projections = project(&model, &pose, &cam, &RenderSettings::default()).unwrap();
-    let tiles = tile_lists(&projections, &cam);
+    let tiles = tile_lists(&projections, &cam, TILE_SIZE);
     assert_eq!((tiles.tiles_x, tiles.tiles_y), (4, 3));
     for (t, list) in tiles.lists.iter().enumerate() {
         let (tx, ty) = (t as u32 % tiles.tiles_x, t as u32 / tiles.tiles_x);
@@ -650,4 +650,27 @@ fn pixel_scale_below_one_is_refused() {
             .contains("pixel_scale must be finite and ≥ 1"),
         "{err}"
     );
+}
+
+#[test]
+fn the_images_do_not_depend_on_the_tile_size() {
+    use splat::reference::render_frame_tiled;
+    let cam = camera(72, 52, 60.0);
+    let model = random_scene(11, 300, 1);
+    let pose = tilted_pose(2.0);
+    let settings = RenderSettings::default();
+    let at = |size| render_frame_tiled(&model, &pose, &cam, &settings, size).unwrap();
+    let (small, large) = (at(8), at(TILE_SIZE));
+    assert_eq!((small.tiles.tiles_x, small.tiles.tiles_y, small.tiles.tile_size), (9, 7, 8));
+    let (a, b) = (&small.images, &large.images);
+    let close = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(p, q)| (p - q).abs() <= 1e-12);
+    assert!(close(&a.alpha, &b.alpha) && close(&a.depth, &b.depth));
+    assert!(a.rgb.iter().zip(&b.rgb).all(|(p, q)| close(p, q)) && a.nocs.iter().zip(&b.nocs).all(|(p, q)| close(p, q)));
+    // A pixel's last contributor is a position in its own tile's list: the
+    // smaller tiles' lists are shorter.
+    let covered = (0..a.alpha.len()).filter(|&i| a.alpha[i] > 0.5).count();
+    assert!(covered > 500, "the scene must cover the image ({covered} px)");
+    let shorter = (0..a.alpha.len()).filter(|&i| a.last_contributor[i] < b.last_contributor[i]).count();
+    assert!(shorter * 2 > covered, "{shorter} of {covered} covered pixels have an earlier last contributor at 8 px");
+    assert!(render_frame_tiled(&model, &pose, &cam, &settings, 0).is_err(), "a tile size of 0 is refused");
 }

@@ -9,8 +9,8 @@ use std::sync::{Mutex, MutexGuard, OnceLock};
 use lie::{Camera, Intrinsics, Se3, So3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use render::{GpuContext, Renderer};
-use splat::reference::{Frame, TILE_SIZE};
+use render::{GpuContext, Renderer, TileSize};
+use splat::reference::Frame;
 use splat::{GaussianModel, RenderOutput};
 
 /// The device and a renderer, shared by the tests of one binary; lavapipe on
@@ -25,6 +25,15 @@ pub fn gpu() -> MutexGuard<'static, (GpuContext, Renderer)> {
     })
     .lock()
     .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// The tiles of [`gpu`]'s renderer ([`Renderer::new`]'s).
+pub const SHARED_TILE_SIZE: TileSize = TileSize::Px16;
+
+/// The reference frame with `tile`-pixel tiles, so that its last contributors
+/// (positions in a tile's list) compare with a renderer of those tiles.
+pub fn reference_frame(model: &GaussianModel, pose: &Se3, camera: &Camera, settings: &splat::RenderSettings, tile: TileSize) -> Frame {
+    splat::reference::render_frame_tiled(model, pose, camera, settings, tile.pixels()).expect("reference render")
 }
 
 pub fn rng(seed: u64) -> ChaCha8Rng {
@@ -148,7 +157,8 @@ pub fn assert_matches_reference(gpu: &RenderOutput, reference: &Frame, what: &st
 fn ambiguous(reference: &Frame, index: usize, until: u32) -> bool {
     let width = reference.camera.width;
     let (px, py) = (index as u32 % width, index as u32 / width);
-    let tile = (py / TILE_SIZE) * reference.tiles.tiles_x + px / TILE_SIZE;
+    let size = reference.tiles.tile_size;
+    let tile = (py / size) * reference.tiles.tiles_x + px / size;
     let list = &reference.tiles.lists[tile as usize];
     let (x, y) = (f64::from(px), f64::from(py));
     let mut t = 1.0f64;

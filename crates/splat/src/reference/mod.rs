@@ -9,8 +9,8 @@
 //!
 //! The pipeline is three steps, each public so that the GPU's intermediate
 //! buffers can be compared with it: [`project`] (one [`Projection`] per
-//! Gaussian), [`tile_lists`] (the visible Gaussians of each 16 × 16 tile in
-//! `(depth, index)` order) and [`rasterize`] (f64 images). [`render`] runs all
+//! Gaussian), [`tile_lists`] (the visible Gaussians of each 16 × 16 tile,
+//! or of the size the caller gives, in `(depth, index)` order) and [`rasterize`] (f64 images). [`render`] runs all
 //! three; [`render_frame`] also keeps the intermediate results for
 //! [`backward`], the reverse-mode pass. [`loss`] evaluates the refiner's loss
 //! with its image gradients.
@@ -21,7 +21,7 @@ mod project;
 mod raster;
 
 pub use backward::{backward, backward_2d, backward_3d};
-pub use project::{project, CullReason, ProjectedGaussian, Projection, TileRect};
+pub use project::{project, project_tiled, CullReason, ProjectedGaussian, Projection, TileRect};
 pub use raster::{rasterize, tile_lists, RasterImages, TileLists, TILE_SIZE};
 
 use lie::{Camera, Se3};
@@ -95,8 +95,21 @@ pub fn render_frame(
     camera: &Camera,
     settings: &RenderSettings,
 ) -> Result<Frame, RenderError> {
-    let projections = project(model, cam_from_obj, camera, settings)?;
-    let tiles = tile_lists(&projections, camera);
+    render_frame_tiled(model, cam_from_obj, camera, settings, TILE_SIZE)
+}
+
+/// [`render_frame`] with tiles of `tile_size` pixels: the images are the
+/// same at any size, the tile lists and so each pixel's last contributor
+/// (a position in its tile's list) are not.
+pub fn render_frame_tiled(
+    model: &GaussianModel,
+    cam_from_obj: &Se3,
+    camera: &Camera,
+    settings: &RenderSettings,
+    tile_size: u32,
+) -> Result<Frame, RenderError> {
+    let projections = project_tiled(model, cam_from_obj, camera, settings, tile_size)?;
+    let tiles = tile_lists(&projections, camera, tile_size);
     let images = rasterize(&projections, &tiles, camera, settings);
     Ok(Frame {
         cam_from_obj: *cam_from_obj,

@@ -112,16 +112,31 @@ impl Projection {
     }
 }
 
-/// Projects every Gaussian of `model` (one entry per Gaussian, in model order).
-/// Checks the input first (see [`RenderError`]).
+/// Projects every Gaussian of `model` (one entry per Gaussian, in model order),
+/// with [`TILE_SIZE`] tiles. Checks the input first (see [`RenderError`]).
 pub fn project(
     model: &GaussianModel,
     cam_from_obj: &Se3,
     camera: &Camera,
     settings: &RenderSettings,
 ) -> Result<Vec<Projection>, RenderError> {
+    project_tiled(model, cam_from_obj, camera, settings, TILE_SIZE)
+}
+
+/// [`project`] with tiles of `tile_size` pixels (the GPU renderer's choice).
+pub fn project_tiled(
+    model: &GaussianModel,
+    cam_from_obj: &Se3,
+    camera: &Camera,
+    settings: &RenderSettings,
+    tile_size: u32,
+) -> Result<Vec<Projection>, RenderError> {
     validate(model, cam_from_obj, camera, settings)?;
+    if tile_size == 0 {
+        return Err(RenderError::InvalidSettings("the tile size must be at least 1 pixel".into()));
+    }
     let ctx = Context {
+        tile_size,
         model,
         cam_from_obj,
         camera,
@@ -138,6 +153,7 @@ pub fn project(
 }
 
 struct Context<'a> {
+    tile_size: u32,
     model: &'a GaussianModel,
     cam_from_obj: &'a Se3,
     camera: &'a Camera,
@@ -212,7 +228,7 @@ impl Context<'_> {
                 what: "2D mean or extent",
             });
         }
-        let tile_rect = tile_rect(self.camera, mean2d, extent);
+        let tile_rect = tile_rect(self.camera, self.tile_size, mean2d, extent);
         if tile_rect.is_empty() {
             return Ok(Projection::Culled(CullReason::OffScreen));
         }
@@ -324,10 +340,10 @@ fn projection_jacobian(camera: &Camera, p: &Vector3<f64>) -> (Matrix2x3<f64>, [b
 }
 
 /// The tiles holding a pixel centre within `extent` of `(u, v)`.
-fn tile_rect(camera: &Camera, [u, v]: [f64; 2], [ex, ey]: [f64; 2]) -> TileRect {
-    let tile = f64::from(TILE_SIZE);
-    let tiles_x = camera.width.div_ceil(TILE_SIZE);
-    let tiles_y = camera.height.div_ceil(TILE_SIZE);
+fn tile_rect(camera: &Camera, tile_size: u32, [u, v]: [f64; 2], [ex, ey]: [f64; 2]) -> TileRect {
+    let tile = f64::from(tile_size);
+    let tiles_x = camera.width.div_ceil(tile_size);
+    let tiles_y = camera.height.div_ceil(tile_size);
     // f64 → u32 casts saturate, and the clamp to [0, tiles] is what the spec asks.
     let to_tile =
         |coord: f64, tiles: u32| (coord / tile).floor().clamp(0.0, f64::from(tiles)) as u32;

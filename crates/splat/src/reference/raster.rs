@@ -9,7 +9,9 @@ use super::Projection;
 use crate::render_output::RenderOutput;
 use crate::render_settings::RenderSettings;
 
-/// Tiles are `TILE_SIZE × TILE_SIZE` pixels.
+/// Tiles are `TILE_SIZE × TILE_SIZE` pixels unless a caller says otherwise
+/// ([`super::project_tiled`], [`super::render_frame_tiled`]: the GPU
+/// renderer's `render::TileSize`, 8 on CPU adapters).
 pub const TILE_SIZE: u32 = 16;
 /// Contributions below this alpha are skipped.
 pub(crate) const MIN_ALPHA: f64 = 1.0 / 255.0;
@@ -21,16 +23,19 @@ pub(crate) const MIN_TRANSMITTANCE: f64 = 1e-4;
 /// The visible Gaussians touching each tile, front to back.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct TileLists {
+    /// Pixels per tile side.
+    pub tile_size: u32,
     pub tiles_x: u32,
     pub tiles_y: u32,
     /// `lists[ty * tiles_x + tx]`: Gaussian indices in `(depth, index)` order.
     pub lists: Vec<Vec<u32>>,
 }
 
-/// Builds the per-tile lists: visible Gaussians ordered by `(depth, index)`.
-pub fn tile_lists(projections: &[Projection], camera: &Camera) -> TileLists {
-    let tiles_x = camera.width.div_ceil(TILE_SIZE);
-    let tiles_y = camera.height.div_ceil(TILE_SIZE);
+/// Builds the per-tile lists: visible Gaussians ordered by `(depth, index)`;
+/// `tile_size` must be the one `projections` were made with.
+pub fn tile_lists(projections: &[Projection], camera: &Camera, tile_size: u32) -> TileLists {
+    let tiles_x = camera.width.div_ceil(tile_size);
+    let tiles_y = camera.height.div_ceil(tile_size);
     let mut order: Vec<(f64, u32)> = projections
         .iter()
         .enumerate()
@@ -51,6 +56,7 @@ pub fn tile_lists(projections: &[Projection], camera: &Camera) -> TileLists {
         }
     }
     TileLists {
+        tile_size,
         tiles_x,
         tiles_y,
         lists,
@@ -135,8 +141,9 @@ pub(crate) fn tile_pixels(
     camera: &Camera,
 ) -> impl Iterator<Item = (u32, u32)> {
     let (tx, ty) = (tile as u32 % tiles.tiles_x, tile as u32 / tiles.tiles_x);
-    let xs = tx * TILE_SIZE..((tx + 1) * TILE_SIZE).min(camera.width);
-    let ys = ty * TILE_SIZE..((ty + 1) * TILE_SIZE).min(camera.height);
+    let size = tiles.tile_size;
+    let xs = tx * size..((tx + 1) * size).min(camera.width);
+    let ys = ty * size..((ty + 1) * size).min(camera.height);
     ys.flat_map(move |y| xs.clone().map(move |x| (x, y)))
 }
 
