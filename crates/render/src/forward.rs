@@ -44,14 +44,6 @@ impl TileSize {
         }
     }
 
-    pub fn from_pixels(pixels: u32) -> Option<Self> {
-        match pixels {
-            8 => Some(Self::Px8),
-            16 => Some(Self::Px16),
-            _ => None,
-        }
-    }
-
     /// For renders of at most about 160² pixels: 8 on CPU adapters
     /// (lavapipe), 16 on GPUs.
     pub fn for_small_renders(ctx: &GpuContext) -> Self {
@@ -63,6 +55,7 @@ impl TileSize {
         [width.div_ceil(self.pixels()), height.div_ceil(self.pixels())]
     }
 }
+
 /// Tile-list entries one rasterizer dispatch walks; `CHUNK_LEN` there.
 pub const CHUNK_LEN: u32 = 8192;
 const THREADS_PER_WORKGROUP: u32 = 256;
