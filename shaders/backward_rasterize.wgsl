@@ -3,8 +3,8 @@
 // the saved final transmittance (docs/renderer.md, "Backward pass"). Each
 // subgroup walks from the last contributor of its own pixels, in batches of
 // one entry per lane (shuffled to every lane, as in render_rasterize.wgsl);
-// entries whose extent misses the subgroup's pixel block are skipped unread;
-// each Gaussian's gradient is summed over the subgroup's pixels
+// entries whose ellipse misses the subgroup's pixel block (reaches_rect) are
+// skipped; each Gaussian's gradient is summed over the subgroup's pixels
 // (subgroupAdd) and one lane adds the sums to v_projected.
 // Inputs:  frame, chunk (which part of the lists, which components to add),
 //          projected[], isect_ids[], tile_ranges[], pixels[] (the forward's
@@ -207,7 +207,7 @@ fn main(
         }
     }
 
-    // The group's pixel block (centres), for `reaches_block`.
+    // The group's pixel block (centres), for `reaches_rect`.
     let block_lo = vec2<f32>(f32(group_min(px)), f32(group_min(row0)));
     let block_hi = vec2<f32>(f32(group_max(px)), f32(group_max(row0) + ROWS - 1u));
     for (var batch_hi = hi; batch_hi > lo; batch_hi -= min(subgroup_size, batch_hi - lo)) {
@@ -226,7 +226,7 @@ fn main(
             entry_conic = vec4<f32>(p.conic_x, p.conic_y, p.conic_z, 0.0);
             entry_rgb_depth = vec4<f32>(p.r, p.g, p.b, p.depth);
             entry_nocs = vec4<f32>(p.nocs_x, p.nocs_y, p.nocs_z, bitcast<f32>(g));
-            near = reaches_block(p, block_lo, block_hi);
+            near = reaches_rect(p, block_lo, block_hi);
         }
         // Lane j's entry is walked iff bit j is set (ascending j: back to front).
         let lanes = lanes_where(near);

@@ -94,24 +94,48 @@ struct Pixel {
     done: u32,
 }
 
-fn tile_area(p: Projected) -> u32 {
-    if p.tile_x_max <= p.tile_x_min || p.tile_y_max <= p.tile_y_min {
-        return 0u;
-    }
-    return (p.tile_x_max - p.tile_x_min) * (p.tile_y_max - p.tile_y_min);
-}
-
 // 1D index of a dispatch laid out as (x, y) workgroups of 256 threads, for
 // arrays longer than 65,535 workgroups allow in one dimension.
 fn linear_index(gid: vec3<u32>, num_workgroups: vec3<u32>) -> u32 {
     return gid.x + gid.y * num_workgroups.x * 256u;
 }
 
-// Whether a splat can reach the pixel centres [lo, hi] (a subgroup's block in
-// the rasterizers): its alpha ≥ 1/255 box is within `radius` of its mean, and
-// a pixel more covers rounding. Entries that cannot are skipped unread.
-fn reaches_block(p: Projected, lo: vec2<f32>, hi: vec2<f32>) -> bool {
+// Slack of `reaches_rect` in d² (relative to 1 + τ): f32 rounding of the
+// quadratic form, here and in the rasterizers, is far below it.
+const REACH_SLACK: f32 = 1e-3;
+
+// Whether a splat's alpha can reach 1/255 at some point of the rectangle
+// [lo, hi] of pixel centres: whether its ellipse d² ≤ τ = 2·ln(255·opacity)
+// (d² = Δᵀ·conic·Δ, the rasterizers' −2·power) meets the rectangle. The form
+// is convex, so off the mean its least value on the rectangle lies on an edge,
+// and on an edge at the clamped 1D minimiser. Tile lists keep only the tiles
+// it reaches, and the rasterizers skip the entries that miss a subgroup's
+// block: on the LM-O models the axis-aligned box around the ellipse holds
+// 1.15–1.5× the tiles and 1.2–1.7× the blocks. Mirrored by
+// `splat::reference::ProjectedGaussian::reaches_rect`.
+fn reaches_rect(p: Projected, lo: vec2<f32>, hi: vec2<f32>) -> bool {
     let mean = vec2<f32>(p.mean_x, p.mean_y);
-    let reach = vec2<f32>(f32(p.radius) + 1.0);
-    return all(mean + reach >= lo) && all(mean - reach <= hi);
+    let a = lo - mean;
+    let b = hi - mean;
+    var d2 = 0.0;
+    if any(a > vec2<f32>(0.0)) || any(b < vec2<f32>(0.0)) {
+        // Edges x = a.x, b.x (y free in [a.y, b.y]), then y = a.y, b.y.
+        let xs = vec2<f32>(a.x, b.x);
+        let y_at = clamp(-p.conic_y * xs / p.conic_z, vec2<f32>(a.y), vec2<f32>(b.y));
+        let ys = vec2<f32>(a.y, b.y);
+        let x_at = clamp(-p.conic_y * ys / p.conic_x, vec2<f32>(a.x), vec2<f32>(b.x));
+        let on_x = p.conic_x * xs * xs + 2.0 * p.conic_y * xs * y_at + p.conic_z * y_at * y_at;
+        let on_y = p.conic_x * x_at * x_at + 2.0 * p.conic_y * x_at * ys + p.conic_z * ys * ys;
+        d2 = min(min(on_x.x, on_x.y), min(on_y.x, on_y.y));
+    }
+    let tau = 2.0 * log(255.0 * p.opacity);
+    return d2 <= tau + REACH_SLACK * (1.0 + tau);
+}
+
+// Whether a splat reaches tile (tx, ty): its pixel centres are
+// [T·tx, T·tx + T − 1] × [T·ty, T·ty + T − 1], T = TILE_SIZE. Only the tiles of
+// its rectangle are asked.
+fn reaches_tile(p: Projected, tx: u32, ty: u32) -> bool {
+    let lo = vec2<f32>(f32(tx * TILE_SIZE), f32(ty * TILE_SIZE));
+    return reaches_rect(p, lo, lo + vec2<f32>(f32(TILE_SIZE - 1u)));
 }

@@ -1,5 +1,6 @@
 // Tile intersections: one (tile id, Gaussian) pair per tile of each Gaussian's
-// rectangle, written in depth order so that a stable sort by tile id leaves
+// rectangle that its ellipse reaches (reaches_tile, as render_tile_count
+// counted), written in depth order so that a stable sort by tile id leaves
 // every tile's list front to back.
 // Inputs:  projected[], depth_ids[s], tile_offsets[s] (exclusive scan of the
 //          tile counts in depth order).
@@ -21,15 +22,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     let g = depth_ids[s];
     let p = projected[g];
-    if tile_area(p) == 0u {
-        return;
-    }
     var k = tile_offsets[s];
     for (var ty = p.tile_y_min; ty < p.tile_y_max; ty++) {
         for (var tx = p.tile_x_min; tx < p.tile_x_max; tx++) {
-            isect_tiles[k] = ty * frame.tile_count.x + tx;
-            isect_ids[k] = g;
-            k++;
+            if reaches_tile(p, tx, ty) {
+                isect_tiles[k] = ty * frame.tile_count.x + tx;
+                isect_ids[k] = g;
+                k++;
+            }
         }
     }
 }

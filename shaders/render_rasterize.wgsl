@@ -1,7 +1,7 @@
 // Tile rasterization, one chunk of every tile's list: the per-pixel loop of
 // docs/renderer.md over entries [chunk.start, chunk.start + CHUNK_LEN) of the
-// tile's list, front to back, with early termination; entries whose extent
-// misses a subgroup's pixel block are skipped unread by that subgroup.
+// tile's list, front to back, with early termination; entries whose ellipse
+// misses a subgroup's pixel block (reaches_rect) are skipped by that subgroup.
 // Inputs:  frame, chunk (where in the lists this dispatch starts),
 //          projected[], isect_ids[] (sorted by tile, then depth),
 //          tile_ranges[2t], tile_ranges[2t + 1] (start, end).
@@ -95,7 +95,7 @@ fn main(
     }
 
     let fpx = f32(px);
-    // The group's pixel block (centres), for `reaches_block`.
+    // The group's pixel block (centres), for `reaches_rect`.
     let block_lo = vec2<f32>(f32(group_min(px)), f32(group_min(row0)));
     let block_hi = vec2<f32>(f32(group_max(px)), f32(group_max(row0) + ROWS - 1u));
     for (var batch_begin = begin; batch_begin < end; batch_begin += subgroup_size) {
@@ -114,7 +114,7 @@ fn main(
             conic = vec4<f32>(p.conic_x, p.conic_y, p.conic_z, 0.0);
             rgb_depth = vec4<f32>(p.r, p.g, p.b, p.depth);
             nocs = vec4<f32>(p.nocs_x, p.nocs_y, p.nocs_z, 0.0);
-            near = reaches_block(p, block_lo, block_hi);
+            near = reaches_rect(p, block_lo, block_hi);
         }
         // Lane j's entry is walked iff bit j is set; bits ascend with j, so
         // the walk keeps the list order.

@@ -1,7 +1,8 @@
 // Tiles touched per Gaussian, in depth order (the input of the exclusive scan
 // that places each Gaussian's tile intersections).
 // Inputs:  projected[], depth_ids[s] = the Gaussian at depth rank s.
-// Outputs: tile_counts[s] = number of tiles in that Gaussian's rectangle.
+// Outputs: tile_counts[s] = number of tiles of that Gaussian's rectangle that
+//          its ellipse reaches (reaches_tile).
 // Dispatch: linear over Gaussians, 256 threads per workgroup (see linear_index).
 
 @group(0) @binding(0) var<storage, read> frame: Frame;
@@ -15,5 +16,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if s >= frame.num_gaussians {
         return;
     }
-    tile_counts[s] = tile_area(projected[depth_ids[s]]);
+    let p = projected[depth_ids[s]];
+    var count = 0u;
+    for (var ty = p.tile_y_min; ty < p.tile_y_max; ty++) {
+        for (var tx = p.tile_x_min; tx < p.tile_x_max; tx++) {
+            count += u32(reaches_tile(p, tx, ty));
+        }
+    }
+    tile_counts[s] = count;
 }

@@ -232,8 +232,8 @@ impl Renderer {
         let pipeline = |kernel: Kernel| compute_pipeline(device, kernel.name, &kernel.source);
         Self {
             project: pipeline(shaders::project(tile_size)),
-            tile_count: pipeline(shaders::tile_count()),
-            emit_intersections: pipeline(shaders::emit_intersections()),
+            tile_count: pipeline(shaders::tile_count(tile_size)),
+            emit_intersections: pipeline(shaders::emit_intersections(tile_size)),
             tile_ranges: pipeline(shaders::tile_ranges()),
             chunk_args: pipeline(shaders::chunk_args()),
             rasterize: pipeline(shaders::rasterize(subgroups, tile_size)),

@@ -37,12 +37,12 @@ pub(crate) fn project(tile: TileSize) -> Kernel {
     with_common("render_project", shader_file!("render_project.wgsl")).with_tile_size(tile)
 }
 
-pub(crate) fn tile_count() -> Kernel {
-    with_common("render_tile_count", shader_file!("render_tile_count.wgsl"))
+pub(crate) fn tile_count(tile: TileSize) -> Kernel {
+    with_common("render_tile_count", shader_file!("render_tile_count.wgsl")).with_tile_size(tile)
 }
 
-pub(crate) fn emit_intersections() -> Kernel {
-    with_common("render_emit_intersections", shader_file!("render_emit_intersections.wgsl"))
+pub(crate) fn emit_intersections(tile: TileSize) -> Kernel {
+    with_common("render_emit_intersections", shader_file!("render_emit_intersections.wgsl")).with_tile_size(tile)
 }
 
 pub(crate) fn tile_ranges() -> Kernel {
@@ -94,7 +94,7 @@ pub(crate) fn rasterize(subgroups: bool, tile: TileSize) -> Kernel {
 /// it for `tile`-pixel tiles, for validation tests (naga needs `SUBGROUP`
 /// for subgroups).
 pub fn forward_kernels(subgroups: bool, tile: TileSize) -> Vec<Kernel> {
-    vec![project(tile), tile_count(), emit_intersections(), tile_ranges(), chunk_args(), rasterize(subgroups, tile)]
+    vec![project(tile), tile_count(tile), emit_intersections(tile), tile_ranges(), chunk_args(), rasterize(subgroups, tile)]
 }
 
 const BACKWARD_COMMON: &str = shader_file!("backward_common.wgsl");
@@ -197,7 +197,15 @@ mod tests {
         assert_eq!(COMMON.matches(TILE_SIZE_LINE).count(), 1);
         for tile in [TileSize::Px8, TileSize::Px16] {
             let line = format!("const TILE_SIZE: u32 = {}u;", tile.pixels());
-            for kernel in [project(tile), rasterize(true, tile), rasterize(false, tile), backward_rasterize(tile)] {
+            let kernels = [
+                project(tile),
+                tile_count(tile),
+                emit_intersections(tile),
+                rasterize(true, tile),
+                rasterize(false, tile),
+                backward_rasterize(tile),
+            ];
+            for kernel in kernels {
                 assert_eq!(kernel.source.matches(&line).count(), 1, "{} at {}", kernel.name, tile.pixels());
             }
         }

@@ -263,7 +263,7 @@ fn a_nearer_gaussian_occludes_and_ties_go_by_index() {
 }
 
 #[test]
-fn tile_lists_are_sorted_by_depth_then_index_and_match_the_rectangles() {
+fn tile_lists_are_sorted_by_depth_then_index_and_hold_the_reached_tiles_of_the_rectangles() {
     let cam = camera(64, 48, 60.0);
     let model = random_scene(7, 200, 0);
     let pose = tilted_pose(3.0);
@@ -281,7 +281,7 @@ fn tile_lists_are_sorted_by_depth_then_index_and_match_the_rectangles() {
             .filter(|&i| {
                 projections[i as usize]
                     .visible()
-                    .is_some_and(|g| g.tile_rect.contains(tx, ty))
+                    .is_some_and(|g| g.tile_rect.contains(tx, ty) && g.reaches_tile(tx, ty, TILE_SIZE))
             })
             .collect();
         let mut got = list.clone();
@@ -299,6 +299,83 @@ fn tile_lists_are_sorted_by_depth_then_index_and_match_the_rectangles() {
         let hi = ((g.mean2d[0] + e) / tile).floor().clamp(-1.0, 3.0) as u32 + 1;
         assert_eq!((g.tile_rect.x_min, g.tile_rect.x_max), (lo, hi));
     }
+}
+
+/// d² = Δᵀ·conic·Δ of a splat at pixel position `(x, y)`.
+fn form_at(g: &splat::reference::ProjectedGaussian, x: f64, y: f64) -> f64 {
+    let (dx, dy) = (x - g.mean2d[0], y - g.mean2d[1]);
+    g.conic[0] * dx * dx + 2.0 * g.conic[1] * dx * dy + g.conic[2] * dy * dy
+}
+
+#[test]
+fn reaches_rect_is_the_ellipse_rectangle_test() {
+    // Elongated, turned splats against rectangles all around them: the test
+    // must say yes where a point of the rectangle (a 161² grid of it) is
+    // inside the alpha ≥ 1/255 ellipse, and no where the grid's least d² is
+    // clearly outside (the grid overestimates the least value a little).
+    let cam = camera(64, 48, 60.0);
+    let mut model = random_scene(11, 300, 0);
+    for s in &mut model.log_scales {
+        s[0] += 1.5;
+    }
+    let projections = project(&model, &tilted_pose(3.0), &cam, &RenderSettings::default()).unwrap();
+    let (mut yes, mut no) = (0, 0);
+    for (n, g) in projections.iter().filter_map(Projection::visible).enumerate() {
+        let tau = 2.0 * (255.0 * g.opacity).ln();
+        for k in 0..12 {
+            let turn = f64::from(k) * std::f64::consts::TAU / 12.0 + n as f64;
+            let reach = g.extent[0].max(g.extent[1]) * (0.6 + 0.1 * f64::from(k % 5));
+            let corner = [g.mean2d[0] + reach * turn.cos(), g.mean2d[1] + reach * turn.sin()];
+            let size = [1.0 + f64::from(k % 4) * 3.0, 1.0 + f64::from(k % 3) * 5.0];
+            let (lo, hi) = ([corner[0] - size[0] / 2.0, corner[1] - size[1] / 2.0], [corner[0] + size[0] / 2.0, corner[1] + size[1] / 2.0]);
+            let sampled = (0..=160)
+                .flat_map(|i| (0..=160).map(move |j| (f64::from(i) / 160.0, f64::from(j) / 160.0)))
+                .map(|(i, j)| form_at(g, lo[0] + i * size[0], lo[1] + j * size[1]))
+                .fold(f64::INFINITY, f64::min);
+            let reaches = g.reaches_rect(lo, hi);
+            if sampled <= tau {
+                assert!(reaches, "splat {n}, rectangle {k}: a point at d² {sampled} ≤ τ {tau} is not reached");
+            } else if sampled > tau * 1.05 + 0.05 {
+                assert!(!reaches, "splat {n}, rectangle {k}: least d² ≈ {sampled} > τ {tau}, reached");
+            }
+            if reaches { yes += 1 } else { no += 1 }
+        }
+    }
+    assert!(yes > 500 && no > 500, "both answers must be exercised: {yes} yes, {no} no");
+}
+
+#[test]
+fn tile_lists_keep_every_tile_a_splat_draws_in_and_drop_most_of_the_others() {
+    // Long turned splats, whose rectangles hold many tiles their ellipse misses.
+    let cam = camera(128, 96, 120.0);
+    let mut model = random_scene(5, 400, 0);
+    for s in &mut model.log_scales {
+        s[0] += 1.2;
+        s[1] -= 0.5;
+    }
+    let projections = project(&model, &tilted_pose(3.0), &cam, &RenderSettings::default()).unwrap();
+    let tiles = tile_lists(&projections, &cam, TILE_SIZE);
+    let (mut rect_tiles, mut listed, mut drawn) = (0, 0, 0);
+    for (i, g) in projections.iter().enumerate().filter_map(|(i, p)| p.visible().map(|g| (i as u32, g))) {
+        let tau = 2.0 * (255.0 * g.opacity).ln();
+        let r = g.tile_rect;
+        for ty in r.y_min..r.y_max {
+            for tx in r.x_min..r.x_max {
+                rect_tiles += 1;
+                let in_list = tiles.lists[(ty * tiles.tiles_x + tx) as usize].contains(&i);
+                listed += usize::from(in_list);
+                let pixels = (0..TILE_SIZE).flat_map(|y| (0..TILE_SIZE).map(move |x| (tx * TILE_SIZE + x, ty * TILE_SIZE + y)));
+                let draws = pixels
+                    .filter(|&(x, y)| x < cam.width && y < cam.height)
+                    .any(|(x, y)| form_at(g, f64::from(x), f64::from(y)) <= tau);
+                drawn += usize::from(draws);
+                assert!(!draws || in_list, "Gaussian {i} draws in tile ({tx}, {ty}) but is not in its list");
+            }
+        }
+    }
+    eprintln!("{rect_tiles} tiles in the rectangles, {listed} listed, {drawn} drawn in");
+    assert!(listed * 10 < rect_tiles * 8, "the ellipse test must drop a fifth of the rectangles' tiles at least");
+    assert!((listed - drawn) * 50 < rect_tiles, "listed tiles nobody draws in must be rare (image edges, slack)");
 }
 
 #[test]

@@ -153,17 +153,27 @@ pub fn assert_matches_reference(gpu: &RenderOutput, reference: &Frame, what: &st
 /// `until` entries of its tile list, meets a case that f32 cannot decide like
 /// f64: power near 0, alpha near 1/255, the transmittance test near 1e-4, or
 /// neighbours in the list whose depths are within a few f32 ulps (the GPU
-/// sorts by f32 depth, so their order may swap, moving list positions).
+/// sorts by its f32 `R·μ + t`, a few ulps off, so their order may swap,
+/// moving list positions), or a splat at the edge of reaching the tile (it
+/// may be listed on one side only, moving list positions too).
 fn ambiguous(reference: &Frame, index: usize, until: u32) -> bool {
     let width = reference.camera.width;
     let (px, py) = (index as u32 % width, index as u32 / width);
     let size = reference.tiles.tile_size;
-    let tile = (py / size) * reference.tiles.tiles_x + px / size;
+    let (tx, ty) = (px / size, py / size);
+    let at_reach_edge = |p: &splat::reference::ProjectedGaussian| {
+        let tau = 2.0 * (255.0 * p.opacity).ln();
+        p.tile_rect.contains(tx, ty) && p.tile_reach_margin(tx, ty, size).abs() < 1e-4 * (1.0 + tau)
+    };
+    if reference.projections.iter().filter_map(|p| p.visible()).any(at_reach_edge) {
+        return true;
+    }
+    let tile = ty * reference.tiles.tiles_x + tx;
     let list = &reference.tiles.lists[tile as usize];
     let (x, y) = (f64::from(px), f64::from(py));
     let mut t = 1.0f64;
     let depth = |g: u32| reference.projections[g as usize].visible().map_or(f64::NAN, |p| p.depth);
-    let tie = |pair: &[u32]| (depth(pair[0]) - depth(pair[1])).abs() <= 4.0 * f64::from(f32::EPSILON) * depth(pair[1]);
+    let tie = |pair: &[u32]| (depth(pair[0]) - depth(pair[1])).abs() <= 8.0 * f64::from(f32::EPSILON) * depth(pair[1]);
     if list.windows(2).take(until as usize + 1).any(tie) {
         return true;
     }

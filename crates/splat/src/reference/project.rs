@@ -96,6 +96,57 @@ pub struct ProjectedGaussian {
     pub nocs: [f64; 3],
 }
 
+/// Slack of [`ProjectedGaussian::reaches_rect`] in d², relative to `1 + τ`
+/// (`REACH_SLACK` of `shaders/render_common.wgsl`): above the f32 rounding of
+/// the GPU's copy of the test, so that both keep a tile the rasterizer could
+/// draw in.
+const REACH_SLACK: f64 = 1e-3;
+
+impl ProjectedGaussian {
+    /// Whether the splat's alpha can reach the rasterizer's 1/255 somewhere in
+    /// the rectangle `[lo, hi]` of pixel positions: whether the ellipse
+    /// `d² ≤ τ = 2·ln(255·opacity)` (`d² = Δᵀ·conic·Δ`) meets it, up to
+    /// [`REACH_SLACK`]. The form is convex: off the mean, its least value on
+    /// the rectangle lies on an edge, at the edge's clamped 1D minimiser. Tile
+    /// lists hold only the tiles a splat reaches (the GPU's `reaches_rect`).
+    pub fn reaches_rect(&self, lo: [f64; 2], hi: [f64; 2]) -> bool {
+        self.reach_margin(lo, hi) >= 0.0
+    }
+
+    /// How far (in d²) the rectangle `[lo, hi]` lies inside the reach of
+    /// [`Self::reaches_rect`]: `τ + slack − min d²`, ≥ 0 where it reaches. Near
+    /// 0, f32 arithmetic may decide the other way.
+    pub fn reach_margin(&self, lo: [f64; 2], hi: [f64; 2]) -> f64 {
+        let [cx, cy, cz] = self.conic;
+        let a = [lo[0] - self.mean2d[0], lo[1] - self.mean2d[1]];
+        let b = [hi[0] - self.mean2d[0], hi[1] - self.mean2d[1]];
+        let form = |x: f64, y: f64| cx * x * x + 2.0 * cy * x * y + cz * y * y;
+        let inside = a[0] <= 0.0 && a[1] <= 0.0 && b[0] >= 0.0 && b[1] >= 0.0;
+        let d2 = if inside {
+            0.0
+        } else {
+            let on_x = [a[0], b[0]].map(|x| form(x, (-cy * x / cz).clamp(a[1], b[1])));
+            let on_y = [a[1], b[1]].map(|y| form((-cy * y / cx).clamp(a[0], b[0]), y));
+            on_x.into_iter().chain(on_y).fold(f64::INFINITY, f64::min)
+        };
+        let tau = 2.0 * (255.0 * self.opacity).ln();
+        tau + REACH_SLACK * (1.0 + tau) - d2
+    }
+
+    /// Whether the splat reaches tile `(tx, ty)` of `tile_size` pixels (its
+    /// pixel centres `tile_size·t ..= tile_size·t + tile_size − 1` on each axis).
+    pub fn reaches_tile(&self, tx: u32, ty: u32, tile_size: u32) -> bool {
+        self.tile_reach_margin(tx, ty, tile_size) >= 0.0
+    }
+
+    /// [`Self::reach_margin`] of tile `(tx, ty)`.
+    pub fn tile_reach_margin(&self, tx: u32, ty: u32, tile_size: u32) -> f64 {
+        let lo = [f64::from(tx * tile_size), f64::from(ty * tile_size)];
+        let last = f64::from(tile_size - 1);
+        self.reach_margin(lo, [lo[0] + last, lo[1] + last])
+    }
+}
+
 /// What projection made of one Gaussian.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Projection {

@@ -20,7 +20,7 @@ pub(crate) const MAX_ALPHA: f64 = 0.99;
 /// A pixel stops once T would fall below this.
 pub(crate) const MIN_TRANSMITTANCE: f64 = 1e-4;
 
-/// The visible Gaussians touching each tile, front to back.
+/// The visible Gaussians reaching each tile ([`super::ProjectedGaussian::reaches_tile`]), front to back.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct TileLists {
     /// Pixels per tile side.
@@ -50,7 +50,7 @@ pub fn tile_lists(projections: &[Projection], camera: &Camera, tile_size: u32) -
         };
         let r = g.tile_rect;
         for ty in r.y_min..r.y_max {
-            for tx in r.x_min..r.x_max {
+            for tx in (r.x_min..r.x_max).filter(|&tx| g.reaches_tile(tx, ty, tile_size)) {
                 lists[(ty * tiles_x + tx) as usize].push(i);
             }
         }
