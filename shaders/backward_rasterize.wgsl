@@ -5,7 +5,7 @@
 // one entry per lane (shuffled to every lane, as in render_rasterize.wgsl);
 // entries whose ellipse misses the subgroup's pixel block (reaches_rect) are
 // skipped; each Gaussian's gradient is summed over the subgroup's pixels
-// (subgroupAdd) and one lane adds the sums to v_projected.
+// (a butterfly of subgroupShuffleXor) and one lane adds the sums to v_projected.
 // Inputs:  frame, chunk (which part of the lists, which components to add),
 //          projected[], isect_ids[], tile_ranges[], pixels[] (the forward's
 //          final transmittance and last contributor), v_pixels[] (dL/d images).
@@ -56,7 +56,13 @@ fn add_gradient(i: u32, v: f32) { atomicAdd(&v_projected[i], v); }
 // lines and drops the two subgroup builtins of `main`: every thread then walks
 // alone, one entry per batch, and adds its own sums (64 atomics per value, not
 // one per subgroup).
-fn group_sum(v: vec4<f32>) -> vec4<f32> { return subgroupAdd(v); }
+// The sum is a butterfly of shuffles rather than subgroupAdd, which lavapipe
+// reduces lane by lane: the walk took ×1.3 less time so (docs/benchmarks.md).
+// It spans the lanes below min(subgroup size, TILE_THREADS): a workgroup of
+// 16 threads fills only half of a 32-lane subgroup, and a shuffle from a lane
+// without an invocation is undefined.
+var<private> sum_lanes: u32;
+fn group_sum(v: vec4<f32>) -> vec4<f32> { var s = v; for (var m = 1u; m < sum_lanes; m <<= 1u) { s += subgroupShuffleXor(s, m); } return s; }
 fn leads_group(thread: u32) -> bool { return subgroupBroadcastFirst(thread) == thread; }
 fn group_any(v: bool) -> bool { return subgroupAny(v); }
 fn group_max(v: u32) -> u32 { return subgroupMax(v); }
@@ -127,6 +133,7 @@ fn main(
     @builtin(subgroup_invocation_id) lane: u32,
 ) {
     wanted_components = chunk.components;
+    sum_lanes = min(subgroup_size, TILE_THREADS);
     let tile = wid.y * frame.tile_count.x + wid.x;
     let list_start = tile_ranges[2u * tile];
     let px = wid.x * TILE_SIZE + lindex % TILE_SIZE;

@@ -74,7 +74,8 @@ const FALLBACK_ADD: &str = "fn add_gradient(i: u32, v: f32) {
 }";
 const NOCS_GRADIENTS: &str = "const NOCS_GRADIENTS: bool = true;";
 const NO_NOCS_GRADIENTS: &str = "const NOCS_GRADIENTS: bool = false;";
-const SUBGROUP_SUM: &str = "fn group_sum(v: vec4<f32>) -> vec4<f32> { return subgroupAdd(v); }";
+const SUBGROUP_SUM: &str =
+    "fn group_sum(v: vec4<f32>) -> vec4<f32> { var s = v; for (var m = 1u; m < sum_lanes; m <<= 1u) { s += subgroupShuffleXor(s, m); } return s; }";
 const SUBGROUP_LEADER: &str = "fn leads_group(thread: u32) -> bool { return subgroupBroadcastFirst(thread) == thread; }";
 const SUBGROUP_ANY: &str = "fn group_any(v: bool) -> bool { return subgroupAny(v); }";
 const THREAD_SUM: &str = "fn group_sum(v: vec4<f32>) -> vec4<f32> { return v; }";
@@ -85,7 +86,7 @@ const THREAD_ANY: &str = "fn group_any(v: bool) -> bool { return v; }";
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BackwardVariant {
     pub atomics: FloatAtomics,
-    /// Each Gaussian's gradient is summed over a subgroup (`subgroupAdd`,
+    /// Each Gaussian's gradient is summed over a subgroup (shuffles,
     /// needs `SUBGROUP`) and added once per subgroup; without, every thread
     /// walks the list alone (each entry loaded by every thread) and adds its
     /// own sums: correct, but with 8–64 times the loads and atomic adds.
@@ -797,7 +798,7 @@ mod tests {
             BackwardVariant { atomics: FloatAtomics::CompareExchange, subgroups: false, tile_size: TileSize::Px8 }.rasterize_kernel(true).source;
         assert!(fallback.contains("const TILE_SIZE: u32 = 8u;"));
         assert!(!fallback.contains("atomic<f32>") && fallback.contains(FALLBACK_ADD));
-        for call in ["subgroupAdd(", "subgroupAny(", "subgroupMax(", "subgroupMin(", "subgroupBallot(", "subgroupShuffle(", "subgroupBroadcastFirst(", "@builtin(subgroup"] {
+        for call in ["subgroupShuffleXor(", "subgroupAny(", "subgroupMax(", "subgroupMin(", "subgroupBallot(", "subgroupShuffle(", "subgroupBroadcastFirst(", "@builtin(subgroup"] {
             assert!(!fallback.contains(call), "{call}");
         }
         for line in [THREAD_SUM, THREAD_LEADER, THREAD_ANY, THREAD_MAX, THREAD_MIN, THREAD_BALLOT, THREAD_SHUFFLE] {
