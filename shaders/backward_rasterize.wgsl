@@ -57,7 +57,7 @@ fn add_gradient(i: u32, v: f32) { atomicAdd(&v_projected[i], v); }
 // alone, one entry per batch, and adds its own sums (64 atomics per value, not
 // one per subgroup).
 // The sum is a butterfly of shuffles rather than subgroupAdd, which lavapipe
-// reduces lane by lane: the walk took ×1.3 less time so (docs/benchmarks.md).
+// reduces lane by lane: the walk ran ×1.2 faster so (docs/benchmarks.md).
 // It spans the lanes below min(subgroup size, TILE_THREADS): a workgroup of
 // 16 threads fills only half of a 32-lane subgroup, and a shuffle from a lane
 // without an invocation is undefined.
