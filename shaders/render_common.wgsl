@@ -51,6 +51,14 @@ struct Frame {
     // depth_key_max) (src/forward.rs, `depth_key_range`).
     depth_key_base: u32,
     depth_key_max: u32,
+    // Poses rendered at once (src/forward.rs, `Renderer::render_views_into`):
+    // view b's image is the band of tile rows [b·R, b·R + R), R =
+    // tile_count.y / views, of one image image_size tall; the projected and
+    // sorted entries are num_gaussians · views, entry b·num_gaussians + i
+    // being Gaussian i in view b. One view: the plain image.
+    views: u32,
+    // Pixel rows of one view's camera (≤ R·TILE_SIZE).
+    view_height: u32,
 }
 
 // One Gaussian after projection (all scalars: stride 72 bytes, no padding).
@@ -94,6 +102,20 @@ struct Pixel {
     done: u32,
 }
 
+// Entries of the projected, depth-sorted list: every Gaussian once per view.
+fn projected_entries(f: Frame) -> u32 {
+    return f.num_gaussians * f.views;
+}
+
+// The first tile row of the view that tile row `tile_y` is in, of `views`
+// bands in `tile_rows` rows. A projected mean is in its view's own pixels,
+// so pixel rows are taken relative to this row's: the same arithmetic as a
+// render of that pose alone, to the bit.
+fn view_first_row(tile_y: u32, tile_rows: u32, views: u32) -> u32 {
+    let rows = tile_rows / views;
+    return tile_y / rows * rows;
+}
+
 // 1D index of a dispatch laid out as (x, y) workgroups of 256 threads, for
 // arrays longer than 65,535 workgroups allow in one dimension.
 fn linear_index(gid: vec3<u32>, num_workgroups: vec3<u32>) -> u32 {
@@ -132,7 +154,7 @@ fn reaches_rect(p: Projected, lo: vec2<f32>, hi: vec2<f32>) -> bool {
     return d2 <= tau + REACH_SLACK * (1.0 + tau);
 }
 
-// Whether a splat reaches tile (tx, ty): its pixel centres are
+// Whether a splat reaches tile (tx, ty) of its view: its pixel centres are
 // [T·tx, T·tx + T − 1] × [T·ty, T·ty + T − 1], T = TILE_SIZE. Only the tiles of
 // its rectangle are asked.
 fn reaches_tile(p: Projected, tx: u32, ty: u32) -> bool {

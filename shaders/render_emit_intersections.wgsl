@@ -5,7 +5,7 @@
 // Inputs:  projected[], depth_ids[s], tile_offsets[s] (exclusive scan of the
 //          tile counts in depth order).
 // Outputs: isect_tiles[k] = tile id (row-major), isect_ids[k] = Gaussian index.
-// Dispatch: linear over Gaussians, 256 threads per workgroup (see linear_index).
+// Dispatch: linear over the projected entries (Gaussians × views), 256 threads per workgroup (see linear_index).
 
 @group(0) @binding(0) var<storage, read> frame: Frame;
 @group(0) @binding(1) var<storage, read> projected: array<Projected>;
@@ -17,15 +17,16 @@
 @compute @workgroup_size(256)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let s = linear_index(gid, nwg);
-    if s >= frame.num_gaussians {
+    if s >= projected_entries(frame) {
         return;
     }
     let g = depth_ids[s];
     let p = projected[g];
     var k = tile_offsets[s];
+    let first_row = view_first_row(p.tile_y_min, frame.tile_count.y, frame.views);
     for (var ty = p.tile_y_min; ty < p.tile_y_max; ty++) {
         for (var tx = p.tile_x_min; tx < p.tile_x_max; tx++) {
-            if reaches_tile(p, tx, ty) {
+            if reaches_tile(p, tx, ty - first_row) {
                 isect_tiles[k] = ty * frame.tile_count.x + tx;
                 isect_ids[k] = g;
                 k++;

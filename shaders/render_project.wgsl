@@ -1,10 +1,27 @@
-// Projection: docs/renderer.md steps 1–12 for every Gaussian.
-// Inputs:  frame (parameters), the model's parameter arrays (flat f32).
-// Outputs: projected[i]; depth_keys[i] = bits of the camera depth (positive
-//          f32 bits sort like the floats) relative to frame.depth_key_base, or
-//          CULLED_KEY; depth_ids[i] = i, the values that the stable depth
-//          sort carries.
-// Dispatch: linear over Gaussians, 256 threads per workgroup (see linear_index).
+// Projection: docs/renderer.md steps 1–12 for every Gaussian in every view.
+// Inputs:  frame (parameters), poses[b] (view b's pose), the model's
+//          parameter arrays (flat f32).
+// Outputs: for entry e = b·num_gaussians + i (Gaussian i in view b, see
+//          Frame.views): projected[e], its mean in view b's own pixels, its
+//          tile rectangle within view b's band of tile rows; depth_keys[e] = bits of the camera depth
+//          (positive f32 bits sort like the floats) relative to view b's
+//          depth_key_base, or CULLED_KEY; depth_ids[e] = e, the values that
+//          the stable depth sort carries.
+// Dispatch: linear over the entries, 256 threads per workgroup (see linear_index).
+
+// One view's pose and depth keys (`ViewPose` in src/forward.rs); the same
+// fields of Frame are view 0's, which the backward kernels read.
+struct ViewPose {
+    rot_row0: vec4<f32>,
+    rot_row1: vec4<f32>,
+    rot_row2: vec4<f32>,
+    translation: vec4<f32>,
+    cam_center_obj: vec4<f32>,
+    depth_key_base: u32,
+    depth_key_max: u32,
+    pad0: u32,
+    pad1: u32,
+}
 
 @group(0) @binding(0) var<storage, read> frame_in: Frame;
 @group(0) @binding(1) var<storage, read> means: array<f32>;
@@ -15,6 +32,7 @@
 @group(0) @binding(6) var<storage, read_write> projected: array<Projected>;
 @group(0) @binding(7) var<storage, read_write> depth_keys: array<u32>;
 @group(0) @binding(8) var<storage, read_write> depth_ids: array<u32>;
+@group(0) @binding(9) var<storage, read> poses: array<ViewPose>;
 
 const SH_C0: f32 = 0.28209479177387814;
 const SH_C1: f32 = 0.4886025119029199;
@@ -64,7 +82,7 @@ fn culled() -> Projected {
     return Projected(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0u, 0u, 0u, 0u, 0u);
 }
 
-// Tile range [floor(lo/16), floor(hi/16)) clamped to [0, count], as u32.
+// Tile range [floor(lo/T), floor(hi/T)) clamped to [0, count], as u32.
 fn tile_bound(v: f32, count: u32) -> u32 {
     return u32(clamp(floor(v / f32(TILE_SIZE)), 0.0, f32(count)));
 }
@@ -72,22 +90,26 @@ fn tile_bound(v: f32, count: u32) -> u32 {
 // Read once into private copies: on CPU back-ends (lavapipe) every storage
 // load is a gather, repeated at each use.
 var<private> frame: Frame;
+var<private> pose: ViewPose;
 
 @compute @workgroup_size(256)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     frame = frame_in;
-    let i = linear_index(gid, nwg);
-    if i >= frame.num_gaussians {
+    let e = linear_index(gid, nwg);
+    if e >= projected_entries(frame) {
         return;
     }
-    depth_ids[i] = i;
-    depth_keys[i] = CULLED_KEY;
-    projected[i] = culled();
+    depth_ids[e] = e;
+    depth_keys[e] = CULLED_KEY;
+    projected[e] = culled();
+    let view = e / frame.num_gaussians;
+    let i = e - view * frame.num_gaussians;
+    pose = poses[view];
 
     let mu = vec3<f32>(means[3u * i], means[3u * i + 1u], means[3u * i + 2u]);
-    let r_cam = mat3x3<f32>(frame.rot_row0.xyz, frame.rot_row1.xyz, frame.rot_row2.xyz); // columns = rows of R, i.e. Rᵀ
+    let r_cam = mat3x3<f32>(pose.rot_row0.xyz, pose.rot_row1.xyz, pose.rot_row2.xyz); // columns = rows of R, i.e. Rᵀ
     let rot = transpose(r_cam);
-    let p = rot * mu + frame.translation.xyz;
+    let p = rot * mu + pose.translation.xyz;
     if p.z <= frame.near {
         return;
     }
@@ -115,7 +137,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let cx = frame.principal.x;
     let cy = frame.principal.y;
     let width = f32(frame.image_size.x);
-    let height = f32(frame.image_size.y);
+    let height = f32(frame.view_height);
     let tan_fovx = 0.5 * width / fx;
     let tan_fovy = 0.5 * height / fy;
     let lim_x_pos = (width - cx) / fx + 0.3 * tan_fovx;
@@ -154,26 +176,26 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     let extent = sqrt(tau * vec2<f32>(a, c));
     // Step 8.
+    let view_rows = frame.tile_count.y / frame.views;
     let u = fx * p.x / p.z + cx;
     let v = fy * p.y / p.z + cy;
-    // Step 9.
-    let tiles = frame.tile_count;
-    let x_min = tile_bound(u - extent.x, tiles.x);
-    let x_max = tile_bound(u + extent.x + f32(TILE_SIZE), tiles.x);
-    let y_min = tile_bound(v - extent.y, tiles.y);
-    let y_max = tile_bound(v + extent.y + f32(TILE_SIZE), tiles.y);
+    // Step 9, within the band.
+    let x_min = tile_bound(u - extent.x, frame.tile_count.x);
+    let x_max = tile_bound(u + extent.x + f32(TILE_SIZE), frame.tile_count.x);
+    let y_min = tile_bound(v - extent.y, view_rows) + view * view_rows;
+    let y_max = tile_bound(v + extent.y + f32(TILE_SIZE), view_rows) + view * view_rows;
     if x_max <= x_min || y_max <= y_min {
         return;
     }
 
     // Steps 10 and 12.
-    let rgb = sh_colour(i, normalize(mu - frame.cam_center_obj.xyz));
+    let rgb = sh_colour(i, normalize(mu - pose.cam_center_obj.xyz));
     // A flat axis of the NOCS box maps to its middle.
     let lo = frame.nocs_min.xyz;
     let hi = frame.nocs_max.xyz;
     let nocs = select(vec3<f32>(0.5), (mu - lo) / (hi - lo), hi > lo);
 
-    projected[i] = Projected(
+    projected[e] = Projected(
         u, v,
         c / det, -b / det, a / det,
         opacity, p.z,
@@ -182,6 +204,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         u32(ceil(max(extent.x, extent.y))),
         x_min, y_min, x_max, y_max,
     );
-    let z_bits = max(bitcast<u32>(p.z), frame.depth_key_base);
-    depth_keys[i] = min(z_bits - frame.depth_key_base, frame.depth_key_max);
+    let z_bits = max(bitcast<u32>(p.z), pose.depth_key_base);
+    depth_keys[e] = min(z_bits - pose.depth_key_base, pose.depth_key_max);
 }

@@ -5,7 +5,7 @@
 // Inputs:  frame, chunk (where in the lists this dispatch starts),
 //          projected[], isect_ids[] (sorted by tile, then depth),
 //          tile_ranges[2t], tile_ranges[2t + 1] (start, end).
-// Outputs: pixels[] (row-major). A tile's first chunk starts from T = 1;
+// Outputs: pixels[] (row-major, the views' bands one below the other). A tile's first chunk starts from T = 1;
 //          later ones continue from the stored state; the one that reaches
 //          the end of its list adds T·background, and those past it return.
 // Dispatch: (tiles_x, tiles_y) workgroups of TILE_THREADS threads (64 for
@@ -60,7 +60,9 @@ fn main(
     let end = min(begin + CHUNK_LEN, list_end);
     let px = wid.x * TILE_SIZE + lindex % TILE_SIZE;
     let row0 = wid.y * TILE_SIZE + ROWS * (lindex / TILE_SIZE);
-    let fpy = vec4<f32>(f32(row0)) + vec4<f32>(0.0, 1.0, 2.0, 3.0);
+    // Rows within the tile's view (Frame.views), where the means are.
+    let view_row0 = row0 - TILE_SIZE * view_first_row(wid.y, frame.tile_count.y, frame.views);
+    let fpy = vec4<f32>(f32(view_row0)) + vec4<f32>(0.0, 1.0, 2.0, 3.0);
 
     // The thread's four pixels are the four lanes of every vec4 below, so
     // that each entry serves four pixels in straight-line vector code.
@@ -96,8 +98,8 @@ fn main(
 
     let fpx = f32(px);
     // The group's pixel block (centres), for `reaches_rect`.
-    let block_lo = vec2<f32>(f32(group_min(px)), f32(group_min(row0)));
-    let block_hi = vec2<f32>(f32(group_max(px)), f32(group_max(row0) + ROWS - 1u));
+    let block_lo = vec2<f32>(f32(group_min(px)), f32(group_min(view_row0)));
+    let block_hi = vec2<f32>(f32(group_max(px)), f32(group_max(view_row0) + ROWS - 1u));
     for (var batch_begin = begin; batch_begin < end; batch_begin += subgroup_size) {
         if all_in_group(all(done)) {
             break;

@@ -5,7 +5,9 @@
 //! of one object-refiner iteration (render, loss, backward, Adam step).
 //! `fit render …`: the same objects at their ground-truth poses rendered into
 //! the frame at half resolution (320×240, the stride of the pipeline's fit
-//! windows for objects of this size), at both tile sizes (`render::TileSize`).
+//! windows for objects of this size), at both tile sizes (`render::TileSize`),
+//! and eight turns of each in place as the coarse stage's hypotheses are
+//! ranked, rendered one by one and as one batch (`Renderer::render_views_into`).
 
 use std::path::Path;
 use std::time::Duration;
@@ -71,14 +73,40 @@ fn fit_renders(c: &mut Criterion) {
         let path = Path::new(ASSETS).join(format!("models/lmo/obj_{:06}.ply", gt.obj_id));
         let model = ObjectModel::load(&ctx, gt.obj_id, &path, ModelUnits::Millimetres).expect("shipped model");
         let settings = splat::RenderSettings { pixel_scale: [2.0, 2.0], ..Default::default() };
+        // Eight hypotheses as the coarse stage ranks them: the object turned in place.
+        let turns: Vec<lie::Se3> = (0..8)
+            .map(|k| {
+                let angle = std::f64::consts::FRAC_PI_4 * f64::from(k);
+                let axis = lie::Vector3::new(angle.cos(), angle.sin(), 0.5).normalize() * angle;
+                gt.cam_from_obj * lie::Se3::new(lie::So3::exp(&axis), lie::Vector3::zeros())
+            })
+            .collect();
         for tile in [render::TileSize::Px8, render::TileSize::Px16] {
             let mut renderer = render::Renderer::with_tile_size(&ctx, tile);
             let mut out = renderer.render(&ctx, &model.gpu, &gt.cam_from_obj, &camera, &settings).expect("warm-up render");
             let id = format!("obj {} ({} Gaussians), {}-px tiles", gt.obj_id, model.host.len(), tile.pixels());
-            group.bench_function(BenchmarkId::new("320x240", id), |b| {
+            group.bench_function(BenchmarkId::new("320x240", &id), |b| {
                 b.iter(|| {
                     renderer.render_into(&ctx, &mut out, &model.gpu, &gt.cam_from_obj, &camera, &settings).expect("render");
                     out.read(&ctx).expect("read back")
+                })
+            });
+            group.bench_function(BenchmarkId::new("320x240, 8 turns one by one", &id), |b| {
+                b.iter(|| {
+                    let renders: Vec<_> = turns
+                        .iter()
+                        .map(|pose| {
+                            renderer.render_into(&ctx, &mut out, &model.gpu, pose, &camera, &settings).expect("render");
+                            out.read(&ctx).expect("read back")
+                        })
+                        .collect();
+                    renders
+                })
+            });
+            group.bench_function(BenchmarkId::new("320x240, 8 turns batched", &id), |b| {
+                b.iter(|| {
+                    renderer.render_views_into(&ctx, &mut out, &model.gpu, &turns, &camera, &settings).expect("render");
+                    out.read_views(&ctx).expect("read back")
                 })
             });
         }

@@ -261,13 +261,16 @@ pub struct Estimator {
     /// renders, for which lavapipe is faster with smaller tiles
     /// (`render::TileSize::for_small_renders`; the refiner keeps 16).
     window_renderer: render::Renderer,
+    /// Where the fit windows render, kept so that its buffers are reused.
+    window_frame: render::GpuFrame,
 }
 
 impl Estimator {
     pub fn new(ctx: GpuContext) -> Self {
         let refiner = Refiner::new(&ctx);
         let window_renderer = render::Renderer::with_tile_size(&ctx, render::TileSize::for_small_renders(&ctx));
-        Self { ctx, refiner, window_renderer }
+        let window_frame = render::GpuFrame::new(&ctx);
+        Self { ctx, refiner, window_renderer, window_frame }
     }
 
     pub fn ctx(&self) -> &GpuContext {
@@ -304,32 +307,31 @@ impl Estimator {
             return Err(PipelineError::Invalid("the initial pose has a non-finite entry".into()));
         }
         let window = FitWindow::around_mask(image)?;
+        let init_record = |init: Se3| StageRecord { stage: Stage::Init, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None };
+        let mut started: Vec<(Vec<StageRecord>, Option<RenderOutput>)> = if options.stages.align {
+            let aligned = self.align_starts(model, image, starts, Stage::Align)?;
+            starts.iter().zip(aligned).map(|(&init, (record, render))| (vec![init_record(init), record], render)).collect()
+        } else {
+            starts.iter().map(|&init| (vec![init_record(init)], None)).collect()
+        };
         let mut scored = Vec::new();
-        let mut chosen: Option<(usize, Vec<StageRecord>)> = None;
-        for (k, &init) in starts.iter().enumerate() {
-            let mut stages = vec![StageRecord { stage: Stage::Init, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None }];
-            let mut rendered = None;
-            if options.stages.align {
-                let (record, render) = self.align_and_render(model, image, init, Stage::Align)?;
-                stages.push(record);
-                rendered = render;
-            }
-            if starts.len() > 1 {
-                let aligned = stages.last().expect("init is there").cam_from_obj;
-                let rendered = match rendered {
-                    Some(rendered) => rendered,
-                    None => self.render_window(model, &window, &aligned)?,
-                };
-                let fit = window.overlap(&rendered, false);
-                let colour = window.colour_distance(&rendered);
-                scored.push(ScoredStart { init, aligned, fit, colour });
-                if chosen.as_ref().is_some_and(|(best, _)| scored[*best].rank() >= scored[k].rank()) {
-                    continue;
+        if starts.len() > 1 {
+            let unrendered: Vec<usize> = (0..started.len()).filter(|&k| started[k].1.is_none()).collect();
+            let poses: Vec<Se3> = unrendered.iter().map(|&k| started[k].0.last().expect("init is there").cam_from_obj).collect();
+            if !poses.is_empty() {
+                for (k, rendered) in unrendered.into_iter().zip(self.render_windows(model, &window, &poses)?) {
+                    started[k].1 = Some(rendered);
                 }
             }
-            chosen = Some((k, stages));
+            for (&init, (stages, rendered)) in starts.iter().zip(&started) {
+                let rendered = rendered.as_ref().expect("every start rendered");
+                let aligned = stages.last().expect("init is there").cam_from_obj;
+                scored.push(ScoredStart { init, aligned, fit: window.overlap(rendered, false), colour: window.colour_distance(rendered) });
+            }
         }
-        let (k, mut stages) = chosen.expect("at least one start");
+        // The first of the best ranked.
+        let k = (1..scored.len()).fold(0, |best, k| if scored[k].rank() > scored[best].rank() { k } else { best });
+        let mut stages = started.swap_remove(k).0;
         if !scored.is_empty() {
             stages[0].note = Some(format!("start {} of {}: the best fit", k + 1, scored.len()));
         }
@@ -385,64 +387,101 @@ impl Estimator {
     /// only if the [`Estimator::fit_score`] with depth does, and the depth
     /// moves by at most [`REALIGN_MAX_DEPTH_CHANGE`].
     fn align_stage(&mut self, model: &ObjectModel, image: &TargetImage, init: Se3, stage: Stage) -> Result<StageRecord> {
-        Ok(self.align_and_render(model, image, init, stage)?.0)
+        Ok(self.align_starts(model, image, &[init], stage)?.remove(0).0)
     }
 
-    /// [`Self::align_stage`], and the fit window's render at the pose it
-    /// ends with where it made one: ranking the coarse hypotheses needs
-    /// that render, which would otherwise be drawn twice.
-    fn align_and_render(&mut self, model: &ObjectModel, image: &TargetImage, init: Se3, stage: Stage) -> Result<(StageRecord, Option<RenderOutput>)> {
+    /// [`Self::align_stage`] of each of `inits` (one record per start, in
+    /// their order), and the fit window's render at the pose it ends with
+    /// where it made one: ranking the coarse hypotheses needs that render,
+    /// which would otherwise be drawn twice. The starts step together, so
+    /// that each step renders all of them in one batch
+    /// ([`render::Renderer::render_views_into`]); each start's `seconds` is
+    /// its share of the batch's time.
+    fn align_starts(&mut self, model: &ObjectModel, image: &TargetImage, inits: &[Se3], stage: Stage) -> Result<Vec<(StageRecord, Option<RenderOutput>)>> {
         let started = Instant::now();
-        let mut record = StageRecord { stage, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None };
         let window = FitWindow::around_mask(image)?;
         // Before ICP the depth of a coarse start is off by more than the fit
         // score's tolerance everywhere, so only the silhouette can judge.
         let with_depth = stage == Stage::Realign;
-        let mut pose = init;
-        let mut before = None;
-        let mut at_init = None;
+        struct Start {
+            record: StageRecord,
+            pose: Se3,
+            before: Option<f64>,
+            at_init: Option<RenderOutput>,
+            /// Some once the start is finished.
+            result: Option<Option<RenderOutput>>,
+        }
+        let mut starts: Vec<Start> = inits
+            .iter()
+            .map(|&init| Start {
+                record: StageRecord { stage, cam_from_obj: init, loss: None, iterations: 0, seconds: None, note: None },
+                pose: init,
+                before: None,
+                at_init: None,
+                result: None,
+            })
+            .collect();
         for _ in 0..ALIGN_STEPS {
-            let rendered = self.render_window(model, &window, &pose)?;
-            before.get_or_insert_with(|| window.overlap(&rendered, with_depth));
-            // The silhouette as the fit score and the masks draw it: alpha ≥ 0.5,
-            // where no other object may hide it.
-            let [Some((mask_area, mask_centroid)), Some((area, centroid))] = window.areas_and_centroids(&rendered) else {
-                record.note = Some("skipped: the model is not seen around the mask".into());
-                return Ok((record, None));
-            };
-            // Along the ray the silhouette scales and its centroid stays put.
-            let mut t = pose.translation * (area / mask_area).sqrt();
-            let intrinsics = &image.camera.intrinsics;
-            t.x += (mask_centroid[0] - centroid[0]) * t.z / intrinsics.fx;
-            t.y += (mask_centroid[1] - centroid[1]) * t.z / intrinsics.fy;
-            pose = Se3::new(pose.rotation, t);
-            record.iterations += 1;
-            at_init.get_or_insert(rendered);
+            let mut active: Vec<&mut Start> = starts.iter_mut().filter(|s| s.result.is_none()).collect();
+            if active.is_empty() {
+                break;
+            }
+            let poses: Vec<Se3> = active.iter().map(|s| s.pose).collect();
+            for (start, rendered) in active.iter_mut().zip(self.render_windows(model, &window, &poses)?) {
+                start.before.get_or_insert_with(|| window.overlap(&rendered, with_depth));
+                // The silhouette as the fit score and the masks draw it: alpha ≥ 0.5,
+                // where no other object may hide it.
+                let [Some((mask_area, mask_centroid)), Some((area, centroid))] = window.areas_and_centroids(&rendered) else {
+                    start.record.note = Some("skipped: the model is not seen around the mask".into());
+                    start.result = Some(None);
+                    continue;
+                };
+                // Along the ray the silhouette scales and its centroid stays put.
+                let mut t = start.pose.translation * (area / mask_area).sqrt();
+                let intrinsics = &image.camera.intrinsics;
+                t.x += (mask_centroid[0] - centroid[0]) * t.z / intrinsics.fx;
+                t.y += (mask_centroid[1] - centroid[1]) * t.z / intrinsics.fy;
+                start.pose = Se3::new(start.pose.rotation, t);
+                start.record.iterations += 1;
+                start.at_init.get_or_insert(rendered);
+            }
         }
-        let before = before.expect("the loop ran");
-        let depth_change = pose.translation.z / init.translation.z - 1.0;
-        if stage == Stage::Realign && depth_change.abs() > REALIGN_MAX_DEPTH_CHANGE {
-            record.loss = Some(1.0 - before);
-            record.note = Some(format!(
-                "rejected: moves the depth by {:+.0} % (more than {:.0} %)",
-                100.0 * depth_change,
-                100.0 * REALIGN_MAX_DEPTH_CHANGE
-            ));
-            record.seconds = Some(started.elapsed().as_secs_f64());
-            return Ok((record, at_init));
+        for start in starts.iter_mut().filter(|s| s.result.is_none()) {
+            let before = start.before.expect("the loop ran");
+            let depth_change = start.pose.translation.z / start.record.cam_from_obj.translation.z - 1.0;
+            if stage == Stage::Realign && depth_change.abs() > REALIGN_MAX_DEPTH_CHANGE {
+                start.record.loss = Some(1.0 - before);
+                start.record.note = Some(format!(
+                    "rejected: moves the depth by {:+.0} % (more than {:.0} %)",
+                    100.0 * depth_change,
+                    100.0 * REALIGN_MAX_DEPTH_CHANGE
+                ));
+                start.result = Some(start.at_init.take());
+            }
         }
-        let rendered = self.render_window(model, &window, &pose)?;
-        let after = window.overlap(&rendered, with_depth);
-        record.loss = Some(1.0 - after.max(before));
-        let kept = if after > before {
-            record.cam_from_obj = pose;
-            Some(rendered)
-        } else {
-            record.note = Some(format!("rejected: fit {after:.3} ≤ {before:.3} at the start"));
-            at_init
-        };
-        record.seconds = Some(started.elapsed().as_secs_f64());
-        Ok((record, kept))
+        let mut last: Vec<&mut Start> = starts.iter_mut().filter(|s| s.result.is_none()).collect();
+        let poses: Vec<Se3> = last.iter().map(|s| s.pose).collect();
+        if !poses.is_empty() {
+            for (start, rendered) in last.iter_mut().zip(self.render_windows(model, &window, &poses)?) {
+                let (before, after) = (start.before.expect("the loop ran"), window.overlap(&rendered, with_depth));
+                start.record.loss = Some(1.0 - after.max(before));
+                start.result = Some(if after > before {
+                    start.record.cam_from_obj = start.pose;
+                    Some(rendered)
+                } else {
+                    start.record.note = Some(format!("rejected: fit {after:.3} ≤ {before:.3} at the start"));
+                    start.at_init.take()
+                });
+            }
+        }
+        let share = started.elapsed().as_secs_f64() / inits.len() as f64;
+        Ok(starts
+            .into_iter()
+            .map(|mut s| {
+                s.record.seconds = Some(share);
+                (s.record, s.result.expect("every start finished"))
+            })
+            .collect())
     }
 
     /// How well the model at `cam_from_obj` explains the mask (and the depth
@@ -453,7 +492,14 @@ impl Estimator {
     }
 
     pub(crate) fn render_window(&mut self, model: &ObjectModel, window: &FitWindow, cam_from_obj: &Se3) -> Result<RenderOutput> {
-        Ok(self.window_renderer.render(&self.ctx, &model.gpu, cam_from_obj, &window.camera, &window.render_settings())?.read(&self.ctx)?)
+        Ok(self.render_windows(model, window, std::slice::from_ref(cam_from_obj))?.remove(0))
+    }
+
+    /// The fit window's render at each of `poses`, in one batch.
+    fn render_windows(&mut self, model: &ObjectModel, window: &FitWindow, poses: &[Se3]) -> Result<Vec<RenderOutput>> {
+        let frame = &mut self.window_frame;
+        self.window_renderer.render_views_into(&self.ctx, frame, &model.gpu, poses, &window.camera, &window.render_settings())?;
+        Ok(frame.read_views(&self.ctx)?)
     }
 }
 

@@ -208,7 +208,7 @@ impl Default for BackwardOptions {
 pub enum BackwardError {
     #[error(transparent)]
     Render(#[from] RenderError),
-    #[error("the frame holds no finished render")]
+    #[error("the frame holds no finished render of one pose (a batch of views is for reading only)")]
     NoFrame,
     #[error("the frame was rendered with {frame}-pixel tiles, the backward compiled for {backward}")]
     TileSizeMismatch { frame: u32, backward: u32 },

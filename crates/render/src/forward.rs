@@ -116,6 +116,19 @@ struct FrameUniforms {
     low_pass_total: [f32; 2],
     depth_key_base: u32,
     depth_key_max: u32,
+    views: u32,
+    view_height: u32,
+}
+
+/// `ViewPose` in `shaders/render_project.wgsl`: one pose of a batch.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+struct ViewPose {
+    rot_rows: [[f32; 4]; 3],
+    translation: [f32; 4],
+    cam_center_obj: [f32; 4],
+    depth_key_base: u32,
+    depth_key_max: u32,
     _pad: [u32; 2],
 }
 
@@ -177,13 +190,17 @@ pub struct Renderer {
 /// backward pass reads (projected Gaussians, the sorted intersection list,
 /// tile ranges). Read back with [`GpuFrame::read`].
 pub struct GpuFrame {
+    /// One view's camera.
     camera: Option<Camera>,
+    /// Poses of the last render (see [`Renderer::render_views_into`]).
+    views: u32,
     /// The tiles of the last render (the backward's kernels must share them).
     tile_size: TileSize,
     num_gaussians: u32,
     num_intersections: u32,
     background: [f32; 3],
     frame_uniforms: wgpu::Buffer,
+    view_poses: GrowBuffer,
     projected: GrowBuffer,
     depth_keys: GrowBuffer,
     depth_ids: GrowBuffer,
@@ -269,14 +286,56 @@ impl Renderer {
         camera: &Camera,
         settings: &RenderSettings,
     ) -> Result<()> {
-        let uniforms = frame_uniforms(model, cam_from_obj, camera, settings, self.tile_size)?;
+        self.render_views_into(ctx, frame, model, std::slice::from_ref(cam_from_obj), camera, settings)
+    }
+
+    /// Renders `model` at each pose of `poses` through the same camera in
+    /// one set of dispatches, as if each were rendered alone (read them with
+    /// [`GpuFrame::read_views`]). The views are bands of tile rows of one
+    /// image: each Gaussian is projected once per view into its band, and
+    /// the sorts, the tile lists and the rasterizer run once over all of
+    /// them. A GPU is far from busy with one small render (a 160² fit window
+    /// has 200 tiles), and every render pays the same submits and the
+    /// blocking read of the intersection count; a batch pays them once. A
+    /// frame of several views is for reading only: the loss, the binning
+    /// and the backward take single renders.
+    pub fn render_views_into(
+        &mut self,
+        ctx: &GpuContext,
+        frame: &mut GpuFrame,
+        model: &GpuModel,
+        poses: &[Se3],
+        camera: &Camera,
+        settings: &RenderSettings,
+    ) -> Result<()> {
+        let Some(first) = poses.first() else {
+            return Err(RenderError::InvalidSettings("no pose to render".into()));
+        };
+        let mut uniforms = frame_uniforms(model, first, camera, settings, self.tile_size)?;
+        let view_poses = poses.iter().map(|pose| view_pose(model, pose, settings)).collect::<Result<Vec<_>>>()?;
         // Invalidate first: a failed render must not leave an old frame readable.
         frame.camera = None;
         frame.tile_size = self.tile_size;
-        let n = model.len();
+        let views = u32::try_from(poses.len()).map_err(|_| RenderError::InvalidSettings(format!("{} poses in one batch", poses.len())))?;
+        let [_, view_rows] = uniforms.tile_count;
+        if views > 1 {
+            // Whole tile rows per view, so that no view's tile reaches into the next.
+            let too_large = || RenderError::InvalidSettings(format!("{views} views of {}x{} are too many pixels", camera.width, camera.height));
+            uniforms.tile_count[1] = view_rows.checked_mul(views).ok_or_else(too_large)?;
+            uniforms.image_size[1] = uniforms.tile_count[1].checked_mul(self.tile_size.pixels()).ok_or_else(too_large)?;
+            if u64::from(uniforms.image_size[0]) * u64::from(uniforms.image_size[1]) > u64::from(u32::MAX) {
+                return Err(too_large());
+            }
+        }
+        uniforms.views = views;
+        let n = model
+            .len()
+            .checked_mul(views)
+            .ok_or_else(|| RenderError::InvalidSettings(format!("{views} views of {} Gaussians are too many to index", model.len())))?;
         let tiles_x = uniforms.tile_count[0];
         let num_tiles = tiles_x * uniforms.tile_count[1];
         let u32s = |count: u32| u64::from(count) * 4;
+        frame.view_poses.ensure(ctx, std::mem::size_of_val(view_poses.as_slice()) as u64)?;
         frame.projected.ensure(ctx, u64::from(n) * std::mem::size_of::<Projected>() as u64)?;
         frame.depth_keys.ensure(ctx, u32s(n))?;
         frame.depth_ids.ensure(ctx, u32s(n))?;
@@ -285,8 +344,10 @@ impl Renderer {
         frame.tile_ranges.ensure(ctx, u32s(2 * num_tiles))?;
         frame
             .pixels
-            .ensure(ctx, u64::from(camera.width * camera.height) * std::mem::size_of::<Pixel>() as u64)?;
+            .ensure(ctx, u64::from(uniforms.image_size[0] * uniforms.image_size[1]) * std::mem::size_of::<Pixel>() as u64)?;
         ctx.queue.write_buffer(&frame.frame_uniforms, 0, bytemuck::bytes_of(&uniforms));
+        ctx.queue.write_buffer(frame.view_poses.buffer(), 0, bytemuck::cast_slice(&view_poses));
+        let depth_key_max = view_poses.iter().map(|v| v.depth_key_max).max().unwrap_or(0);
 
         ctx.scoped("projection and depth sort", || {
             let device = &ctx.device;
@@ -305,10 +366,11 @@ impl Renderer {
                         frame.projected.buffer().as_entire_binding(),
                         frame.depth_keys.buffer().as_entire_binding(),
                         frame.depth_ids.buffer().as_entire_binding(),
+                        frame.view_poses.buffer().as_entire_binding(),
                     ],
                 );
                 self.dispatch_linear(&mut encoder, "project", &self.project, &project, n);
-                let key_bits = u32::BITS - (uniforms.depth_key_max + 1).leading_zeros();
+                let key_bits = u32::BITS - (depth_key_max + 1).leading_zeros();
                 self.sort.record(device, &mut encoder, frame.depth_keys.buffer(), frame.depth_ids.buffer(), n, key_bits)?;
                 let count = bind_group(
                     device,
@@ -429,7 +491,8 @@ impl Renderer {
         })?;
 
         frame.camera = Some(*camera);
-        frame.num_gaussians = n;
+        frame.views = views;
+        frame.num_gaussians = model.len();
         frame.num_intersections = m;
         frame.forward_chunks = counts.forward;
         frame.backward_chunks = counts.backward;
@@ -458,7 +521,11 @@ impl Renderer {
 pub(crate) fn read_pixels(ctx: &GpuContext, buffer: &wgpu::Buffer, width: u32, height: u32) -> Result<RenderOutput> {
     let count = u64::from(width) * u64::from(height);
     let pixels: Vec<Pixel> = read_back(ctx, &[Span { buffer, first: 0, count }])?;
-    Ok(RenderOutput {
+    Ok(render_output(width, height, &pixels))
+}
+
+fn render_output(width: u32, height: u32, pixels: &[Pixel]) -> RenderOutput {
+    RenderOutput {
         width,
         height,
         rgb: pixels.iter().map(|p| p.rgb).collect(),
@@ -467,7 +534,7 @@ pub(crate) fn read_pixels(ctx: &GpuContext, buffer: &wgpu::Buffer, width: u32, h
         nocs: pixels.iter().map(|p| p.nocs).collect(),
         final_transmittance: pixels.iter().map(|p| p.transmittance).collect(),
         last_contributor: pixels.iter().map(|p| p.last_contributor).collect(),
-    })
+    }
 }
 
 impl GpuFrame {
@@ -478,6 +545,7 @@ impl GpuFrame {
         let buffer = |label| GrowBuffer::new(ctx, label, storage);
         Self {
             camera: None,
+            views: 1,
             tile_size: TileSize::Px16,
             num_gaussians: 0,
             num_intersections: 0,
@@ -489,6 +557,7 @@ impl GpuFrame {
                 usage: U::STORAGE | U::COPY_DST,
                 mapped_at_creation: false,
             }),
+            view_poses: buffer("view poses"),
             projected: buffer("projected"),
             depth_keys: buffer("depth keys"),
             depth_ids: buffer("depth ids"),
@@ -510,8 +579,16 @@ impl GpuFrame {
         self.tile_size
     }
 
+    /// The camera of the last successful render of one pose (`None` before
+    /// one, and after a batch: the loss, the binning and the backward take
+    /// single renders).
     pub fn camera(&self) -> Option<&Camera> {
-        self.camera.as_ref()
+        self.camera.as_ref().filter(|_| self.views == 1)
+    }
+
+    /// Poses of the last render.
+    pub fn views(&self) -> u32 {
+        self.views
     }
 
     pub fn num_gaussians(&self) -> u32 {
@@ -576,6 +653,20 @@ impl GpuFrame {
         read_pixels(ctx, self.pixels.buffer(), camera.width, camera.height)
     }
 
+    /// Copies each view's images to the host, in the order of the poses
+    /// (one for a single render).
+    pub fn read_views(&self, ctx: &GpuContext) -> Result<Vec<RenderOutput>> {
+        let camera = self.finished()?;
+        let (width, height) = (camera.width, camera.height);
+        // Views after the first start at whole tile rows (`render_views_into`).
+        let band_rows = if self.views == 1 { height } else { self.tile_size.tiles(width, height)[1] * self.tile_size.pixels() };
+        let count = u64::from(width * height);
+        let spans: Vec<Span> =
+            (0..self.views).map(|b| Span { buffer: self.pixels.buffer(), first: u64::from(b * band_rows * width), count }).collect();
+        let pixels: Vec<Pixel> = read_back(ctx, &spans)?;
+        Ok(pixels.chunks_exact(count as usize).map(|view| render_output(width, height, view)).collect())
+    }
+
     /// Copies the projected Gaussians to the host, in model order.
     pub fn read_projected(&self, ctx: &GpuContext) -> Result<Vec<Projected>> {
         self.rendered()?;
@@ -612,8 +703,18 @@ impl GpuFrame {
         }
     }
 
-    fn rendered(&self) -> Result<&Camera> {
+    /// The view camera of a finished render, of one pose or several.
+    fn finished(&self) -> Result<&Camera> {
         self.camera.as_ref().ok_or_else(|| RenderError::InvalidSettings("the frame holds no finished render".into()))
+    }
+
+    /// The camera of a finished render of one pose.
+    fn rendered(&self) -> Result<&Camera> {
+        let camera = self.finished()?;
+        if self.views != 1 {
+            return Err(RenderError::InvalidSettings(format!("the frame holds {} views: read them with read_views", self.views)));
+        }
+        Ok(camera)
     }
 }
 
@@ -631,11 +732,6 @@ fn frame_uniforms(
     let k = camera.intrinsics;
     if ![k.fx, k.fy, k.cx, k.cy].iter().all(|v| v.is_finite()) || k.fx <= 0.0 || k.fy <= 0.0 {
         return Err(RenderError::InvalidIntrinsics(format!("fx={} fy={} cx={} cy={}", k.fx, k.fy, k.cx, k.cy)));
-    }
-    let r = cam_from_obj.rotation.matrix();
-    let t = cam_from_obj.translation;
-    if !r.iter().chain(t.iter()).all(|v| v.is_finite()) {
-        return Err(RenderError::NonFinitePose);
     }
     if !(settings.near.is_finite() && settings.near > 0.0) {
         return Err(RenderError::InvalidSettings(format!("near must be finite and > 0, got {}", settings.near)));
@@ -657,14 +753,12 @@ fn frame_uniforms(
     if u64::from(camera.width) * u64::from(camera.height) > u64::from(u32::MAX) {
         return Err(RenderError::InvalidSettings(format!("camera {}x{} has too many pixels", camera.width, camera.height)));
     }
-    let (depth_key_base, depth_key_max) = depth_key_range(model.bounds(), cam_from_obj, settings.near);
-    let cam_center_obj = -(r.transpose() * t);
-    let row = |i: usize| [r[(i, 0)] as f32, r[(i, 1)] as f32, r[(i, 2)] as f32, 0.0];
+    let pose = view_pose(model, cam_from_obj, settings)?;
     let vec4 = |v: [f32; 3]| [v[0], v[1], v[2], 0.0];
     Ok(FrameUniforms {
-        rot_rows: [row(0), row(1), row(2)],
-        translation: [t.x as f32, t.y as f32, t.z as f32, 0.0],
-        cam_center_obj: [cam_center_obj.x as f32, cam_center_obj.y as f32, cam_center_obj.z as f32, 0.0],
+        rot_rows: pose.rot_rows,
+        translation: pose.translation,
+        cam_center_obj: pose.cam_center_obj,
         nocs_min: vec4(nocs_min),
         nocs_max: vec4(nocs_max),
         background: vec4(settings.background),
@@ -678,6 +772,27 @@ fn frame_uniforms(
         near: settings.near as f32,
         low_pass_native: low_pass.native.map(|v| v as f32),
         low_pass_total: low_pass.total.map(|v| v as f32),
+        depth_key_base: pose.depth_key_base,
+        depth_key_max: pose.depth_key_max,
+        views: 1,
+        view_height: camera.height,
+    })
+}
+
+/// One view's pose as the projection reads it (`settings.near` checked).
+fn view_pose(model: &GpuModel, cam_from_obj: &Se3, settings: &RenderSettings) -> Result<ViewPose> {
+    let r = cam_from_obj.rotation.matrix();
+    let t = cam_from_obj.translation;
+    if !r.iter().chain(t.iter()).all(|v| v.is_finite()) {
+        return Err(RenderError::NonFinitePose);
+    }
+    let (depth_key_base, depth_key_max) = depth_key_range(model.bounds(), cam_from_obj, settings.near);
+    let cam_center_obj = -(r.transpose() * t);
+    let row = |i: usize| [r[(i, 0)] as f32, r[(i, 1)] as f32, r[(i, 2)] as f32, 0.0];
+    Ok(ViewPose {
+        rot_rows: [row(0), row(1), row(2)],
+        translation: [t.x as f32, t.y as f32, t.z as f32, 0.0],
+        cam_center_obj: [cam_center_obj.x as f32, cam_center_obj.y as f32, cam_center_obj.z as f32, 0.0],
         depth_key_base,
         depth_key_max,
         _pad: [0; 2],

@@ -141,7 +141,7 @@ pub enum LossError {
     ImageSize { width: u32, height: u32 },
     #[error("the rendered-pixel buffer holds {bytes} bytes, a {width}x{height} image needs {needed}")]
     PixelBufferTooSmall { bytes: u64, needed: u64, width: u32, height: u32 },
-    #[error("the frame holds no finished render")]
+    #[error("the frame holds no finished render of one pose (a batch of views is for reading only)")]
     NoRender,
     #[error("nothing evaluated yet: record or evaluate a loss first")]
     NotEvaluated,

@@ -370,3 +370,48 @@ fn chunk_dispatches_follow_the_longest_tile_list() {
         assert_eq!(busy, longest.div_ceil(render::CHUNK_LEN).max(1), "forward chunks with work, {m} intersections");
     }
 }
+
+/// A batch of poses renders each one exactly as it renders alone, to the
+/// bit: at both tile sizes, into a garbage-filled frame, with a height that
+/// is not a whole number of tiles (each view's band is padded to whole tile
+/// rows), a view that shows nothing, and views whose splats run off the top
+/// and the bottom of the image, where a band must not reach into its
+/// neighbours. A batched frame is for reading only.
+#[test]
+fn a_batch_of_poses_renders_each_as_it_renders_alone() {
+    let mut r = rng(13);
+    let model = random_model(&mut r, 6_000, 3);
+    let camera = camera_for(90, 70, 0.6);
+    let shifted = |pose: Se3, dy: f64| Se3::new(pose.rotation, pose.translation + Vector3::new(0.0, dy, 0.0));
+    let behind = Se3::new(So3::identity(), Vector3::new(0.0, 0.0, -1.0));
+    let poses = [random_pose(&mut r, 0.6), shifted(random_pose(&mut r, 0.6), 0.09), behind, shifted(random_pose(&mut r, 0.5), -0.08), random_pose(&mut r, 0.7)];
+    let settings = RenderSettings { background: [0.2, 0.7, 0.4], ..Default::default() };
+    let guard = gpu();
+    let ctx = &guard.0;
+    let gpu_model = GpuModel::upload(ctx, &model).expect("upload");
+    for tile in [TileSize::Px8, TileSize::Px16] {
+        let mut renderer = Renderer::with_tile_size(ctx, tile);
+        let singles: Vec<RenderOutput> = poses
+            .iter()
+            .map(|pose| renderer.render(ctx, &gpu_model, pose, &camera, &settings).expect("render").read(ctx).expect("read back"))
+            .collect();
+        let edge_rows = |out: &RenderOutput, y: u32| (0..out.width).any(|x| out.alpha[(y * out.width + x) as usize] > 0.01);
+        assert!(edge_rows(&singles[1], camera.height - 1) && edge_rows(&singles[3], 0), "views 2 and 4 must run off the image");
+        assert!(singles[2].alpha.iter().all(|&a| a == 0.0));
+        let mut frame = GpuFrame::new(ctx);
+        frame.fill_with_garbage(ctx);
+        renderer.render_views_into(ctx, &mut frame, &gpu_model, &poses, &camera, &settings).expect("batch");
+        let views = frame.read_views(ctx).expect("read views");
+        assert_eq!((views.len(), frame.views()), (poses.len(), poses.len() as u32));
+        for (k, (batched, single)) in views.iter().zip(&singles).enumerate() {
+            assert_identical(batched, single, &format!("{}-px tiles, view {k} of the batch and alone", tile.pixels()));
+        }
+        assert!(frame.camera().is_none() && frame.read(ctx).is_err(), "a batch has no single image");
+        renderer.render_views_into(ctx, &mut frame, &gpu_model, &poses[..1], &camera, &settings).expect("one view");
+        assert_identical(&frame.read(ctx).expect("read"), &singles[0], "a batch of one");
+        assert!(matches!(renderer.render_views_into(ctx, &mut frame, &gpu_model, &[], &camera, &settings), Err(RenderError::InvalidSettings(_))));
+        let mut nan = poses;
+        nan[3].translation.x = f64::NAN;
+        assert!(matches!(renderer.render_views_into(ctx, &mut frame, &gpu_model, &nan, &camera, &settings), Err(RenderError::NonFinitePose)));
+    }
+}
