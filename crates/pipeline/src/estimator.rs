@@ -487,12 +487,12 @@ impl Estimator {
     /// How well the model at `cam_from_obj` explains the mask (and the depth
     /// if `with_depth`) over `window` ([`FitWindow::overlap`]).
     pub(crate) fn fit_score(&mut self, model: &ObjectModel, window: &FitWindow, cam_from_obj: &Se3, with_depth: bool) -> Result<f64> {
-        let rendered = self.render_window(model, window, cam_from_obj)?;
-        Ok(window.overlap(&rendered, with_depth))
+        Ok(self.fit_scores(model, window, std::slice::from_ref(cam_from_obj), with_depth)?[0])
     }
 
-    pub(crate) fn render_window(&mut self, model: &ObjectModel, window: &FitWindow, cam_from_obj: &Se3) -> Result<RenderOutput> {
-        Ok(self.render_windows(model, window, std::slice::from_ref(cam_from_obj))?.remove(0))
+    /// [`Self::fit_score`] of each of `poses`, rendered in one batch.
+    pub(crate) fn fit_scores(&mut self, model: &ObjectModel, window: &FitWindow, poses: &[Se3], with_depth: bool) -> Result<Vec<f64>> {
+        Ok(self.render_windows(model, window, poses)?.iter().map(|rendered| window.overlap(rendered, with_depth)).collect())
     }
 
     /// The fit window's render at each of `poses`, in one batch.
@@ -649,7 +649,7 @@ mod tests {
             let blocks = estimator.fit_score(&model, &window, &moved, false).unwrap();
             assert!((blocks - exact).abs() < 0.01, "{blocks} vs {exact} at frame resolution");
         }
-        let rendered = estimator.render_window(&model, &window, &pose).unwrap();
+        let rendered = estimator.render_windows(&model, &window, &[pose]).unwrap().remove(0);
         let [Some((mask_area, mask_centre)), Some((area, centre))] = window.areas_and_centroids(&rendered) else { panic!("empty") };
         let exact_area = mask.iter().filter(|&&m| m).count() as f64;
         assert!((mask_area / exact_area - 1.0).abs() < 0.01 && (area / exact_area - 1.0).abs() < 0.01, "{mask_area} {area} vs {exact_area}");

@@ -97,18 +97,21 @@ impl Estimator {
             (None, 1) => accepted.pop(),
             (max_loss, _) => {
                 let window = FitWindow::around_mask(image)?;
-                let mut scored: Vec<(f64, icp::Registration)> = Vec::with_capacity(accepted.len());
+                let mut unique: Vec<icp::Registration> = Vec::with_capacity(accepted.len());
                 for registration in accepted {
                     // Starts that converged to one pose fit alike: render it once.
-                    if scored.iter().any(|(_, seen)| same_pose(&seen.cam_from_obj, &registration.cam_from_obj)) {
-                        continue;
+                    if !unique.iter().any(|seen| same_pose(&seen.cam_from_obj, &registration.cam_from_obj)) {
+                        unique.push(registration);
                     }
-                    scored.push((self.fit_score(model, &window, &registration.cam_from_obj, true)?, registration));
                 }
-                let (fit, best) = scored.into_iter().max_by(|a, b| a.0.total_cmp(&b.0)).expect("one at least");
+                // The registrations, and the start where it is compared, in one batch.
+                let mut poses: Vec<Se3> = unique.iter().map(|r| r.cam_from_obj).collect();
+                poses.extend(max_loss.map(|_| init));
+                let fits = self.fit_scores(model, &window, &poses, true)?;
+                let (fit, best) = fits.iter().copied().zip(unique).max_by(|a, b| a.0.total_cmp(&b.0)).expect("one at least");
                 match max_loss {
                     Some(max_loss) => {
-                        let before = self.fit_score(model, &window, &init, true)?;
+                        let before = *fits.last().expect("the start is scored");
                         if fit < before - max_loss {
                             record.note = Some(format!("rejected: fit {fit:.3} < {before:.3} before ICP"));
                             None
