@@ -67,7 +67,9 @@ fn fit_renders(c: &mut Criterion) {
     // Stride 2: pixel centres at integers in both images.
     let half = lie::Intrinsics::new(k.fx / 2.0, k.fy / 2.0, (k.cx + 0.5) / 2.0 - 0.5, (k.cy + 0.5) / 2.0 - 0.5).expect("intrinsics");
     let camera = lie::Camera::new(half, full.width / 2, full.height / 2);
-    let mut group = c.benchmark_group(format!("fit render LM-O frame 402 on {}", ctx.describe()));
+    // Short ids: criterion cuts longer ones.
+    eprintln!("fit render: {}", ctx.describe());
+    let mut group = c.benchmark_group("fit render LM-O frame 402");
     group.sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
     for gt in frame.gt.iter().filter(|gt| [1, 5, 8].contains(&gt.obj_id)) {
         let path = Path::new(ASSETS).join(format!("models/lmo/obj_{:06}.ply", gt.obj_id));
@@ -84,14 +86,14 @@ fn fit_renders(c: &mut Criterion) {
         for tile in [render::TileSize::Px8, render::TileSize::Px16] {
             let mut renderer = render::Renderer::with_tile_size(&ctx, tile);
             let mut out = renderer.render(&ctx, &model.gpu, &gt.cam_from_obj, &camera, &settings).expect("warm-up render");
-            let id = format!("obj {} ({} Gaussians), {}-px tiles", gt.obj_id, model.host.len(), tile.pixels());
+            let id = format!("obj {}, {}-px tiles", gt.obj_id, tile.pixels());
             group.bench_function(BenchmarkId::new("320x240", &id), |b| {
                 b.iter(|| {
                     renderer.render_into(&ctx, &mut out, &model.gpu, &gt.cam_from_obj, &camera, &settings).expect("render");
                     out.read(&ctx).expect("read back")
                 })
             });
-            group.bench_function(BenchmarkId::new("320x240, 8 turns one by one", &id), |b| {
+            group.bench_function(BenchmarkId::new("320x240, 8 turns alone", &id), |b| {
                 b.iter(|| {
                     let renders: Vec<_> = turns
                         .iter()
