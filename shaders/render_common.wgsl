@@ -107,6 +107,14 @@ fn projected_entries(f: Frame) -> u32 {
     return f.num_gaussians * f.views;
 }
 
+// Bits of a tile's id within its view, below the view in a tile key: the
+// tile sort sorts by these bits alone, and since the depth sort put the
+// entries in view order, each (view, tile) list comes out as one run, front to
+// back, in as many radix passes as one view's tiles need.
+fn view_tile_shift(f: Frame) -> u32 {
+    return 32u - countLeadingZeros(f.tile_count.x * (f.tile_count.y / f.views) - 1u);
+}
+
 // The first tile row of the view that tile row `tile_y` is in, of `views`
 // bands in `tile_rows` rows. A projected mean is in its view's own pixels,
 // so pixel rows are taken relative to this row's: the same arithmetic as a

@@ -3,10 +3,11 @@
 //          parameter arrays (flat f32).
 // Outputs: for entry e = b·num_gaussians + i (Gaussian i in view b, see
 //          Frame.views): projected[e], its mean in view b's own pixels, its
-//          tile rectangle within view b's band of tile rows; depth_keys[e] = bits of the camera depth
-//          (positive f32 bits sort like the floats) relative to view b's
-//          depth_key_base, or CULLED_KEY; depth_ids[e] = e, the values that
-//          the stable depth sort carries.
+//          tile rectangle within view b's band of tile rows; depth_keys[e]
+//          = poses[b].view_key | the bits of the camera depth (positive f32
+//          bits sort like the floats) relative to view b's depth_key_base, or
+//          CULLED_KEY; depth_ids[e] = e, the values that the stable depth
+//          sort carries.
 // Dispatch: linear over the entries, 256 threads per workgroup (see linear_index).
 
 // One view's pose and depth keys (`ViewPose` in src/forward.rs); the same
@@ -19,8 +20,10 @@ struct ViewPose {
     cam_center_obj: vec4<f32>,
     depth_key_base: u32,
     depth_key_max: u32,
-    pad0: u32,
-    pad1: u32,
+    // b above every view's depth key bits: the depth sort orders by view, then
+    // depth (what the tile sort needs, view_tile_shift).
+    view_key: u32,
+    pad: u32,
 }
 
 @group(0) @binding(0) var<storage, read> frame_in: Frame;
@@ -205,5 +208,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         x_min, y_min, x_max, y_max,
     );
     let z_bits = max(bitcast<u32>(p.z), pose.depth_key_base);
-    depth_keys[e] = min(z_bits - pose.depth_key_base, pose.depth_key_max);
+    depth_keys[e] = pose.view_key | min(z_bits - pose.depth_key_base, pose.depth_key_max);
 }

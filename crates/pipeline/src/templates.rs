@@ -9,8 +9,8 @@ use std::time::Instant;
 
 use coarse::templates::{fingerprint, view_rotations, RenderedView, TemplateBankBuilder, TemplateGeometry};
 use coarse::{MatchOptions, TemplateBank, TemplateHypothesis, TemplateObservation, TemplateOptions};
-use lie::{Camera, Vector3};
-use render::{GpuContext, Renderer};
+use lie::{Camera, Se3, Vector3};
+use render::{GpuContext, GpuFrame, Renderer};
 use splat::{GaussianModel, RenderSettings};
 
 use crate::error::{PipelineError, Result};
@@ -106,19 +106,25 @@ pub fn bank_path(model: &ObjectModel) -> PathBuf {
     model.path.with_extension("templates")
 }
 
+/// Template views rendered in one batch ([`Renderer::render_views_into`]).
+const TEMPLATE_BATCH: usize = 16;
+
 /// Renders every view of `options` and collects the bank.
 pub fn build_bank(ctx: &GpuContext, renderer: &mut Renderer, model: &ObjectModel, options: &TemplateOptions) -> Result<TemplateBank> {
     let (lo, hi) = means_box(&model.host);
     let geometry = TemplateGeometry::for_box(lo, hi, options.render_side_px)?;
     let camera = Camera::new(geometry.intrinsics(), geometry.side_px, geometry.side_px);
     let mut builder = TemplateBankBuilder::new(geometry, *options, model_fingerprint(&model.host))?;
-    for rotation in view_rotations(options.views) {
-        let pose = geometry.cam_from_obj(&rotation);
-        let rendered = renderer.render(ctx, &model.gpu, &pose, &camera, &RenderSettings::default())?.read(ctx)?;
-        // On a black background the colour is premultiplied by alpha.
-        let rgb: Vec<[f32; 3]> =
-            rendered.rgb.iter().zip(&rendered.alpha).map(|(c, &a)| if a > 1e-3 { c.map(|v| (v / a).min(1.0)) } else { [0.0; 3] }).collect();
-        builder.add_view(&rotation, &RenderedView { alpha: &rendered.alpha, rgb: &rgb })?;
+    let mut frame = GpuFrame::new(ctx);
+    for rotations in view_rotations(options.views).chunks(TEMPLATE_BATCH) {
+        let poses: Vec<Se3> = rotations.iter().map(|rotation| geometry.cam_from_obj(rotation)).collect();
+        renderer.render_views_into(ctx, &mut frame, &model.gpu, &poses, &camera, &RenderSettings::default())?;
+        for (rotation, rendered) in rotations.iter().zip(frame.read_views(ctx)?) {
+            // On a black background the colour is premultiplied by alpha.
+            let rgb: Vec<[f32; 3]> =
+                rendered.rgb.iter().zip(&rendered.alpha).map(|(c, &a)| if a > 1e-3 { c.map(|v| (v / a).min(1.0)) } else { [0.0; 3] }).collect();
+            builder.add_view(rotation, &RenderedView { alpha: &rendered.alpha, rgb: &rgb })?;
+        }
     }
     builder.finish().map_err(|e| PipelineError::UnusableModel { obj_id: model.obj_id, path: model.path.clone(), reason: e.to_string() })
 }

@@ -129,7 +129,8 @@ struct ViewPose {
     cam_center_obj: [f32; 4],
     depth_key_base: u32,
     depth_key_max: u32,
-    _pad: [u32; 2],
+    view_key: u32,
+    _pad: u32,
 }
 
 /// `Chunk` in `shaders/render_rasterize.wgsl`.
@@ -168,7 +169,9 @@ pub fn chunk_workgroups(longest_list: u32, chunks: u32, chunk_len: u32, tile_cou
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct CountUniforms {
     num_intersections: u32,
-    _pad: [u32; 3],
+    view_shift: u32,
+    tiles_per_view: u32,
+    _pad: u32,
 }
 
 /// The compiled forward kernels plus the sort and scan they share. One per
@@ -312,7 +315,7 @@ impl Renderer {
             return Err(RenderError::InvalidSettings("no pose to render".into()));
         };
         let mut uniforms = frame_uniforms(model, first, camera, settings, self.tile_size)?;
-        let view_poses = poses.iter().map(|pose| view_pose(model, pose, settings)).collect::<Result<Vec<_>>>()?;
+        let mut view_poses = poses.iter().map(|pose| view_pose(model, pose, settings)).collect::<Result<Vec<_>>>()?;
         // Invalidate first: a failed render must not leave an old frame readable.
         frame.camera = None;
         frame.tile_size = self.tile_size;
@@ -345,9 +348,20 @@ impl Renderer {
         frame
             .pixels
             .ensure(ctx, u64::from(uniforms.image_size[0] * uniforms.image_size[1]) * std::mem::size_of::<Pixel>() as u64)?;
+        // The depth sort orders by view, then depth; the tile sort then by
+        // the tile within the view (`view_tile_shift` in render_common.wgsl).
+        let depth_bits = bits_below(view_poses.iter().map(|v| v.depth_key_max + 1).max().unwrap_or(0));
+        let view_bits = bits_below(views - 1);
+        if depth_bits + view_bits > u32::BITS {
+            return Err(RenderError::InvalidSettings(format!("{views} views of a model this deep in z leave too few bits for their depth keys")));
+        }
+        for (b, view) in (0..views).zip(view_poses.iter_mut()) {
+            view.view_key = if view_bits == 0 { 0 } else { b << depth_bits };
+        }
+        let tiles_per_view = tiles_x * view_rows;
+        let view_shift = bits_below(tiles_per_view - 1);
         ctx.queue.write_buffer(&frame.frame_uniforms, 0, bytemuck::bytes_of(&uniforms));
         ctx.queue.write_buffer(frame.view_poses.buffer(), 0, bytemuck::cast_slice(&view_poses));
-        let depth_key_max = view_poses.iter().map(|v| v.depth_key_max).max().unwrap_or(0);
 
         ctx.scoped("projection and depth sort", || {
             let device = &ctx.device;
@@ -370,8 +384,7 @@ impl Renderer {
                     ],
                 );
                 self.dispatch_linear(&mut encoder, "project", &self.project, &project, n);
-                let key_bits = u32::BITS - (depth_key_max + 1).leading_zeros();
-                self.sort.record(device, &mut encoder, frame.depth_keys.buffer(), frame.depth_ids.buffer(), n, key_bits)?;
+                self.sort.record(device, &mut encoder, frame.depth_keys.buffer(), frame.depth_ids.buffer(), n, depth_bits + view_bits)?;
                 let count = bind_group(
                     device,
                     &self.tile_count,
@@ -420,9 +433,12 @@ impl Renderer {
                     ],
                 );
                 self.dispatch_linear(&mut encoder, "emit intersections", &self.emit_intersections, &emit, n);
-                let tile_bits = u32::BITS - (num_tiles - 1).leading_zeros();
-                self.sort.record(device, &mut encoder, frame.isect_tiles.buffer(), frame.isect_ids.buffer(), m, tile_bits)?;
-                let count = params_buffer(device, "intersection count", &CountUniforms { num_intersections: m, _pad: [0; 3] });
+                self.sort.record(device, &mut encoder, frame.isect_tiles.buffer(), frame.isect_ids.buffer(), m, view_shift)?;
+                let count = params_buffer(
+                    device,
+                    "intersection count",
+                    &CountUniforms { num_intersections: m, view_shift, tiles_per_view, _pad: 0 },
+                );
                 let ranges = bind_group(
                     device,
                     &self.tile_ranges,
@@ -515,6 +531,11 @@ impl Renderer {
         pass.set_bind_group(0, group, &[]);
         self.grid.dispatch(&mut pass, elements.div_ceil(THREADS_PER_WORKGROUP));
     }
+}
+
+/// Bits that hold every value up to `max`.
+fn bits_below(max: u32) -> u32 {
+    u32::BITS - max.leading_zeros()
 }
 
 /// Copies a `width × height` buffer of `Pixel`s to the host.
@@ -610,7 +631,8 @@ impl GpuFrame {
         self.isect_ids.buffer()
     }
 
-    /// Tile id of each entry of [`Self::intersection_ids`] (ascending).
+    /// Tile id of each entry of [`Self::intersection_ids`] (ascending; after
+    /// a batch, each view's tile key: `view_tile_shift` in render_common.wgsl).
     pub fn intersection_tiles(&self) -> &wgpu::Buffer {
         self.isect_tiles.buffer()
     }
@@ -795,7 +817,8 @@ fn view_pose(model: &GpuModel, cam_from_obj: &Se3, settings: &RenderSettings) ->
         cam_center_obj: [cam_center_obj.x as f32, cam_center_obj.y as f32, cam_center_obj.z as f32, 0.0],
         depth_key_base,
         depth_key_max,
-        _pad: [0; 2],
+        view_key: 0,
+        _pad: 0,
     })
 }
 
@@ -821,8 +844,12 @@ fn depth_key_range(bounds: Option<([f32; 3], [f32; 3])>, cam_from_obj: &Se3, nea
     let margin = 1e-5 * (z_max.abs() + z_min.abs() + hi.iter().chain(&lo).map(|v| f64::from(v.abs())).sum::<f64>());
     let z_lo = (z_min - margin).max(near);
     let z_hi = z_max + margin;
-    if !(z_hi > z_lo && z_hi.is_finite()) {
+    if !z_hi.is_finite() {
         return (0, u32::MAX - 1);
+    }
+    if z_hi <= z_lo {
+        // Every mean is culled (behind the near plane): one bit will do.
+        return (0, 0);
     }
     let base = (z_lo as f32).to_bits();
     let span = (z_hi as f32).to_bits().saturating_sub(base);
@@ -867,5 +894,9 @@ mod tests {
             assert!(keys.last().is_some_and(|&k| k < (1 << bits) - 1), "a key reaches the culled key");
         }
         assert_eq!(depth_key_range(None, &Se3::identity(), 0.01), (0, u32::MAX - 1));
+        // Wholly behind the near plane, nothing is visible: one bit, so that a
+        // batch of views keeps the bits for the others.
+        let behind = Se3::new(So3::identity(), Vector3::new(0.0, 0.0, -1.0));
+        assert_eq!(depth_key_range(Some(bounds), &behind, 0.01), (0, 0));
     }
 }
