@@ -100,13 +100,15 @@ class Renderer:
         sh_degree: Optional[int] = None,
         nocs_box: Optional[Tuple[_Vec3, _Vec3]] = None,
         pixel_scale: Union[float, Tuple[float, float], None] = None,
-    ) -> dict[str, _F32]:
+    ) -> Union[dict[str, _F32], list[dict[str, _F32]]]:
         """Renders ``model`` seen by a pinhole camera.
 
         ``K``: 3×3 intrinsics [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] in pixels
         (OpenCV: x right, y down, pixel centres at integers).
         ``cam_from_obj``: 4×4 pose, p_cam = R·p_obj + t, t in model units;
-        R must be a rotation to 1e-4 (max |RᵀR − I|), last row 0 0 0 1.
+        R must be a rotation to 1e-4 (max |RᵀR − I|), last row 0 0 0 1. A
+        (B, 4, 4) stack of poses renders them all in one batch, each image
+        equal to its pose's own render, and returns a list of B results.
         ``size``: (width, height) of the camera's image in pixels.
         ``crop``: (x0, y0, w, h), render only this window of that image (it
         may extend past the borders); the output is then h×w.

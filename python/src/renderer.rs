@@ -5,7 +5,7 @@ use lie::{Camera, Intrinsics, Matrix3, Matrix4, Se3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use render::{GpuContext, GpuModel};
+use render::{GpuContext, GpuFrame, GpuModel};
 use splat::{RenderOutput, RenderSettings};
 
 use crate::arrays::{f64_matrix, to_numpy};
@@ -51,7 +51,9 @@ impl PyRenderer {
     /// ``K``: 3×3 intrinsics [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] in pixels
     /// (OpenCV: x right, y down, pixel centres at integers).
     /// ``cam_from_obj``: 4×4 pose, p_cam = R·p_obj + t, t in model units;
-    /// R must be a rotation to 1e-4 (max |RᵀR − I|), last row 0 0 0 1.
+    /// R must be a rotation to 1e-4 (max |RᵀR − I|), last row 0 0 0 1. A
+    /// (B, 4, 4) stack of poses renders them all in one batch, each image
+    /// equal to its pose's own render, and returns a list of B results.
     /// ``size``: (width, height) of the camera's image in pixels.
     /// ``crop``: (x0, y0, w, h), render only this window of that image
     /// (it may extend past the borders); the output is then h×w.
@@ -88,7 +90,7 @@ impl PyRenderer {
         sh_degree: Option<u32>,
         nocs_box: Option<([f32; 3], [f32; 3])>,
         pixel_scale: Option<&Bound<'py, PyAny>>,
-    ) -> PyResult<Bound<'py, PyDict>> {
+    ) -> PyResult<Py<PyAny>> {
         let pixel_scale = match pixel_scale {
             None => [1.0; 2],
             Some(value) => match value.extract::<f64>() {
@@ -103,9 +105,7 @@ impl PyRenderer {
         };
         let k: Matrix3<f64> = f64_matrix("K", K)?;
         let intrinsics = Intrinsics::from_matrix(&k).map_err(|e| argument_error("K", &e))?;
-        let pose: Matrix4<f64> = f64_matrix("cam_from_obj", cam_from_obj)?;
-        let cam_from_obj =
-            Se3::from_matrix(&pose).map_err(|e| argument_error("cam_from_obj", &e))?;
+        let (poses, batched) = poses(cam_from_obj)?;
         let (width, height) = size;
         let mut camera = Camera::new(intrinsics, width, height);
         if let Some((x0, y0, w, h)) = crop {
@@ -121,10 +121,15 @@ impl PyRenderer {
             pixel_scale,
         };
         let model = model.get();
-        let output = py
-            .detach(|| self.render_model(model, &cam_from_obj, &camera, &settings))
+        let outputs = py
+            .detach(|| self.render_model(model, &poses, &camera, &settings))
             .py()?;
-        images_dict(py, output)
+        let mut images = outputs.into_iter().map(|output| images_dict(py, output));
+        if batched {
+            Ok(images.collect::<PyResult<Vec<_>>>()?.into_pyobject(py)?.into_any().unbind())
+        } else {
+            Ok(images.next().expect("one pose, one image")?.into_any().unbind())
+        }
     }
 
     fn __repr__(&self) -> String {
@@ -136,20 +141,45 @@ impl PyRenderer {
     fn render_model(
         &mut self,
         model: &PyGaussianModel,
-        cam_from_obj: &Se3,
+        poses: &[Se3],
         camera: &Camera,
         settings: &RenderSettings,
-    ) -> render::Result<RenderOutput> {
+    ) -> render::Result<Vec<RenderOutput>> {
         let gpu_model = match self.uploaded.take() {
             Some((id, gpu_model)) if id == model.id => gpu_model,
             _ => GpuModel::upload(&self.ctx, &model.model)?,
         };
-        let frame = self
+        let mut frame = GpuFrame::new(&self.ctx);
+        let rendered = self
             .renderer
-            .render(&self.ctx, &gpu_model, cam_from_obj, camera, settings);
+            .render_views_into(&self.ctx, &mut frame, &gpu_model, poses, camera, settings);
         self.uploaded = Some((model.id, gpu_model));
-        frame?.read(&self.ctx)
+        rendered?;
+        frame.read_views(&self.ctx)
     }
+}
+
+/// `cam_from_obj` as the poses it holds, and whether it was a (B, 4, 4) stack.
+fn poses(value: &Bound<'_, PyAny>) -> PyResult<(Vec<Se3>, bool)> {
+    let pose = |name: &str, value: &Bound<'_, PyAny>| {
+        let matrix: Matrix4<f64> = f64_matrix(name, value)?;
+        Se3::from_matrix(&matrix).map_err(|e| argument_error(name, &e))
+    };
+    let array = value.py().import("numpy")?.call_method1("asarray", (value,));
+    let stacked = array.as_ref().is_ok_and(|a| a.getattr("ndim").and_then(|n| n.extract::<usize>()).is_ok_and(|n| n == 3));
+    if !stacked {
+        return Ok((vec![pose("cam_from_obj", value)?], false));
+    }
+    let array = array?;
+    let poses = array
+        .try_iter()?
+        .enumerate()
+        .map(|(b, item)| pose(&format!("cam_from_obj[{b}]"), &item?))
+        .collect::<PyResult<Vec<_>>>()?;
+    if poses.is_empty() {
+        return Err(PyValueError::new_err("cam_from_obj is an empty stack of poses"));
+    }
+    Ok((poses, true))
 }
 
 fn images_dict(py: Python<'_>, output: RenderOutput) -> PyResult<Bound<'_, PyDict>> {

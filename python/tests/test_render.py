@@ -175,3 +175,20 @@ def test_pixel_scale_renders_the_native_image_averaged_down(renderer):
     assert coverage["plain"] > 1.1
     assert abs(coverage["filtered"] - 1) < 0.25 * (coverage["plain"] - 1)
     assert np.abs(filtered - averaged).mean() < 0.5 * np.abs(plain - averaged).mean()
+
+
+def test_a_stack_of_poses_renders_each_as_it_renders_alone(renderer, plane):
+    K = np.array([[100.0, 0, 47.5], [0, 100.0, 35.5], [0, 0, 1]])
+    turns = [np.eye(3), rotation([1, 2, 0.5], 0.7), rotation([0, 1, 0], 2.0)]
+    poses = np.stack([pose(r, np.array([0.05 * k, 0, 1.4]) - r @ CENTRE) for k, r in enumerate(turns)])
+    batch = renderer.render(plane, K, poses, (96, 72), background=(0.2, 0.3, 0.4))
+    assert isinstance(batch, list) and len(batch) == 3
+    for single_pose, batched in zip(poses, batch):
+        single = renderer.render(plane, K, single_pose, (96, 72), background=(0.2, 0.3, 0.4))
+        assert batched["alpha"].max() > 0.5
+        for name in ("rgb", "alpha", "depth", "nocs"):
+            np.testing.assert_array_equal(batched[name], single[name], err_msg=name)
+    with pytest.raises(ValueError, match=r"cam_from_obj\[1\]"):
+        renderer.render(plane, K, np.stack([poses[0], np.zeros((4, 4))]), (96, 72))
+    with pytest.raises(ValueError, match="empty stack"):
+        renderer.render(plane, K, np.zeros((0, 4, 4)), (96, 72))
