@@ -683,6 +683,30 @@ mod tests {
         assert!(1e3 * (record.cam_from_obj.translation - pose.translation).norm() < 0.5, "{:?}", record);
     }
 
+    /// Starts aligned together (one batch of renders per step) end as each
+    /// does alone, to the bit: their records, notes and renders, with a start
+    /// that is skipped (nothing of it in the window) and one already in place
+    /// among them.
+    #[test]
+    fn starts_aligned_together_end_as_each_alone() {
+        let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
+        let (model, camera, pose, images) = plate_scene(&mut estimator);
+        let mask: Vec<bool> = images.alpha.iter().map(|&a| a >= 0.5).collect();
+        let rgb = vec![[0.0; 3]; mask.len()];
+        let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, occluders: None, camera };
+        let at = |t: Vector3<f64>| Se3::new(pose.rotation, t);
+        let starts = [at(Vector3::new(0.006, 0.0, 0.54)), at(Vector3::new(0.0, 0.0, -0.5)), pose, at(Vector3::new(-0.004, 0.005, 0.47))];
+        let together = estimator.align_starts(&model, &image, &starts, Stage::Align).unwrap();
+        assert_eq!(together.len(), starts.len());
+        assert!(together[1].0.note.as_deref().is_some_and(|n| n.starts_with("skipped")) && together[1].1.is_none(), "{:?}", together[1].0);
+        for (k, (record, rendered)) in together.into_iter().enumerate() {
+            let (alone, alone_rendered) = estimator.align_starts(&model, &image, &starts[k..=k], Stage::Align).unwrap().remove(0);
+            let timeless = |r: StageRecord| StageRecord { seconds: None, ..r };
+            assert_eq!(timeless(record), timeless(alone), "start {k}");
+            assert_eq!(rendered.map(|r| r.alpha), alone_rendered.map(|r| r.alpha), "start {k}: the render it ends with");
+        }
+    }
+
     #[test]
     fn the_alignment_does_not_count_what_other_objects_hide() {
         let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
