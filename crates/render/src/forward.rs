@@ -353,8 +353,11 @@ impl Renderer {
         let depth_bits = bits_below(view_poses.iter().map(|v| v.depth_key_max + 1).max().unwrap_or(0));
         let view_bits = bits_below(views - 1);
         if depth_bits + view_bits > u32::BITS {
-            return Err(RenderError::InvalidSettings(format!("{views} views of a model this deep in z leave too few bits for their depth keys")));
+            return Err(RenderError::InvalidSettings(format!(
+                "{views} views need {view_bits} key bits and the model's depth range {depth_bits}: more than 32"
+            )));
         }
+        // One view may use all 32 bits for its depth, which no shift may move.
         for (b, view) in (0..views).zip(view_poses.iter_mut()) {
             view.view_key = if view_bits == 0 { 0 } else { b << depth_bits };
         }
