@@ -39,3 +39,18 @@ struct CameraGradient {
 fn frame_rotation() -> mat3x3<f32> {
     return transpose(mat3x3<f32>(frame.rot_row0.xyz, frame.rot_row1.xyz, frame.rot_row2.xyz));
 }
+
+// The Frame as view `pose` of a batch sees it (Frame.views): its pose, and
+// its own camera's height where the whole image's would be. For one view
+// these are the Frame's own values, so a batch's view computes what that
+// pose's render alone does.
+fn view_frame(f: Frame, pose: ViewPose) -> Frame {
+    var v = f;
+    v.rot_row0 = pose.rot_row0;
+    v.rot_row1 = pose.rot_row1;
+    v.rot_row2 = pose.rot_row2;
+    v.translation = pose.translation;
+    v.cam_center_obj = pose.cam_center_obj;
+    v.image_size.y = f.view_height;
+    return v;
+}

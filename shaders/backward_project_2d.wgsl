@@ -3,12 +3,15 @@
 // depth and conic, back to camera-frame quantities (docs/renderer.md,
 // projection steps 5, 6, 8, 10–12).
 // Inputs:  frame, wanted, projected[] (visibility, conic, opacity, the clamped
-//          colour), means[], sh[], v_projected[] (the rasterizer's output).
+//          colour), means[], sh[], v_projected[] (the rasterizer's output),
+//          poses[] (each view's, Frame.views).
 // Outputs: v_sh[] (when wanted.sh; only the evaluated degrees),
-//          v_opacity_logits[] (when wanted.geometry), v_camera[] for the 3D
-//          stage. Culled Gaussians write only v_camera (zeros); the host
-//          zeroes v_sh and v_opacity_logits first.
-// Dispatch: linear over Gaussians, 256 threads per workgroup (see linear_index).
+//          v_opacity_logits[] (when wanted.geometry; both for one view only),
+//          v_camera[e] for the 3D stage, per projected entry e (Gaussian i
+//          in view b at e = b·num_gaussians + i). Culled entries write only
+//          v_camera (zeros); the host zeroes v_sh and v_opacity_logits first.
+// Dispatch: linear over the projected entries, 256 threads per workgroup
+//           (see linear_index).
 
 @group(0) @binding(0) var<storage, read> frame_in: Frame;
 @group(0) @binding(1) var<storage, read> wanted_in: Wanted;
@@ -19,6 +22,7 @@
 @group(0) @binding(6) var<storage, read_write> v_sh: array<f32>;
 @group(0) @binding(7) var<storage, read_write> v_opacity_logits: array<f32>;
 @group(0) @binding(8) var<storage, read_write> v_camera: array<CameraGradient>;
+@group(0) @binding(9) var<storage, read> poses: array<ViewPose>;
 
 const C0: f32 = 0.28209479177387814;
 const C1: f32 = 0.4886025119029199;
@@ -80,8 +84,9 @@ fn sh_weight(i: u32, k: u32, v_rgb: vec3<f32>) -> f32 {
     return dot(vec3<f32>(sh[at], sh[at + 1u], sh[at + 2u]), v_rgb);
 }
 
-fn v_component3(i: u32, first: u32) -> vec3<f32> {
-    let at = V_STRIDE * i + first;
+// Components first..first + 2 of projected entry e's gradient.
+fn v_component3(e: u32, first: u32) -> vec3<f32> {
+    let at = V_STRIDE * e + first;
     return vec3<f32>(v_projected[at], v_projected[at + 1u], v_projected[at + 2u]);
 }
 
@@ -94,19 +99,22 @@ var<private> wanted: Wanted;
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     frame = frame_in;
     wanted = wanted_in;
-    let i = linear_index(gid, nwg);
-    if i >= frame.num_gaussians {
+    let e = linear_index(gid, nwg);
+    if e >= projected_entries(frame) {
         return;
     }
-    let p = projected[i];
+    let view_index = e / frame.num_gaussians;
+    let i = e - view_index * frame.num_gaussians;
+    frame = view_frame(frame, poses[view_index]);
+    let p = projected[e];
     if p.radius == 0u {
-        v_camera[i] = CameraGradient(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
+        v_camera[e] = CameraGradient(vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0), vec4<f32>(0.0));
         return;
     }
     let mu = vec3<f32>(means[3u * i], means[3u * i + 1u], means[3u * i + 2u]);
 
     // Colour: rgb = max(Σ_k sh_k·Y_k(dir) + 0.5, 0); a clamped channel is 0.
-    let v_rgb = select(v_component3(i, V_RGB), vec3<f32>(0.0), vec3<f32>(p.r, p.g, p.b) <= vec3<f32>(0.0));
+    let v_rgb = select(v_component3(e, V_RGB), vec3<f32>(0.0), vec3<f32>(p.r, p.g, p.b) <= vec3<f32>(0.0));
     let view = mu - frame.cam_center_obj.xyz;
     let distance = length(view);
     let dir = view / distance;
@@ -141,7 +149,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     // The rasterizer's opacity is sigmoid(logit)·scale; the scale depends on
     // Σ2 only where the low-pass has a box filter (step 5).
     let conic = mat2x2<f32>(vec2<f32>(p.conic_x, p.conic_y), vec2<f32>(p.conic_y, p.conic_z));
-    let v_opacity = v_projected[V_STRIDE * i + V_OPACITY];
+    let v_opacity = v_projected[V_STRIDE * e + V_OPACITY];
     var opacity_scale = 1.0;
     var v_cov2_opacity = mat2x2<f32>(vec2<f32>(0.0), vec2<f32>(0.0));
     if any(frame.low_pass_total != frame.low_pass_native) {
@@ -161,26 +169,26 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     // NOCS = (μ − lo)/(hi − lo), the box a constant; a flat axis maps to 0.5.
     let lo = frame.nocs_min.xyz;
     let hi = frame.nocs_max.xyz;
-    let v_nocs = select(vec3<f32>(0.0), v_component3(i, V_NOCS) / (hi - lo), hi > lo);
+    let v_nocs = select(vec3<f32>(0.0), v_component3(e, V_NOCS) / (hi - lo), hi > lo);
 
     // mean2d = (fx·x/z + cx, fy·y/z + cy), depth = z.
     let pc = frame_rotation() * mu + frame.translation.xyz;
-    let v_mean2d = vec2<f32>(v_projected[V_STRIDE * i + V_MEAN2D], v_projected[V_STRIDE * i + V_MEAN2D + 1u]);
+    let v_mean2d = vec2<f32>(v_projected[V_STRIDE * e + V_MEAN2D], v_projected[V_STRIDE * e + V_MEAN2D + 1u]);
     let fx = frame.focal.x;
     let fy = frame.focal.y;
     let v_p = vec3<f32>(
         fx / pc.z * v_mean2d.x,
         fy / pc.z * v_mean2d.y,
-        -(fx * pc.x * v_mean2d.x + fy * pc.y * v_mean2d.y) / (pc.z * pc.z) + v_projected[V_STRIDE * i + V_DEPTH],
+        -(fx * pc.x * v_mean2d.x + fy * pc.y * v_mean2d.y) / (pc.z * pc.z) + v_projected[V_STRIDE * e + V_DEPTH],
     );
 
     // conic = Σ2⁻¹: dL/dΣ2 = −conic·(dL/dconic)·conic, the off-diagonal
     // gradient of `power` split over both entries.
-    let vc = v_component3(i, V_CONIC);
+    let vc = v_component3(e, V_CONIC);
     let v_conic = mat2x2<f32>(vec2<f32>(vc.x, 0.5 * vc.y), vec2<f32>(0.5 * vc.y, vc.z));
     let v_cov2 = (conic * v_conic * conic) * -1.0 + v_cov2_opacity;
 
-    v_camera[i] = CameraGradient(
+    v_camera[e] = CameraGradient(
         vec4<f32>(v_p, 1.0),
         vec4<f32>(v_cov2[0][0], 2.0 * v_cov2[0][1], v_cov2[1][1], 0.0),
         vec4<f32>(v_view, 0.0),

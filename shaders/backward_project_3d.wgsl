@@ -4,11 +4,15 @@
 // 1–5), and the Gaussian's share of dL/dR and dL/dt of cam_from_obj, summed
 // over the workgroup.
 // Inputs:  frame, wanted, means[], log_scales[], rotations[], v_camera[]
-//          (the first stage's output).
-// Outputs: v_means[], v_log_scales[], v_rotations[] (when wanted.geometry;
-//          the host zeroes them first, culled Gaussians keep 0); pose_partials[12·w ..] = the sum over
-//          workgroup w's Gaussians of dL/dR (9, row-major) and dL/dt (3).
-// Dispatch: linear over Gaussians, 256 threads per workgroup (see linear_index).
+//          (the first stage's output, per projected entry), poses[] (each
+//          view's, Frame.views).
+// Outputs: v_means[], v_log_scales[], v_rotations[] (when wanted.geometry,
+//          for one view only; the host zeroes them first, culled Gaussians
+//          keep 0); pose_partials[12·(b·W + w) ..] = the sum over workgroup w's
+//          Gaussians in view b of dL/dR (9, row-major) and dL/dt (3) of view
+//          b's pose, W = ceil(num_gaussians / 256).
+// Dispatch: per view b (workgroup z = b), linear over Gaussians, 256 threads
+//           per workgroup (see linear_index): no workgroup spans two views.
 
 @group(0) @binding(0) var<storage, read> frame_in: Frame;
 @group(0) @binding(1) var<storage, read> wanted_in: Wanted;
@@ -20,6 +24,7 @@
 @group(0) @binding(7) var<storage, read_write> v_log_scales: array<f32>;
 @group(0) @binding(8) var<storage, read_write> v_rotations: array<f32>;
 @group(0) @binding(9) var<storage, read_write> pose_partials: array<f32>;
+@group(0) @binding(10) var<storage, read> poses: array<ViewPose>;
 
 const WORKGROUP: u32 = 256u;
 var<workgroup> shared_v_rotation: array<mat3x3<f32>, WORKGROUP>;
@@ -52,9 +57,10 @@ fn quaternion_matrix_vjp(q: vec4<f32>, v: mat3x3<f32>) -> vec4<f32> {
     );
 }
 
-// The Gaussian's dL/dR and dL/dt, writing its parameter gradients on the way.
-fn gaussian_backward(i: u32) -> mat4x3<f32> {
-    let vc = v_camera[i];
+// Gaussian i's dL/dR and dL/dt as projected entry e, writing its parameter
+// gradients on the way.
+fn gaussian_backward(i: u32, e: u32) -> mat4x3<f32> {
+    let vc = v_camera[e];
     // Culled: no gradient (the host zeroed the parameter gradients).
     if vc.v_p_visible.w == 0.0 {
         return mat4x3<f32>(vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0));
@@ -164,10 +170,12 @@ fn main(
 ) {
     frame = frame_in;
     wanted = wanted_in;
+    let view = wid.z;
+    frame = view_frame(frame, poses[view]);
     let i = linear_index(gid, nwg);
     var pose = mat4x3<f32>(vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0));
     if i < frame.num_gaussians {
-        pose = gaussian_backward(i);
+        pose = gaussian_backward(i, view * frame.num_gaussians + i);
     }
     if wanted.pose == 0u {
         return;
@@ -186,11 +194,12 @@ fn main(
     let num_groups = (frame.num_gaussians + WORKGROUP - 1u) / WORKGROUP;
     if lindex == 0u && group < num_groups {
         let v_r = shared_v_rotation[0];
+        let at = 12u * (view * num_groups + group);
         for (var row = 0u; row < 3u; row++) {
             for (var col = 0u; col < 3u; col++) {
-                pose_partials[12u * group + 3u * row + col] = v_r[col][row];
+                pose_partials[at + 3u * row + col] = v_r[col][row];
             }
-            pose_partials[12u * group + 9u + row] = shared_v_translation[0][row];
+            pose_partials[at + 9u + row] = shared_v_translation[0][row];
         }
     }
 }

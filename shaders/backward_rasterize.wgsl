@@ -8,8 +8,9 @@
 // (a butterfly of subgroupShuffleXor) and one lane adds the sums to v_projected.
 // Inputs:  frame, chunk (which part of the lists, which components to add),
 //          projected[], isect_ids[], tile_ranges[], pixels[] (the forward's
-//          final transmittance and last contributor), v_pixels[] (dL/d images).
-// Outputs: v_projected[V_STRIDE·g + c] += dL/d(component c of Gaussian g)
+//          final transmittance and last contributor), v_pixels[] (dL/d images;
+//          of a batch, each view's in its band, the padding rows unread).
+// Outputs: v_projected[V_STRIDE·e + c] += dL/d(component c of projected entry e)
 //          (zeroed by the host first); carry[] holds each pixel's walk state
 //          between chunks.
 // Dispatch: (tiles_x, tiles_y) workgroups of TILE_THREADS threads (64 for
@@ -138,7 +139,9 @@ fn main(
     let list_start = tile_ranges[2u * tile];
     let px = wid.x * TILE_SIZE + lindex % TILE_SIZE;
     let row0 = wid.y * TILE_SIZE + ROWS * (lindex / TILE_SIZE);
-    let fpy = vec4<f32>(f32(row0)) + vec4<f32>(0.0, 1.0, 2.0, 3.0);
+    // Rows within the tile's view (Frame.views), where the means are.
+    let view_row0 = row0 - TILE_SIZE * view_first_row(wid.y, frame.tile_count.y, frame.views);
+    let fpy = vec4<f32>(f32(view_row0)) + vec4<f32>(0.0, 1.0, 2.0, 3.0);
 
     // The thread's four pixels are the four lanes of every vec4 below (and of
     // every column of the matrices: rgb + depth, or nocs), so the walk is
@@ -162,7 +165,9 @@ fn main(
 
     for (var q = 0u; q < ROWS; q++) {
         let py = row0 + q;
-        if px < frame.image_size.x && py < frame.image_size.y {
+        // The rows of a batch's band below its view's camera (Frame.views)
+        // are padding: they do not exist in that pose's render alone.
+        if px < frame.image_size.x && py < frame.image_size.y && view_row0 + q < frame.view_height {
             let p = py * frame.image_size.x + px;
             pix[q] = p;
             let s = pixels[p];
@@ -215,8 +220,8 @@ fn main(
     }
 
     // The group's pixel block (centres), for `reaches_rect`.
-    let block_lo = vec2<f32>(f32(group_min(px)), f32(group_min(row0)));
-    let block_hi = vec2<f32>(f32(group_max(px)), f32(group_max(row0) + ROWS - 1u));
+    let block_lo = vec2<f32>(f32(group_min(px)), f32(group_min(view_row0)));
+    let block_hi = vec2<f32>(f32(group_max(px)), f32(group_max(view_row0) + ROWS - 1u));
     for (var batch_hi = hi; batch_hi > lo; batch_hi -= min(subgroup_size, batch_hi - lo)) {
         let count = min(subgroup_size, batch_hi - lo);
         // Lane i holds the entry at list position batch_hi − 1 − i; nocs.w

@@ -27,9 +27,12 @@ struct LossParams {
     ssim_pixels: u32,
     // σ (the silhouette's (s(alpha) − coverage)², `sharpened_alpha`).
     silhouette_weight: f32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
+    // The render's first pixel in `pixels`, and the first pixel the
+    // gradient writes in `v_pixels` (both 0 but for a batch's views, whose
+    // images are bands of one buffer: src/loss.rs, `GpuLossBatch`).
+    render_first: u32,
+    gradient_first: u32,
+    _pad: u32,
 }
 
 // One observed pixel (`ObservedPixel` in src/loss.rs), 24 bytes.

@@ -1,10 +1,11 @@
 // loss_gradient: the loss's gradient with respect to the rendered images and
 // the exposure, per pixel.
-// Inputs:   params; pixels[n] (the render); observed[n];
+// Inputs:   params; pixels[render_first ..][n] (the render); observed[n];
 //           v_blurred: the 9 planes of loss_ssim's v_moments after the
 //           blur's adjoint (the same blur); sums: the reduced slots
 //           SUM_L1_PIXELS and SUM_DEPTH_PIXELS (the L1 terms' pixel counts).
-// Outputs:  v_pixels[8p .. 8p + 8]: ∂L/∂(rgb, depth, alpha, nocs) of pixel p,
+// Outputs:  v_pixels[8q .. 8q + 8], q = gradient_first + p: ∂L/∂(rgb, depth,
+//           alpha, nocs) of pixel p,
 //           the layout of `PixelGradient` in backward_rasterize.wgsl that the
 //           backward pass reads (∂L/∂alpha is the silhouette term's alone:
 //           the alpha threshold of the colour L1 is a constant mask;
@@ -35,7 +36,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if p >= n {
         return;
     }
-    let px = pixels[p];
+    let px = pixels[params.render_first + p];
     let o = observed[p];
     let rgb = rendered_rgb(px);
     let x = exposed(params, rgb);
@@ -52,9 +53,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         v_x[c] -= params.dssim_weight * v_ssim;
     }
     let scale = params.exposure_scale.xyz;
+    let v_at = V_PIXEL_STRIDE * (params.gradient_first + p);
     for (var c = 0u; c < 3u; c++) {
-        v_pixels[V_PIXEL_STRIDE * p + c] = scale[c] * v_x[c];
-        v_pixels[V_PIXEL_STRIDE * p + V_PIXEL_NOCS + c] = 0.0;
+        v_pixels[v_at + c] = scale[c] * v_x[c];
+        v_pixels[v_at + V_PIXEL_NOCS + c] = 0.0;
         partials[c * n + p] = v_x[c] * rgb[c];
         partials[(3u + c) * n + p] = v_x[c];
     }
@@ -63,12 +65,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if depth_counted(o) {
         v_d = params.depth_weight * sign(px.depth - o.depth) / sums[SUM_DEPTH_PIXELS];
     }
-    v_pixels[V_PIXEL_STRIDE * p + V_PIXEL_DEPTH] = v_d;
+    v_pixels[v_at + V_PIXEL_DEPTH] = v_d;
     var v_alpha = 0.0;
     if silhouette_counted(o) {
         let sharp = sharpened_alpha(px.alpha);
         let slope = SILHOUETTE_SHARPNESS * sharp * (1.0 - sharp);
         v_alpha = params.silhouette_weight * 2.0 * (sharp - o.coverage) * slope / f32(params.ssim_pixels);
     }
-    v_pixels[V_PIXEL_STRIDE * p + V_PIXEL_ALPHA] = v_alpha;
+    v_pixels[v_at + V_PIXEL_ALPHA] = v_alpha;
 }

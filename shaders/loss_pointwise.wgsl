@@ -1,5 +1,6 @@
 // loss_pointwise: the per-pixel half of the loss forward.
-// Inputs:   params; pixels[n] (the render, `Pixel` layout); observed[n].
+// Inputs:   params; pixels[render_first ..][n] (the render, `Pixel` layout);
+//           observed[n].
 // Outputs:  moments: the 9 planes x, x², x·y per channel, x the exposed
 //           rendered colour and y the observed one (blurred next);
 //           partials planes SUM_L1, SUM_L1_PIXELS, SUM_DEPTH, SUM_DEPTH_PIXELS,
@@ -23,7 +24,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if p >= n {
         return;
     }
-    let px = pixels[p];
+    let px = pixels[params.render_first + p];
     let o = observed[p];
     let x = exposed(params, rendered_rgb(px));
     let y = observed_rgb(o);

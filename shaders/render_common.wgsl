@@ -61,6 +61,22 @@ struct Frame {
     view_height: u32,
 }
 
+// One view's pose and depth keys (`ViewPose` in src/forward.rs); the same
+// fields of Frame are view 0's (backward_common.wgsl, `view_frame`).
+struct ViewPose {
+    rot_row0: vec4<f32>,
+    rot_row1: vec4<f32>,
+    rot_row2: vec4<f32>,
+    translation: vec4<f32>,
+    cam_center_obj: vec4<f32>,
+    depth_key_base: u32,
+    depth_key_max: u32,
+    // b above every view's depth key bits: the depth sort orders by view, then
+    // depth (what the tile sort needs, view_tile_shift).
+    view_key: u32,
+    pad: u32,
+}
+
 // One Gaussian after projection (all scalars: stride 72 bytes, no padding).
 // A culled Gaussian has radius 0 and an empty tile rectangle.
 struct Projected {

@@ -10,22 +10,6 @@
 //          sort carries.
 // Dispatch: linear over the entries, 256 threads per workgroup (see linear_index).
 
-// One view's pose and depth keys (`ViewPose` in src/forward.rs); the same
-// fields of Frame are view 0's, which the backward kernels read.
-struct ViewPose {
-    rot_row0: vec4<f32>,
-    rot_row1: vec4<f32>,
-    rot_row2: vec4<f32>,
-    translation: vec4<f32>,
-    cam_center_obj: vec4<f32>,
-    depth_key_base: u32,
-    depth_key_max: u32,
-    // b above every view's depth key bits: the depth sort orders by view, then
-    // depth (what the tile sort needs, view_tile_shift).
-    view_key: u32,
-    pad: u32,
-}
-
 @group(0) @binding(0) var<storage, read> frame_in: Frame;
 @group(0) @binding(1) var<storage, read> means: array<f32>;
 @group(0) @binding(2) var<storage, read> log_scales: array<f32>;

@@ -208,8 +208,10 @@ impl Default for BackwardOptions {
 pub enum BackwardError {
     #[error(transparent)]
     Render(#[from] RenderError),
-    #[error("the frame holds no finished render of one pose (a batch of views is for reading only)")]
+    #[error("the frame holds no finished render")]
     NoFrame,
+    #[error("the frame holds {views} views: their backward computes the twists only (BackwardOptions::pose_only, nocs_image as wanted)")]
+    BatchNeedsPoseOnly { views: u32 },
     #[error("the frame was rendered with {frame}-pixel tiles, the backward compiled for {backward}")]
     TileSizeMismatch { frame: u32, backward: u32 },
     #[error("the frame was rendered from {frame} Gaussians, the model has {model}")]
@@ -334,12 +336,14 @@ fn pack(v: &ImageGradients, expected: usize) -> Result<Vec<PixelGradient>> {
 struct Computed {
     num_gaussians: u32,
     sh_coeffs: u32,
+    views: u32,
 }
 
 /// The results of one backward run, left on the GPU. The parameter gradients
-/// have [`GpuModel`]'s layout; [`GpuGradients::twists`] holds 12 f32 (left
-/// twist, then right twist). Read back with [`GpuGradients::read`] or, for
-/// the refiner, [`GpuGradients::read_twists`].
+/// have [`GpuModel`]'s layout; [`GpuGradients::twists`] holds 12 f32 per
+/// view (left twist, then right twist). Read back with [`GpuGradients::read`]
+/// or, for the refiner, [`GpuGradients::read_twists`] (of a batch of views,
+/// [`GpuGradients::read_view_twists`]).
 pub struct GpuGradients {
     computed: Option<Computed>,
     v_projected: GrowBuffer,
@@ -396,16 +400,23 @@ impl GpuGradients {
         self.sh.buffer()
     }
 
-    /// dL/dτ_left (6 f32, [ρ, φ]) then dL/dτ_right (6 f32).
+    /// Per view: dL/dτ_left (6 f32, [ρ, φ]) then dL/dτ_right (6 f32).
     pub fn twists(&self) -> &wgpu::Buffer {
         self.twists.buffer()
     }
 
-    /// Copies the twists to the host: (left, right).
+    /// Copies the twists to the host: (left, right) of the first view.
     pub fn read_twists(&self, ctx: &GpuContext) -> Result<(Vector6, Vector6)> {
         self.computed()?;
         let twists: Vec<f32> = read_back(ctx, &[Span { buffer: self.twists.buffer(), first: 0, count: 12 }])?;
         Ok(split_twists(&twists))
+    }
+
+    /// Copies every view's twists to the host, in the order of the poses.
+    pub fn read_view_twists(&self, ctx: &GpuContext) -> Result<Vec<(Vector6, Vector6)>> {
+        let c = self.computed()?;
+        let twists: Vec<f32> = read_back(ctx, &[Span { buffer: self.twists.buffer(), first: 0, count: 12 * u64::from(c.views) }])?;
+        Ok(twists.chunks_exact(12).map(split_twists).collect())
     }
 
     /// Copies everything to the host in the types the CPU reference returns
@@ -600,39 +611,43 @@ impl Backward {
         v_images: &GpuImageGradients,
         options: &BackwardOptions,
     ) -> Result<()> {
-        let camera = frame.camera().ok_or(BackwardError::NoFrame)?;
+        let [width, height] = frame.image_size().ok_or(BackwardError::NoFrame)?;
         if frame.tile_size() != self.variant.tile_size {
             return Err(BackwardError::TileSizeMismatch { frame: frame.tile_size().pixels(), backward: self.variant.tile_size.pixels() });
         }
-        if (v_images.width, v_images.height) != (camera.width, camera.height) {
-            return Err(BackwardError::FrameSize {
-                width: v_images.width,
-                height: v_images.height,
-                frame_width: camera.width,
-                frame_height: camera.height,
-            });
+        if (v_images.width, v_images.height) != (width, height) {
+            return Err(BackwardError::FrameSize { width: v_images.width, height: v_images.height, frame_width: width, frame_height: height });
         }
         let n = model.len();
         if frame.num_gaussians() != n {
             return Err(BackwardError::ModelMismatch { frame: frame.num_gaussians(), model: n });
         }
+        // The views share the model: each parameter's gradient would be a sum
+        // over poses, which nothing asks for, while every pose has its own twist.
+        let views = frame.views();
+        if views > 1 && (options.geometry || options.sh) {
+            return Err(BackwardError::BatchNeedsPoseOnly { views });
+        }
         grads.computed = None;
         let k = sh_coeffs_for_degree(model.sh_degree()) as u32;
         let f32s = |count: u64| count * 4;
         let n64 = u64::from(n);
+        // Projected entries: every Gaussian once per view.
+        let entries = n64 * u64::from(views);
         let num_partials = n.div_ceil(GAUSSIANS_PER_WORKGROUP);
-        let pixels = u64::from(camera.width) * u64::from(camera.height);
+        let pixels = u64::from(width) * u64::from(height);
+        let twist_f32s = f32s(12 * u64::from(views));
         let sizes = [
-            (&mut grads.v_projected, f32s(V_STRIDE as u64 * n64)),
-            (&mut grads.v_camera, CAMERA_GRADIENT_BYTES * n64),
+            (&mut grads.v_projected, f32s(V_STRIDE as u64 * entries)),
+            (&mut grads.v_camera, CAMERA_GRADIENT_BYTES * entries),
             (&mut grads.carry, CARRY_BYTES * pixels),
             (&mut grads.means, f32s(3 * n64)),
             (&mut grads.log_scales, f32s(3 * n64)),
             (&mut grads.rotations, f32s(4 * n64)),
             (&mut grads.opacity_logits, f32s(n64)),
             (&mut grads.sh, f32s(3 * u64::from(k) * n64)),
-            (&mut grads.pose_partials, f32s(POSE_PARTIAL_LEN * u64::from(num_partials))),
-            (&mut grads.twists, f32s(12)),
+            (&mut grads.pose_partials, f32s(POSE_PARTIAL_LEN * u64::from(num_partials) * u64::from(views))),
+            (&mut grads.twists, twist_f32s),
         ];
         for (buffer, bytes) in sizes {
             buffer.ensure(ctx, bytes)?;
@@ -644,13 +659,13 @@ impl Backward {
             let device = &ctx.device;
             let mut encoder = device.create_command_encoder(&Default::default());
             for (buffer, bytes) in [
-                (&grads.v_projected, f32s(V_STRIDE as u64 * n64)),
+                (&grads.v_projected, f32s(V_STRIDE as u64 * entries)),
                 (&grads.means, f32s(3 * n64)),
                 (&grads.log_scales, f32s(3 * n64)),
                 (&grads.rotations, f32s(4 * n64)),
                 (&grads.opacity_logits, f32s(n64)),
                 (&grads.sh, f32s(3 * u64::from(k) * n64)),
-                (&grads.twists, f32s(12)),
+                (&grads.twists, twist_f32s),
             ] {
                 encoder.clear_buffer(buffer.buffer(), 0, Some(bytes));
             }
@@ -671,9 +686,10 @@ impl Backward {
                         grads.sh.buffer().as_entire_binding(),
                         grads.opacity_logits.buffer().as_entire_binding(),
                         grads.v_camera.buffer().as_entire_binding(),
+                        frame.view_poses().as_entire_binding(),
                     ],
                 );
-                self.dispatch_per_gaussian(&mut encoder, "project backward 2D", &self.project_2d, &project_2d, n);
+                self.dispatch_per_gaussian(&mut encoder, "project backward 2D", &self.project_2d, &project_2d, n * views, 1);
                 if options.pose || options.geometry {
                     let project_3d = bind_group(
                         device,
@@ -689,9 +705,11 @@ impl Backward {
                             grads.log_scales.buffer().as_entire_binding(),
                             grads.rotations.buffer().as_entire_binding(),
                             grads.pose_partials.buffer().as_entire_binding(),
+                            frame.view_poses().as_entire_binding(),
                         ],
                     );
-                    self.dispatch_per_gaussian(&mut encoder, "project backward 3D", &self.project_3d, &project_3d, n);
+                    // One layer of workgroups per view, so that each sums one view's partials.
+                    self.dispatch_per_gaussian(&mut encoder, "project backward 3D", &self.project_3d, &project_3d, n, views);
                 }
                 if options.pose {
                     let count = params_buffer(device, "pose partial count", &CountUniforms { num_partials, _pad: [0; 3] });
@@ -703,19 +721,20 @@ impl Backward {
                             count.as_entire_binding(),
                             grads.pose_partials.buffer().as_entire_binding(),
                             grads.twists.buffer().as_entire_binding(),
+                            frame.view_poses().as_entire_binding(),
                         ],
                     );
                     let mut pass =
                         encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("reduce pose"), timestamp_writes: crate::profile::pass("reduce pose") });
                     pass.set_pipeline(&self.reduce_pose);
                     pass.set_bind_group(0, &reduce, &[]);
-                    pass.dispatch_workgroups(1, 1, 1);
+                    pass.dispatch_workgroups(views, 1, 1);
                 }
             }
             ctx.queue.submit([encoder.finish()]);
             Ok(())
         })?;
-        grads.computed = Some(Computed { num_gaussians: n, sh_coeffs: k });
+        grads.computed = Some(Computed { num_gaussians: n, sh_coeffs: k, views });
         Ok(())
     }
 
@@ -776,11 +795,12 @@ impl Backward {
         pipeline: &wgpu::ComputePipeline,
         group: &wgpu::BindGroup,
         n: u32,
+        layers: u32,
     ) {
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: crate::profile::pass(label) });
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, group, &[]);
-        self.grid.dispatch(&mut pass, n.div_ceil(GAUSSIANS_PER_WORKGROUP));
+        self.grid.dispatch_layers(&mut pass, n.div_ceil(GAUSSIANS_PER_WORKGROUP), layers);
     }
 }
 

@@ -8,10 +8,10 @@ use crate::error::{RenderError, Result};
 
 /// Storage buffers one kernel binds at most (the 3D backward projection:
 /// its two parameter blocks, three model arrays, the camera-space
-/// gradients, three gradient outputs and the pose partials; parameters are
-/// storage, see `scan::params_buffer`). Native
+/// gradients, three gradient outputs, the pose partials and the batch's
+/// per-view poses; parameters are storage, see `scan::params_buffer`). Native
 /// Vulkan, Metal and DX12 (binding tier 2+) adapters offer 16 or more.
-const STORAGE_BUFFERS_PER_STAGE: u32 = 10;
+const STORAGE_BUFFERS_PER_STAGE: u32 = 11;
 
 /// Optional adapter features, recorded so that later passes pick a path.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -299,9 +299,10 @@ impl Renderer {
     /// the sorts, the tile lists and the rasterizer run once over all of
     /// them. A GPU is far from busy with one small render (a 160² fit window
     /// has 200 tiles), and every render pays the same submits and the
-    /// blocking read of the intersection count; a batch pays them once. A
-    /// frame of several views is for reading only: the loss, the binning
-    /// and the backward take single renders.
+    /// blocking read of the intersection count; a batch pays them once. The
+    /// loss takes every view of a batch ([`crate::loss::GpuLossBatch`]) and
+    /// the backward its twists ([`crate::BackwardOptions::pose_only`]); the
+    /// binning takes single renders.
     pub fn render_views_into(
         &mut self,
         ctx: &GpuContext,
@@ -604,15 +605,44 @@ impl GpuFrame {
     }
 
     /// The camera of the last successful render of one pose (`None` before
-    /// one, and after a batch: the loss, the binning and the backward take
-    /// single renders).
+    /// one, and after a batch, whose views [`Self::view_camera`] gives).
     pub fn camera(&self) -> Option<&Camera> {
         self.camera.as_ref().filter(|_| self.views == 1)
+    }
+
+    /// The camera every view of the last render (of one pose or a batch)
+    /// was rendered with.
+    pub fn view_camera(&self) -> Option<&Camera> {
+        self.camera.as_ref()
     }
 
     /// Poses of the last render.
     pub fn views(&self) -> u32 {
         self.views
+    }
+
+    /// [width, height] of the last render's whole image: one view's camera,
+    /// or a batch's views as bands of whole tile rows one below the other
+    /// (view b's first row is b · [`Self::view_band_rows`]; the rows below a
+    /// view's camera in its band are padding). `None` before a render. Image
+    /// gradients for the backward have this size.
+    pub fn image_size(&self) -> Option<[u32; 2]> {
+        let camera = self.camera.as_ref()?;
+        Some([camera.width, self.view_band_rows() * self.views])
+    }
+
+    /// Pixel rows from one view's first row to the next one's.
+    pub fn view_band_rows(&self) -> u32 {
+        match self.camera {
+            Some(camera) if self.views > 1 => self.tile_size.tiles(camera.width, camera.height)[1] * self.tile_size.pixels(),
+            Some(camera) => camera.height,
+            None => 0,
+        }
+    }
+
+    /// Each view's pose, `ViewPose` in `shaders/render_common.wgsl`.
+    pub(crate) fn view_poses(&self) -> &wgpu::Buffer {
+        self.view_poses.buffer()
     }
 
     pub fn num_gaussians(&self) -> u32 {
@@ -683,8 +713,7 @@ impl GpuFrame {
     pub fn read_views(&self, ctx: &GpuContext) -> Result<Vec<RenderOutput>> {
         let camera = self.finished()?;
         let (width, height) = (camera.width, camera.height);
-        // Views after the first start at whole tile rows (`render_views_into`).
-        let band_rows = if self.views == 1 { height } else { self.tile_size.tiles(width, height)[1] * self.tile_size.pixels() };
+        let band_rows = self.view_band_rows();
         let count = u64::from(width * height);
         let spans: Vec<Span> =
             (0..self.views).map(|b| Span { buffer: self.pixels.buffer(), first: u64::from(b * band_rows * width), count }).collect();

@@ -23,7 +23,9 @@ pub mod shaders;
 pub mod sort;
 pub mod profile;
 
-pub use backward::{Backward, BACKWARD_CHUNK_LEN, BackwardError, BackwardOptions, BackwardVariant, FloatAtomics, GpuGradients, GpuImageGradients};
+pub use backward::{
+    Backward, BACKWARD_CHUNK_LEN, BackwardError, BackwardOptions, BackwardVariant, FloatAtomics, GpuGradients, GpuImageGradients, PixelGradient,
+};
 pub use buffers::{read_back, Span};
 pub use scan::params_buffer;
 pub use context::{GpuContext, GpuFeatures};

@@ -141,8 +141,12 @@ pub enum LossError {
     ImageSize { width: u32, height: u32 },
     #[error("the rendered-pixel buffer holds {bytes} bytes, a {width}x{height} image needs {needed}")]
     PixelBufferTooSmall { bytes: u64, needed: u64, width: u32, height: u32 },
-    #[error("the frame holds no finished render of one pose (a batch of views is for reading only)")]
+    #[error("the frame holds no finished render of one pose (for a batch's views: RenderedPixels::of_view, GpuLossBatch)")]
     NoRender,
+    #[error("view {view} asked of a frame of {views} views")]
+    NoView { view: u32, views: u32 },
+    #[error("{exposures} exposures for a frame of {views} views: one per view")]
+    ExposureCount { exposures: usize, views: u32 },
     #[error("nothing evaluated yet: record or evaluate a loss first")]
     NotEvaluated,
     #[error("observed coverage is {value} at pixel ({x}, {y}): not in [0, 1]")]
@@ -158,10 +162,12 @@ pub enum LossError {
 pub type Result<T, E = LossError> = std::result::Result<T, E>;
 
 /// A render on the GPU as the loss reads it: a buffer of `Pixel`s
-/// (`shaders/render_common.wgsl`), `width × height`, row-major.
+/// (`shaders/render_common.wgsl`), `width × height`, row-major, from pixel
+/// `first` on.
 #[derive(Clone, Copy, Debug)]
 pub struct RenderedPixels<'a> {
     buffer: &'a wgpu::Buffer,
+    first: u32,
     width: u32,
     height: u32,
 }
@@ -173,14 +179,29 @@ impl<'a> RenderedPixels<'a> {
         Self::new(frame.pixels(), camera.width, camera.height)
     }
 
+    /// The images of view `view` of the frame's last batch
+    /// ([`crate::Renderer::render_views_into`]).
+    pub fn of_view(frame: &'a GpuFrame, view: u32) -> Result<Self> {
+        let camera = frame.view_camera().ok_or(LossError::NoRender)?;
+        if view >= frame.views() {
+            return Err(LossError::NoView { view, views: frame.views() });
+        }
+        let first = view * frame.view_band_rows() * camera.width;
+        Self::at(frame.pixels(), first, camera.width, camera.height)
+    }
+
     /// Any buffer in the `Pixel` layout, at least `44·width·height` bytes.
     pub fn new(buffer: &'a wgpu::Buffer, width: u32, height: u32) -> Result<Self> {
+        Self::at(buffer, 0, width, height)
+    }
+
+    fn at(buffer: &'a wgpu::Buffer, first: u32, width: u32, height: u32) -> Result<Self> {
         let n = checked_pixels(width, height)?;
-        let needed = u64::from(n) * RENDERED_PIXEL_BYTES;
+        let needed = (u64::from(first) + u64::from(n)) * RENDERED_PIXEL_BYTES;
         if buffer.size() < needed {
             return Err(LossError::PixelBufferTooSmall { bytes: buffer.size(), needed, width, height });
         }
-        Ok(Self { buffer, width, height })
+        Ok(Self { buffer, first, width, height })
     }
 }
 
@@ -238,7 +259,9 @@ struct LossUniforms {
     depth_weight: f32,
     ssim_pixels: u32,
     silhouette_weight: f32,
-    _pad: [u32; 3],
+    render_first: u32,
+    gradient_first: u32,
+    _pad: u32,
 }
 
 /// `Blur` in `shaders/loss_blur.wgsl`.
@@ -272,15 +295,21 @@ struct Recorded {
     silhouette_weight: f64,
 }
 
-/// The compiled loss kernels and the buffers of one evaluation, reused (and
-/// grown when an image is larger) from one evaluation to the next.
-pub struct GpuLoss {
+/// The compiled loss kernels (cheap to clone: wgpu's handles are shared).
+#[derive(Clone)]
+struct LossKernels {
     pointwise: wgpu::ComputePipeline,
     blur: wgpu::ComputePipeline,
     ssim: wgpu::ComputePipeline,
     gradient: wgpu::ComputePipeline,
     reduce: wgpu::ComputePipeline,
     grid: DispatchGrid,
+}
+
+/// The compiled loss kernels and the buffers of one evaluation, reused (and
+/// grown when an image is larger) from one evaluation to the next.
+pub struct GpuLoss {
+    kernels: LossKernels,
     /// The rendered moments, blurred in place (through `scratch`).
     moments: GrowBuffer,
     /// The SSIM map's derivatives, blurred in place (through `moments`).
@@ -297,17 +326,26 @@ pub struct GpuLoss {
 impl GpuLoss {
     /// Compiles the pipelines (lavapipe finishes compiling at the first dispatch).
     pub fn new(ctx: &GpuContext) -> Self {
-        use wgpu::BufferUsages as U;
         let device = &ctx.device;
         let pipeline = |kernel: Kernel| compute_pipeline(device, kernel.name, &kernel.source);
-        let buffer = |label| GrowBuffer::new(ctx, label, U::STORAGE | U::COPY_DST | U::COPY_SRC);
-        Self {
+        let kernels = LossKernels {
             pointwise: pipeline(shaders::loss_pointwise()),
             blur: pipeline(shaders::loss_blur()),
             ssim: pipeline(shaders::loss_ssim()),
             gradient: pipeline(shaders::loss_gradient()),
             reduce: pipeline(shaders::loss_reduce()),
             grid: DispatchGrid::new(device),
+        };
+        Self::with_kernels(ctx, kernels)
+    }
+
+    /// Fresh buffers around compiled kernels.
+    fn with_kernels(ctx: &GpuContext, kernels: LossKernels) -> Self {
+        use wgpu::BufferUsages as U;
+        let device = &ctx.device;
+        let buffer = |label| GrowBuffer::new(ctx, label, U::STORAGE | U::COPY_DST | U::COPY_SRC);
+        Self {
+            kernels,
             moments: buffer("loss moments"),
             scratch: buffer("loss blur scratch"),
             partials: buffer("loss partials"),
@@ -449,6 +487,31 @@ impl GpuLoss {
         // Invalidate first: a refused call must not leave the old results readable.
         self.recorded = None;
         let (width, height) = (rendered.width, rendered.height);
+        let v_images = match self.v_images.take() {
+            Some(v) if (v.width(), v.height()) == (width, height) => v,
+            _ => GpuImageGradients::zeros(ctx, width, height)?,
+        };
+        let recorded = self.record_to(ctx, encoder, rendered, observed, config, exposure, (v_images.buffer(), 0));
+        self.v_images = Some(v_images);
+        recorded
+    }
+
+    /// [`Self::record`] with ∂L/∂images written to `v_images` from pixel
+    /// `first` on (a buffer of [`PixelGradient`]s large enough, checked by
+    /// the caller) instead of to the loss's own image.
+    #[allow(clippy::too_many_arguments)]
+    fn record_to(
+        &mut self,
+        ctx: &GpuContext,
+        encoder: &mut wgpu::CommandEncoder,
+        rendered: RenderedPixels<'_>,
+        observed: &GpuObservation,
+        config: &LossConfig,
+        exposure: &Exposure,
+        (v_images, first): (&wgpu::Buffer, u32),
+    ) -> Result<()> {
+        self.recorded = None;
+        let (width, height) = (rendered.width, rendered.height);
         if (width, height) != (observed.width, observed.height) {
             return Err(LossError::FrameSize {
                 observed_width: observed.width,
@@ -457,7 +520,9 @@ impl GpuLoss {
                 rendered_height: height,
             });
         }
-        let params = loss_uniforms(width, height, observed.known_pixels, config, exposure)?;
+        let mut params = loss_uniforms(width, height, observed.known_pixels, config, exposure)?;
+        params.render_first = rendered.first;
+        params.gradient_first = first;
         let n = width * height;
         let f32s = |planes: u32| u64::from(planes) * u64::from(n) * 4;
         self.moments.ensure(ctx, f32s(MOMENT_PLANES))?;
@@ -466,16 +531,11 @@ impl GpuLoss {
         for level in &mut self.levels {
             level.ensure(ctx, u64::from(PARTIAL_PLANES * n.div_ceil(REDUCE_BLOCK)) * 4)?;
         }
-        let v_images = match self.v_images.take() {
-            Some(v) if (v.width(), v.height()) == (width, height) => v,
-            _ => GpuImageGradients::zeros(ctx, width, height)?,
-        };
-
         let device = &ctx.device;
         let params = params_buffer(device, "loss params", &params);
         let pointwise = bind_group(
             device,
-            &self.pointwise,
+            &self.kernels.pointwise,
             [
                 params.as_entire_binding(),
                 rendered.buffer.as_entire_binding(),
@@ -486,7 +546,7 @@ impl GpuLoss {
         );
         let ssim = bind_group(
             device,
-            &self.ssim,
+            &self.kernels.ssim,
             [
                 params.as_entire_binding(),
                 self.moments.buffer().as_entire_binding(),
@@ -498,14 +558,14 @@ impl GpuLoss {
         );
         let gradient = bind_group(
             device,
-            &self.gradient,
+            &self.kernels.gradient,
             [
                 params.as_entire_binding(),
                 rendered.buffer.as_entire_binding(),
                 observed.pixels.as_entire_binding(),
                 self.scratch.buffer().as_entire_binding(),
                 self.sums.as_entire_binding(),
-                v_images.buffer().as_entire_binding(),
+                v_images.as_entire_binding(),
                 self.partials.buffer().as_entire_binding(),
             ],
         );
@@ -513,17 +573,16 @@ impl GpuLoss {
         let mut pass =
             encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("loss"), timestamp_writes: crate::profile::pass("loss") });
         let size = (width, height);
-        self.record_per_pixel(&mut pass, &self.pointwise, &pointwise, n);
+        self.record_per_pixel(&mut pass, &self.kernels.pointwise, &pointwise, n);
         self.record_blur(ctx, &mut pass, size, self.moments.buffer(), self.scratch.buffer(), MOMENT_PLANES);
-        self.record_per_pixel(&mut pass, &self.ssim, &ssim, n);
+        self.record_per_pixel(&mut pass, &self.kernels.ssim, &ssim, n);
         // loss_ssim wrote the derivatives into `scratch`; their blur stays there.
         self.record_blur(ctx, &mut pass, size, self.scratch.buffer(), self.moments.buffer(), MOMENT_PLANES);
         self.record_sum(ctx, &mut pass, n, slot::L1 as u32, (slot::SILHOUETTE + 1) as u32);
-        self.record_per_pixel(&mut pass, &self.gradient, &gradient, n);
+        self.record_per_pixel(&mut pass, &self.kernels.gradient, &gradient, n);
         self.record_sum(ctx, &mut pass, n, slot::V_SCALE as u32, PARTIAL_PLANES);
         drop(pass);
 
-        self.v_images = Some(v_images);
         self.recorded = Some(Recorded {
             ssim_pixels: observed.known_pixels,
             l1_weight: config.l1_weight,
@@ -561,24 +620,12 @@ impl GpuLoss {
     /// once its encoder has been submitted.
     pub fn read_values(&self, ctx: &GpuContext) -> Result<LossValues> {
         let recorded = self.recorded.ok_or(LossError::NotEvaluated)?;
-        let sums: Vec<f32> = read_back(ctx, &[Span { buffer: &self.sums, first: 0, count: slot::COUNT as u64 }])?;
-        let sum = |s: usize| f64::from(sums[s]);
-        let mean = |total: f64, count: f64| if count > 0.0 { total / count } else { 0.0 };
-        let l1 = mean(sum(slot::L1), 3.0 * sum(slot::L1_PIXELS));
-        let depth_l1 = mean(sum(slot::DEPTH), sum(slot::DEPTH_PIXELS));
-        let dssim = mean(sum(slot::DSSIM), 3.0 * f64::from(recorded.ssim_pixels));
-        let silhouette = mean(sum(slot::SILHOUETTE), f64::from(recorded.ssim_pixels));
-        let total = recorded.l1_weight * l1
-            + (1.0 - recorded.l1_weight) * dssim
-            + recorded.depth_weight * depth_l1
-            + recorded.silhouette_weight * silhouette;
-        Ok(LossValues {
-            terms: LossTerms { total, l1, dssim, depth_l1, silhouette },
-            v_exposure: ExposureGradient {
-                v_scale: std::array::from_fn(|c| sum(slot::V_SCALE + c)),
-                v_offset: std::array::from_fn(|c| sum(slot::V_OFFSET + c)),
-            },
-        })
+        let sums: Vec<f32> = read_back(ctx, &[self.sums_span()])?;
+        Ok(values_from_sums(&recorded, &sums))
+    }
+
+    fn sums_span(&self) -> Span<'_> {
+        Span { buffer: &self.sums, first: 0, count: slot::COUNT as u64 }
     }
 
     /// ∂L/∂images of the last recorded evaluation, for [`crate::Backward`].
@@ -621,7 +668,7 @@ impl GpuLoss {
         group: &wgpu::BindGroup,
         n: u32,
     ) {
-        let (x, y) = self.grid.shape(n.div_ceil(THREADS));
+        let (x, y) = self.kernels.grid.shape(n.div_ceil(THREADS));
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, group, &[]);
         pass.dispatch_workgroups(x, y, 1);
@@ -639,11 +686,11 @@ impl GpuLoss {
         planes: u32,
     ) {
         let taps = ssim_window();
-        pass.set_pipeline(&self.blur);
+        pass.set_pipeline(&self.kernels.blur);
         for (axis, src, dst) in [(0, data, scratch), (1, scratch, data)] {
             // One thread per run of BLUR_RUN pixels along the axis.
             let runs = if axis == 0 { width.div_ceil(BLUR_RUN) * height } else { height.div_ceil(BLUR_RUN) * width };
-            let (x, y) = self.grid.shape(runs.div_ceil(THREADS));
+            let (x, y) = self.kernels.grid.shape(runs.div_ceil(THREADS));
             let params = BlurUniforms {
                 taps: std::array::from_fn(|i| std::array::from_fn(|j| taps.get(4 * i + j).map_or(0.0, |&w| w as f32))),
                 width,
@@ -654,7 +701,7 @@ impl GpuLoss {
             let params = params_buffer(&ctx.device, "loss blur", &params);
             let group = bind_group(
                 &ctx.device,
-                &self.blur,
+                &self.kernels.blur,
                 [params.as_entire_binding(), src.as_entire_binding(), dst.as_entire_binding()],
             );
             pass.set_bind_group(0, &group, &[]);
@@ -665,7 +712,7 @@ impl GpuLoss {
     /// Sums the first `planes` planes of `partials` (n values each) into
     /// `sums[first_slot..first_slot + planes]`, one reduction level per dispatch.
     fn record_sum(&self, ctx: &GpuContext, pass: &mut wgpu::ComputePass<'_>, n: u32, first_slot: u32, planes: u32) {
-        pass.set_pipeline(&self.reduce);
+        pass.set_pipeline(&self.kernels.reduce);
         let (mut src, mut stride, mut len) = (self.partials.buffer(), n, n);
         for level in 0.. {
             let blocks = len.div_ceil(REDUCE_BLOCK);
@@ -675,17 +722,126 @@ impl GpuLoss {
             let params = params_buffer(&ctx.device, "loss reduce", &params);
             let group = bind_group(
                 &ctx.device,
-                &self.reduce,
+                &self.kernels.reduce,
                 [params.as_entire_binding(), src.as_entire_binding(), dst.as_entire_binding()],
             );
             pass.set_bind_group(0, &group, &[]);
-            let (x, y) = self.grid.shape(blocks);
+            let (x, y) = self.kernels.grid.shape(blocks);
             pass.dispatch_workgroups(x, y, planes);
             if blocks == 1 {
                 break;
             }
             (src, stride, len) = (dst, blocks, blocks);
         }
+    }
+}
+
+/// The loss of every view of a batch ([`crate::Renderer::render_views_into`])
+/// against one observation, each view with its own exposure: one submit and
+/// one read-back for all of them. ∂L/∂images lands in one image of the
+/// frame's [`GpuFrame::image_size`], each view's gradients in its band, which
+/// is what [`crate::Backward`] takes for the batch (the padding rows below
+/// each view are left as they are: the backward reads no gradient there).
+///
+/// ```text
+/// let mut losses = GpuLossBatch::new(&ctx);
+/// let observed = losses.upload_observation(&ctx, width, height, &observation)?;
+/// renderer.render_views_into(&ctx, &mut frame, &model, &poses, &camera, &settings)?;
+/// let values = losses.evaluate(&ctx, &frame, &observed, &config, &exposures)?;
+/// let grads = backward.run(&ctx, &model, &frame, losses.image_gradients()?, &BackwardOptions::pose_only())?;
+/// let twists = grads.read_view_twists(&ctx)?;
+/// ```
+pub struct GpuLossBatch {
+    /// One per view evaluated so far (their sums and scratch), sharing kernels.
+    losses: Vec<GpuLoss>,
+    v_images: Option<GpuImageGradients>,
+    evaluated: bool,
+}
+
+impl GpuLossBatch {
+    pub fn new(ctx: &GpuContext) -> Self {
+        Self { losses: vec![GpuLoss::new(ctx)], v_images: None, evaluated: false }
+    }
+
+    /// As [`GpuLoss::upload_observation`]: one observation serves every view.
+    pub fn upload_observation(&mut self, ctx: &GpuContext, width: u32, height: u32, observation: &Observation) -> Result<GpuObservation> {
+        self.losses[0].upload_observation(ctx, width, height, observation)
+    }
+
+    /// The loss of each view of `frame` against `observed`, in the order of
+    /// the poses, view b under `exposures[b]`.
+    pub fn evaluate(
+        &mut self,
+        ctx: &GpuContext,
+        frame: &GpuFrame,
+        observed: &GpuObservation,
+        config: &LossConfig,
+        exposures: &[Exposure],
+    ) -> Result<Vec<LossValues>> {
+        self.evaluated = false;
+        let views = frame.views();
+        if exposures.len() != views as usize {
+            return Err(LossError::ExposureCount { exposures: exposures.len(), views });
+        }
+        let [width, height] = frame.image_size().ok_or(LossError::NoRender)?;
+        while self.losses.len() < exposures.len() {
+            let kernels = self.losses[0].kernels.clone();
+            self.losses.push(GpuLoss::with_kernels(ctx, kernels));
+        }
+        let v_images = match self.v_images.take() {
+            Some(v) if (v.width(), v.height()) == (width, height) => v,
+            _ => GpuImageGradients::zeros(ctx, width, height)?,
+        };
+        let mut recorded = Ok(());
+        ctx.scoped("batch loss", || {
+            let mut encoder = ctx.device.create_command_encoder(&Default::default());
+            recorded = (0..views).zip(&mut self.losses).zip(exposures).try_for_each(|((view, loss), exposure)| {
+                let rendered = RenderedPixels::of_view(frame, view)?;
+                loss.record_to(ctx, &mut encoder, rendered, observed, config, exposure, (v_images.buffer(), rendered.first))
+            });
+            if recorded.is_ok() {
+                ctx.queue.submit([encoder.finish()]);
+            }
+            Ok(())
+        })?;
+        self.v_images = Some(v_images);
+        recorded?;
+        let losses = &self.losses[..views as usize];
+        let spans: Vec<Span> = losses.iter().map(GpuLoss::sums_span).collect();
+        let sums: Vec<f32> = read_back(ctx, &spans)?;
+        let values = losses
+            .iter()
+            .zip(sums.chunks_exact(slot::COUNT))
+            .map(|(loss, sums)| Ok(values_from_sums(&loss.recorded.ok_or(LossError::NotEvaluated)?, sums)))
+            .collect::<Result<Vec<_>>>()?;
+        self.evaluated = true;
+        Ok(values)
+    }
+
+    /// ∂L/∂images of the last evaluation, every view in its band.
+    pub fn image_gradients(&self) -> Result<&GpuImageGradients> {
+        self.v_images.as_ref().filter(|_| self.evaluated).ok_or(LossError::NotEvaluated)
+    }
+}
+
+/// The terms and the exposure gradient from one evaluation's reduced sums.
+fn values_from_sums(recorded: &Recorded, sums: &[f32]) -> LossValues {
+    let sum = |s: usize| f64::from(sums[s]);
+    let mean = |total: f64, count: f64| if count > 0.0 { total / count } else { 0.0 };
+    let l1 = mean(sum(slot::L1), 3.0 * sum(slot::L1_PIXELS));
+    let depth_l1 = mean(sum(slot::DEPTH), sum(slot::DEPTH_PIXELS));
+    let dssim = mean(sum(slot::DSSIM), 3.0 * f64::from(recorded.ssim_pixels));
+    let silhouette = mean(sum(slot::SILHOUETTE), f64::from(recorded.ssim_pixels));
+    let total = recorded.l1_weight * l1
+        + (1.0 - recorded.l1_weight) * dssim
+        + recorded.depth_weight * depth_l1
+        + recorded.silhouette_weight * silhouette;
+    LossValues {
+        terms: LossTerms { total, l1, dssim, depth_l1, silhouette },
+        v_exposure: ExposureGradient {
+            v_scale: std::array::from_fn(|c| sum(slot::V_SCALE + c)),
+            v_offset: std::array::from_fn(|c| sum(slot::V_OFFSET + c)),
+        },
     }
 }
 
@@ -734,7 +890,9 @@ fn loss_uniforms(
         depth_weight: config.depth_weight as f32,
         ssim_pixels,
         silhouette_weight: config.silhouette_weight as f32,
-        _pad: [0; 3],
+        render_first: 0,
+        gradient_first: 0,
+        _pad: 0,
     })
 }
 

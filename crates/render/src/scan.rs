@@ -286,8 +286,13 @@ impl DispatchGrid {
     }
 
     pub(crate) fn dispatch(self, pass: &mut wgpu::ComputePass<'_>, workgroups: u32) {
+        self.dispatch_layers(pass, workgroups, 1);
+    }
+
+    /// [`Self::dispatch`] `layers` times over, layer z = workgroup id z.
+    pub(crate) fn dispatch_layers(self, pass: &mut wgpu::ComputePass<'_>, workgroups: u32, layers: u32) {
         let (x, y) = self.shape(workgroups);
-        pass.dispatch_workgroups(x, y, 1);
+        pass.dispatch_workgroups(x, y, layers);
     }
 }
 

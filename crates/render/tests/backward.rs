@@ -506,3 +506,78 @@ fn the_other_tile_size_matches_the_reference_and_a_mismatch_is_refused() {
     let refused = backward.run(ctx, &gpu_model, &frame, &v_gpu, &BackwardOptions::ALL);
     assert!(matches!(refused, Err(BackwardError::TileSizeMismatch { .. })), "{:?}", refused.err());
 }
+
+/// The backward of a batch of poses gives each pose the twists its render
+/// alone gives, within float-atomic rounding: at both tile sizes, with a
+/// height that is not a whole number of tiles (the padding rows of each band
+/// carry gradients that must be ignored: they are no pixel of that view), a
+/// view that shows nothing and views that run off the top and the bottom.
+/// A batch computes twists only.
+#[test]
+fn a_batch_of_poses_gets_the_twists_of_each_pose_alone() {
+    let mut r = rng(41);
+    let model = random_model(&mut r, 4_000, 1);
+    let camera = camera_for(90, 70, 0.6);
+    let shifted = |pose: Se3, dy: f64| Se3::new(pose.rotation, pose.translation + Vector3::new(0.0, dy, 0.0));
+    let behind = Se3::new(lie::So3::identity(), Vector3::new(0.0, 0.0, -1.0));
+    let poses = [random_pose(&mut r, 0.6), shifted(random_pose(&mut r, 0.6), 0.09), behind, shifted(random_pose(&mut r, 0.5), -0.08)];
+    let settings = RenderSettings { background: [0.2, 0.7, 0.4], ..Default::default() };
+    let losses: Vec<ImageGradients> = poses.iter().map(|_| random_linear_loss(&mut r, camera.width, camera.height)).collect();
+    let options = BackwardOptions::pose_only();
+    let guard = gpu();
+    let ctx = &guard.0;
+    let gpu_model = GpuModel::upload(ctx, &model).expect("upload");
+    for tile in [TileSize::Px8, TileSize::Px16] {
+        let mut renderer = Renderer::with_tile_size(ctx, tile);
+        let variant = BackwardVariant { tile_size: tile, ..BackwardVariant::for_features(ctx.features()) };
+        let backward = Backward::with_variant(ctx, variant).expect("backward");
+        let alone: Vec<(Vector6, Vector6)> = poses
+            .iter()
+            .zip(&losses)
+            .map(|(pose, v)| {
+                let frame = renderer.render(ctx, &gpu_model, pose, &camera, &settings).expect("render");
+                let v_gpu = GpuImageGradients::upload(ctx, v, camera.width, camera.height).expect("upload");
+                backward.run(ctx, &gpu_model, &frame, &v_gpu, &options).expect("backward").read_twists(ctx).expect("twists")
+            })
+            .collect();
+        assert!(alone[2].0.norm() == 0.0 && alone[0].0.norm() > 0.0, "view 3 shows nothing, view 1 something");
+
+        let mut frame = GpuFrame::new(ctx);
+        renderer.render_views_into(ctx, &mut frame, &gpu_model, &poses, &camera, &settings).expect("batch");
+        let [width, height] = frame.image_size().expect("rendered");
+        let band = frame.view_band_rows();
+        assert!(band > camera.height && height == band * poses.len() as u32, "{} px tiles pad each band", tile.pixels());
+        // Each view's gradients in its band's rows, random values in the padding.
+        let mut mosaic = random_linear_loss(&mut r, width, height);
+        for (b, v) in losses.iter().enumerate() {
+            let first = (b as u32 * band * width) as usize;
+            let n = v.depth.len();
+            mosaic.rgb[first..first + n].copy_from_slice(&v.rgb);
+            mosaic.depth[first..first + n].copy_from_slice(&v.depth);
+            mosaic.alpha[first..first + n].copy_from_slice(&v.alpha);
+            mosaic.nocs[first..first + n].copy_from_slice(&v.nocs);
+        }
+        let v_gpu = GpuImageGradients::upload(ctx, &mosaic, width, height).expect("upload");
+        let mut grads = GpuGradients::new(ctx);
+        grads.fill_with_garbage(ctx);
+        backward.run_into(ctx, &mut grads, &gpu_model, &frame, &v_gpu, &options).expect("batch backward");
+        let batched = grads.read_view_twists(ctx).expect("twists");
+        assert_eq!(batched.len(), poses.len());
+        for (b, (got, want)) in batched.iter().zip(&alone).enumerate() {
+            for (name, g, w) in [("left", got.0, want.0), ("right", got.1, want.1)] {
+                let what = format!("{} px tiles, view {b}, {name} twist", tile.pixels());
+                assert_group_close(&format!("{what} ρ"), &g.as_slice()[..3], &w.as_slice()[..3], 0);
+                assert_group_close(&format!("{what} φ"), &g.as_slice()[3..], &w.as_slice()[3..], 0);
+            }
+        }
+        assert_eq!(grads.read_twists(ctx).expect("first view"), batched[0]);
+
+        for refused in [BackwardOptions::ALL, BackwardOptions::sh_only()] {
+            let run = backward.run_into(ctx, &mut grads, &gpu_model, &frame, &v_gpu, &refused);
+            assert!(matches!(run, Err(BackwardError::BatchNeedsPoseOnly { views: 4 })), "{run:?}");
+        }
+        let one_view = GpuImageGradients::upload(ctx, &losses[0], camera.width, camera.height).expect("upload");
+        let run = backward.run_into(ctx, &mut grads, &gpu_model, &frame, &one_view, &options);
+        assert!(matches!(run, Err(BackwardError::FrameSize { .. })), "{run:?}");
+    }
+}

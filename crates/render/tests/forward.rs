@@ -376,7 +376,7 @@ fn chunk_dispatches_follow_the_longest_tile_list() {
 /// is not a whole number of tiles (each view's band is padded to whole tile
 /// rows), a view that shows nothing, and views whose splats run off the top
 /// and the bottom of the image, where a band must not reach into its
-/// neighbours. A batched frame is for reading only.
+/// neighbours. A batched frame has no single image.
 #[test]
 fn a_batch_of_poses_renders_each_as_it_renders_alone() {
     let mut r = rng(13);

@@ -9,8 +9,9 @@ mod common;
 use common::{camera_for, gpu, random_model, random_pose, rng};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-use render::loss::{Exposure, ExposureGradient, GpuLoss, GpuObservation, LossError, LossValues, RenderedPixels};
-use render::{GpuContext, GpuFrame, GpuModel};
+use lie::Vector6;
+use render::loss::{Exposure, ExposureGradient, GpuLoss, GpuLossBatch, GpuObservation, LossError, LossValues, RenderedPixels};
+use render::{read_back, Backward, BackwardOptions, GpuContext, GpuFrame, GpuModel, PixelGradient, Span};
 use splat::gradients::ImageGradients;
 use splat::loss::{LossConfig, Observation};
 use splat::reference::loss::loss;
@@ -538,4 +539,76 @@ fn loss_of_a_gpu_render_matches_the_cpu_loss_of_its_images() {
     assert_matches(&gpu, &cpu_loss(&case, &config, &exposure), "GPU render");
     let v_images = loss.image_gradients().expect("gradients");
     assert_eq!((v_images.width(), v_images.height()), (camera.width, camera.height));
+}
+
+/// The batched loss gives every view of a batch render, each under its own
+/// exposure, the loss and the image gradients that view gets alone, to the
+/// bit, in that view's band of one gradient image; the batched backward of
+/// those gradients gives each view its own twists. A wrong number of
+/// exposures is refused and leaves nothing readable.
+#[test]
+fn a_batch_of_views_gets_the_loss_of_each_view_alone() {
+    let mut guard = gpu();
+    let (ctx, renderer) = &mut *guard;
+    let mut r = rng(23);
+    let model = random_model(&mut r, 3_000, 1);
+    let camera = camera_for(90, 70, 0.6);
+    let poses = [random_pose(&mut r, 0.6), random_pose(&mut r, 0.6), random_pose(&mut r, 0.55)];
+    let exposures = [Exposure::global(1.0, 0.0), Exposure::global(1.2, -0.05), Exposure { scale: [0.9, 1.0, 1.1], offset: [0.02, 0.0, -0.01] }];
+    let settings = RenderSettings { background: [0.2, 0.1, 0.3], ..Default::default() };
+    let gpu_model = GpuModel::upload(ctx, &model).expect("upload model");
+    // The observation: a render at another pose, with depth and a mask.
+    let seen = renderer.render(ctx, &gpu_model, &random_pose(&mut r, 0.6), &camera, &settings).expect("render").read(ctx).expect("read");
+    let depth: Vec<f32> = seen.depth.iter().zip(&seen.alpha).map(|(&d, &a)| if a > 0.5 { d / a } else { 0.0 }).collect();
+    let mask: Vec<bool> = seen.alpha.iter().map(|&a| a > 0.3).collect();
+    let observation =
+        Observation { rgb: &seen.rgb, depth: Some(&depth), mask: Some(&mask), unknown: None, hidden: None, coverage: None };
+    let config = LossConfig { depth_weight: 0.5, ..LossConfig::default() };
+    let backward = Backward::new(ctx);
+    let options = BackwardOptions::pose_only();
+
+    let mut loss = GpuLoss::new(ctx);
+    let observed = loss.upload_observation(ctx, camera.width, camera.height, &observation).expect("upload");
+    let alone: Vec<(LossValues, Vec<PixelGradient>, (Vector6, Vector6))> = poses
+        .iter()
+        .zip(&exposures)
+        .map(|(pose, exposure)| {
+            let frame = renderer.render(ctx, &gpu_model, pose, &camera, &settings).expect("render");
+            let values = loss.evaluate(ctx, RenderedPixels::of_frame(&frame).expect("frame"), &observed, &config, exposure).expect("loss");
+            let v_images = loss.image_gradients().expect("gradients");
+            let count = u64::from(camera.width * camera.height);
+            let pixels = read_back(ctx, &[Span { buffer: v_images.buffer(), first: 0, count }]).expect("read gradients");
+            let twists = backward.run(ctx, &gpu_model, &frame, v_images, &options).expect("backward").read_twists(ctx).expect("twists");
+            (values, pixels, twists)
+        })
+        .collect();
+    assert!(alone.windows(2).all(|w| w[0].0.terms.total != w[1].0.terms.total), "the views differ");
+
+    let mut batch = GpuLossBatch::new(ctx);
+    assert!(matches!(batch.image_gradients(), Err(LossError::NotEvaluated)));
+    let observed = batch.upload_observation(ctx, camera.width, camera.height, &observation).expect("upload");
+    let mut frame = GpuFrame::new(ctx);
+    renderer.render_views_into(ctx, &mut frame, &gpu_model, &poses, &camera, &settings).expect("batch");
+    for _ in 0..2 {
+        // The second evaluation reuses every buffer.
+        let values = batch.evaluate(ctx, &frame, &observed, &config, &exposures).expect("batch loss");
+        let v_images = batch.image_gradients().expect("gradients");
+        let [width, height] = frame.image_size().expect("rendered");
+        assert_eq!((v_images.width(), v_images.height()), (width, height));
+        let twists = backward.run(ctx, &gpu_model, &frame, v_images, &options).expect("backward").read_view_twists(ctx).expect("twists");
+        for (b, (want, got)) in alone.iter().zip(values.iter().zip(&twists)).enumerate() {
+            assert_eq!(got.0, &want.0, "view {b}: loss and exposure gradient");
+            let first = u64::from(b as u32 * frame.view_band_rows() * width);
+            let pixels: Vec<PixelGradient> =
+                read_back(ctx, &[Span { buffer: v_images.buffer(), first, count: want.1.len() as u64 }]).expect("read");
+            assert!(pixels == want.1, "view {b}: image gradients");
+            for (name, g, w) in [("left", got.1 .0, want.2 .0), ("right", got.1 .1, want.2 .1)] {
+                let err = (g - w).norm() / w.norm();
+                assert!(err < 1e-4, "view {b}, {name} twist: relative error {err:.2e}, batch {g:?} alone {w:?}");
+            }
+        }
+    }
+    let refused = batch.evaluate(ctx, &frame, &observed, &config, &exposures[..2]);
+    assert!(matches!(refused, Err(LossError::ExposureCount { exposures: 2, views: 3 })), "{refused:?}");
+    assert!(matches!(batch.image_gradients(), Err(LossError::NotEvaluated)));
 }
