@@ -5,7 +5,9 @@
 //! Adam step; `iteration_crop_render` renders at 128² with the box filter
 //! instead), ten iterations per call, reported per iteration
 //! (each call also crops, uploads and scores the last pose once: ≈ one
-//! forward and loss more); (a) one pose iteration (forward, images to the host, L1 image gradient on
+//! forward and loss more); `iteration_batch4` the pose iteration of four
+//! hypotheses at once through the batched render, loss and backward, next
+//! to the same code with one (`iteration_batch1`); (a) one pose iteration (forward, images to the host, L1 image gradient on
 //! the host and its upload, backward with the twist reduction, twists to the
 //! host) next to the forward alone, on object crops; (b) the "peer" scene that
 //! other 3DGS renderers are timed on (brush): 640×480, forward and forward +
@@ -22,8 +24,11 @@ use rand_chacha::ChaCha8Rng;
 use criterion::Throughput;
 use benches::{object_model, RefineCase};
 use refine::Refiner;
+use render::loss::{Exposure, GpuLossBatch};
 use render::{Backward, BackwardOptions, GpuContext, GpuFrame, GpuGradients, GpuImageGradients, GpuModel, Renderer};
+use splat::adam::AdamConfig;
 use splat::gradients::ImageGradients;
+use splat::loss::Observation;
 use splat::{GaussianModel, RenderSettings};
 
 /// The peer scene: camera at the origin looking down +z, Gaussians in its frustum.
@@ -66,6 +71,73 @@ fn refine_iteration(c: &mut Criterion) {
     group.bench_function("iteration_crop_render/128px/20k", |b| {
         b.iter(|| refiner.refine(&ctx, &frame, model, host, init, &filtered).expect("refine"))
     });
+    group.finish();
+}
+
+/// Hypotheses refined at once in `refine/iteration_batch4`.
+const BATCH_HYPOTHESES: usize = 4;
+
+/// `refine/iteration_batch{1,4}/128px/20k`: the pose iteration of B
+/// hypotheses of one target at once through the batched primitives, ten
+/// iterations per call: one render of the B poses (`render_views_into`) at a
+/// 128² crop where the object spans ≈ 100 px, the L1 + D-SSIM loss of every
+/// view against the one observation (`GpuLossBatch`), the pose-only backward
+/// to each view's twist, one read-back of the B twists, and an Adam step of
+/// each hypothesis on the host. B = 1 is the same code with one pose, so the
+/// ratio of the two is what batching saves. Unlike `refine/iteration`, the
+/// crop is rendered at its own size (no native render and binning: those
+/// take single renders).
+fn refine_batch(c: &mut Criterion) {
+    let ctx = GpuContext::new().expect("no GPU adapter (on lavapipe set WGPU_BACKEND=vulkan)");
+    let mut renderer = Renderer::new(&ctx);
+    let backward = Backward::new(&ctx);
+    let model = GpuModel::upload(&ctx, &object_model(&mut ChaCha8Rng::seed_from_u64(20), 20_000)).expect("upload");
+    let camera = Camera::new(Intrinsics::new(295.0, 295.0, 63.5, 63.5).expect("intrinsics"), 128, 128);
+    let settings = RenderSettings::default();
+    let truth = Se3::new(So3::from_quaternion(0.9, 0.2, -0.3, 0.1).expect("rotation"), Vector3::new(0.0, 0.0, 0.6));
+    let seen = renderer.render(&ctx, &model, &truth, &camera, &settings).expect("render").read(&ctx).expect("read");
+    let mask: Vec<bool> = seen.alpha.iter().map(|&a| a > 0.5).collect();
+    let observation = Observation { rgb: &seen.rgb, depth: None, mask: Some(&mask), unknown: None, hidden: None, coverage: None };
+    let options = refine::RefineOptions::default();
+    // The object phase's rates, translation (ρ) first.
+    let phase = &options.phases[1];
+    let lr = [phase.lr_translation, phase.lr_translation, phase.lr_translation, phase.lr_rotation, phase.lr_rotation, phase.lr_rotation];
+    let adam = AdamConfig { beta1: 0.9, beta2: 0.999, epsilon: 1e-8 };
+    let mut losses = GpuLossBatch::new(&ctx);
+    let observed = losses.upload_observation(&ctx, camera.width, camera.height, &observation).expect("observation");
+    let mut frame = GpuFrame::new(&ctx);
+    let mut grads = GpuGradients::new(&ctx);
+    let starts: Vec<Se3> = (0..BATCH_HYPOTHESES)
+        .map(|k| {
+            let s = if k % 2 == 0 { 1.0 } else { -1.0 };
+            truth.left_perturb(&Vector6::new(0.005 * s, -0.003, 0.01, 0.02 * s, -0.03, 0.01 * (k as f64 + 1.0)))
+        })
+        .collect();
+    let mut group = c.benchmark_group("refine");
+    group.throughput(Throughput::Elements(u64::from(LOOP_ITERATIONS)));
+    for hypotheses in [1, BATCH_HYPOTHESES] {
+        group.bench_function(format!("iteration_batch{hypotheses}/128px/20k"), |b| {
+            b.iter(|| {
+                let mut poses = starts[..hypotheses].to_vec();
+                let mut moments = vec![([0.0f64; 6], [0.0f64; 6]); hypotheses];
+                let exposures = vec![Exposure::default(); hypotheses];
+                for step in 1..=LOOP_ITERATIONS as i32 {
+                    renderer.render_views_into(&ctx, &mut frame, &model, &poses, &camera, &settings).expect("render");
+                    let values = losses.evaluate(&ctx, &frame, &observed, &options.loss, &exposures).expect("loss");
+                    assert!(values.iter().all(|v| v.terms.total.is_finite()));
+                    let v_images = losses.image_gradients().expect("image gradients");
+                    backward.run_into(&ctx, &mut grads, &model, &frame, v_images, &BackwardOptions::pose_only()).expect("backward");
+                    let twists = grads.read_view_twists(&ctx).expect("twists");
+                    let corrections = adam.corrections(step);
+                    for ((pose, (m, v)), (_, right)) in poses.iter_mut().zip(&mut moments).zip(twists) {
+                        let tau = Vector6::from_fn(|i, _| adam.update(&mut m[i], &mut v[i], right[i], lr[i], corrections));
+                        *pose = pose.right_perturb(&tau);
+                    }
+                }
+                poses
+            })
+        });
+    }
     group.finish();
 }
 
@@ -156,6 +228,6 @@ fn peer(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(10).warm_up_time(Duration::from_secs(1)).measurement_time(Duration::from_secs(3));
-    targets = refine_iteration, refine_step, peer
+    targets = refine_iteration, refine_batch, refine_step, peer
 }
 criterion_main!(benches);
