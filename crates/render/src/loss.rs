@@ -487,10 +487,7 @@ impl GpuLoss {
         // Invalidate first: a refused call must not leave the old results readable.
         self.recorded = None;
         let (width, height) = (rendered.width, rendered.height);
-        let v_images = match self.v_images.take() {
-            Some(v) if (v.width(), v.height()) == (width, height) => v,
-            _ => GpuImageGradients::zeros(ctx, width, height)?,
-        };
+        let v_images = reused_or_zeros(ctx, self.v_images.take(), width, height)?;
         let recorded = self.record_to(ctx, encoder, rendered, observed, config, exposure, (v_images.buffer(), 0));
         self.v_images = Some(v_images);
         recorded
@@ -788,10 +785,7 @@ impl GpuLossBatch {
             let kernels = self.losses[0].kernels.clone();
             self.losses.push(GpuLoss::with_kernels(ctx, kernels));
         }
-        let v_images = match self.v_images.take() {
-            Some(v) if (v.width(), v.height()) == (width, height) => v,
-            _ => GpuImageGradients::zeros(ctx, width, height)?,
-        };
+        let v_images = reused_or_zeros(ctx, self.v_images.take(), width, height)?;
         let mut recorded = Ok(());
         ctx.scoped("batch loss", || {
             let mut encoder = ctx.device.create_command_encoder(&Default::default());
@@ -821,6 +815,14 @@ impl GpuLossBatch {
     /// ∂L/∂images of the last evaluation, every view in its band.
     pub fn image_gradients(&self) -> Result<&GpuImageGradients> {
         self.v_images.as_ref().filter(|_| self.evaluated).ok_or(LossError::NotEvaluated)
+    }
+}
+
+/// `old` where it has the size, else a new image of zeros.
+fn reused_or_zeros(ctx: &GpuContext, old: Option<GpuImageGradients>, width: u32, height: u32) -> Result<GpuImageGradients> {
+    match old {
+        Some(v) if (v.width(), v.height()) == (width, height) => Ok(v),
+        _ => Ok(GpuImageGradients::zeros(ctx, width, height)?),
     }
 }
 
