@@ -372,6 +372,7 @@ class Estimator:
         native_render_side: int = 512,
         silhouette_weight: float = 8.0,
         starts: int = 8,
+        refined_starts: int = 1,
     ) -> EstimateResult:
         """Estimates the pose of object ``obj_id`` (its ``model``) in one
         image: the coarse stage's hypotheses, aligned to ``mask`` and scored
@@ -382,8 +383,10 @@ class Estimator:
         cached beside the model's file as ``obj_XXXXXX.templates`` when the
         model was loaded from one), ``"posenet"`` (``posenet``'s NOCS image
         + PnP/RANSAC), or ``"both"``. Each source gives up to ``starts``
-        (1 to 64) distinct hypotheses. The other arguments are those of
-        ``refine``. By default the coarse translation is first fitted to
+        (1 to 64) distinct hypotheses; the stages after ``align`` run from
+        the ``refined_starts`` best-fitting of them (1 to 64), and the
+        answer is the one whose final pose fits the mask best. The other
+        arguments are those of ``refine``. By default the coarse translation is first fitted to
         the mask's silhouette (``align``), and again after the refiner
         (``realign``); ``stages="none"`` returns the best-fitting
         hypothesis.

@@ -159,7 +159,10 @@ impl PyEstimator {
     /// was loaded from one), ``"posenet"`` (``posenet``, a ``PoseNet``
     /// with a head for ``obj_id``: its NOCS image + PnP/RANSAC), or
     /// ``"both"``. Each source gives up to ``starts`` (1 to 64) distinct
-    /// hypotheses. The other arguments are those of ``refine``. By
+    /// hypotheses; the stages after ``align`` run from the
+    /// ``refined_starts`` best-fitting of them (1 to 64), and the answer is
+    /// the one whose final pose fits the mask best. The other arguments
+    /// are those of ``refine``. By
     /// default the coarse translation is first fitted to the mask's
     /// silhouette (``align``), and again after the refiner (``realign``);
     /// ``stages="none"`` returns the best-fitting hypothesis.
@@ -170,7 +173,7 @@ impl PyEstimator {
     /// NoPoseError when no source yields a pose, ValueError for bad input
     /// or an object the net does not know. The GIL is released while it
     /// runs.
-    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=pipeline::SILHOUETTE_WEIGHT, starts=8))]
+    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=pipeline::SILHOUETTE_WEIGHT, starts=8, refined_starts=pipeline::REFINED_STARTS))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -192,13 +195,17 @@ impl PyEstimator {
         native_render_side: u32,
         silhouette_weight: f64,
         starts: usize,
+        refined_starts: usize,
     ) -> PyResult<Bound<'py, PyDict>> {
         let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
-        let options =
+        let mut options =
             pipeline_options(stages, iters, crop_side, refine_occluders, filter_downscale, native_render_side, silhouette_weight)?;
-        if !(1..=64).contains(&starts) {
-            return Err(PyValueError::new_err(format!("starts must be 1 to 64, got {starts}")));
+        for (name, value) in [("starts", starts), ("refined_starts", refined_starts)] {
+            if !(1..=64).contains(&value) {
+                return Err(PyValueError::new_err(format!("{name} must be 1 to 64, got {value}")));
+            }
         }
+        options.refined_starts = refined_starts;
         let source: CoarseSource = coarse.parse().map_err(|e| PyValueError::new_err(format!("coarse: {e}")))?;
         let mut net = match (source, posenet) {
             (CoarseSource::Templates, _) => None,

@@ -483,6 +483,7 @@ def test_estimate_writes_the_nets_provenance_line_once_per_net(estimator, lmo_mo
         (dict(occluders=np.zeros((480, 640), np.float32)), ValueError, r"occluders must be a bool or uint8 numpy array"),
         (dict(coarse="posenet", posenet="net.onnx"), TypeError, r"is not an instance of 'PoseNet'"),
         (dict(starts=0), ValueError, r"starts must be 1 to 64, got 0"),
+        (dict(refined_starts=65), ValueError, r"refined_starts must be 1 to 64, got 65"),
     ],
 )  # fmt: skip
 def test_estimate_bad_input(estimator, lmo_models, posenet, lmo_targets, change, error, message):

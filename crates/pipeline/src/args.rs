@@ -151,6 +151,11 @@ pub struct EstimateArgs {
     /// under them unpunished. Off by default (README: no gain on the demo).
     #[arg(long)]
     pub refine_occluders: bool,
+    /// Of several starts (--init coarse), run the stages after the alignment
+    /// from this many of the best-fitting and keep the answer whose final
+    /// pose fits the mask best (each costs one more refiner run).
+    #[arg(long, default_value_t = crate::REFINED_STARTS as u32, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub refined_starts: u32,
 }
 
 /// A finite weight ≥ 0.
@@ -185,6 +190,7 @@ impl EstimateArgs {
         options.refine.step_adaptation = self.step_adaptation.then(refine::StepAdaptation::default);
         options.icp_starts = self.icp_starts.clone();
         options.refine_occluders = self.refine_occluders;
+        options.refined_starts = self.refined_starts as usize;
         options.refine = options.refine.with_light_schedule(self.light_schedule);
         options
     }

@@ -113,6 +113,11 @@ pub struct PipelineOptions {
     /// 0.50 → 0.38, and R<5° of the refiner from GT + 10°/10 mm 0.75 → 0.69;
     /// on a half-hidden synthetic object it is what keeps the pose.
     pub refine_occluders: bool,
+    /// Of several starts, the stages after the alignment run from this many
+    /// of the best ranked ([`ScoredStart::rank`]) and the answer is the one
+    /// whose final pose fits best ([`Estimate::fit`]); 1: from the best
+    /// ranked only.
+    pub refined_starts: usize,
 }
 
 /// Weight of the depth L1 per metre of depth error. The reference's β =
@@ -157,6 +162,9 @@ pub const LIGHT_SCHEDULE: LightSchedule = LightSchedule::Reference;
 /// a fixed LM-O sample"), at twice the refiner's time.
 pub const REFINE_ITERATIONS: u32 = 60;
 
+/// [`PipelineOptions::refined_starts`] by default.
+pub const REFINED_STARTS: usize = 1;
+
 impl PipelineOptions {
     /// The defaults, but with the reference's translation learning rates
     /// scaled by `scale` instead of [`TRANSLATION_LR_SCALE`].
@@ -176,6 +184,7 @@ impl PipelineOptions {
             icp_starts: IcpStarts { turn_deg: Some(20.0), translation_first: true },
             max_icp_fit_loss: Some(0.02),
             refine_occluders: false,
+            refined_starts: REFINED_STARTS,
         }
         .with_refine_iterations(REFINE_ITERATIONS)
     }
@@ -329,12 +338,33 @@ impl Estimator {
                 scored.push(ScoredStart { init, aligned, fit: window.overlap(rendered, false), colour: window.colour_distance(rendered) });
             }
         }
-        // The first of the best ranked.
-        let k = (1..scored.len()).fold(0, |best, k| if scored[k].rank() > scored[best].rank() { k } else { best });
-        let mut stages = started.swap_remove(k).0;
-        if !scored.is_empty() {
-            stages[0].note = Some(format!("start {} of {}: the best fit", k + 1, scored.len()));
+        // The best ranked first (the first of equals first).
+        let mut order: Vec<usize> = (0..started.len()).collect();
+        order.sort_by(|&a, &b| scored.get(b).map(ScoredStart::rank).partial_cmp(&scored.get(a).map(ScoredStart::rank)).unwrap_or(std::cmp::Ordering::Equal));
+        let candidates = order.len().min(options.refined_starts.max(1));
+        let mut best: Option<Estimate> = None;
+        for &k in &order[..candidates] {
+            let mut stages = std::mem::take(&mut started[k].0);
+            if !scored.is_empty() {
+                stages[0].note = Some(if candidates == 1 {
+                    format!("start {} of {}: the best fit", k + 1, scored.len())
+                } else {
+                    format!("start {} of {}: the best final fit of the {candidates} best ranked", k + 1, scored.len())
+                });
+            }
+            let estimate = self.finish(model, image, &window, stages, options)?;
+            if best.as_ref().is_none_or(|b| estimate.fit > b.fit) {
+                best = Some(estimate);
+            }
         }
+        let mut estimate = best.expect("at least one start");
+        estimate.starts = scored;
+        Ok(estimate)
+    }
+
+    /// The stages after the alignment (ICP, the refiner, the realignment)
+    /// from the last pose of `stages`, and the fit of their answer.
+    fn finish(&mut self, model: &ObjectModel, image: &TargetImage, window: &FitWindow, mut stages: Vec<StageRecord>, options: &PipelineOptions) -> Result<Estimate> {
         let mut pose = stages.last().expect("init is there").cam_from_obj;
         if options.stages.icp {
             let record = self.icp_stage(model, image, pose, options)?;
@@ -369,9 +399,9 @@ impl Estimator {
         // The realignment scored its result with the same fit already.
         let fit = match stages.last() {
             Some(StageRecord { stage: Stage::Realign, loss: Some(loss), .. }) => 1.0 - loss,
-            _ => self.fit_score(model, &window, &pose, true)?,
+            _ => self.fit_score(model, window, &pose, true)?,
         };
-        Ok(Estimate { cam_from_obj: pose, stages, refine, refine_seconds, fit, starts: scored })
+        Ok(Estimate { cam_from_obj: pose, stages, refine, refine_seconds, fit, starts: Vec::new() })
     }
 
     /// The start with its translation scaled along its ray until the model's
@@ -862,6 +892,33 @@ mod tests {
         assert!(single.starts.is_empty() && single.stages[0].note.is_none());
         assert_eq!(single.cam_from_obj, estimator.estimate(&model, &image, Init::Pose(starts[0]), &options).unwrap().cam_from_obj);
         assert!(matches!(estimator.estimate(&model, &image, Init::Starts(Vec::new()), &options), Err(PipelineError::Invalid(_))));
+    }
+
+    #[test]
+    fn with_several_refined_starts_the_best_final_fit_wins() {
+        let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
+        let (model, camera, pose, images) = plate_scene(&mut estimator);
+        let mask: Vec<bool> = images.alpha.iter().map(|&a| a >= 0.5).collect();
+        let rgb = vec![[0.0; 3]; mask.len()];
+        let image = TargetImage { rgb: &rgb, depth_m: None, mask: &mask, occluders: None, camera };
+        // No alignment before the ranking, a realignment after it: the
+        // nearly right start a centimetre and a half aside ranks below one
+        // turned 35° in place, and only its realignment shows it is the better.
+        let aside = Se3::new(So3::exp(&Vector3::new(0.0, 3f64.to_radians(), 0.0)), pose.translation + Vector3::new(0.015, 0.0, 0.0));
+        let turned = Se3::new(So3::exp(&Vector3::new(0.0, 35f64.to_radians(), 0.0)), pose.translation);
+        let starts = vec![aside, turned];
+        let options = |refined_starts| PipelineOptions { stages: Stages { realign: true, ..Stages::none() }, refined_starts, ..PipelineOptions::default() };
+        let one = estimator.estimate(&model, &image, Init::Starts(starts.clone()), &options(1)).unwrap();
+        assert!(one.starts[1].rank() > one.starts[0].rank(), "the turned start must rank first: {:?}", one.starts);
+        assert_eq!(one.stages[0].cam_from_obj, turned);
+        assert_eq!(one.stages[0].note.as_deref(), Some("start 2 of 2: the best fit"));
+        let two = estimator.estimate(&model, &image, Init::Starts(starts.clone()), &options(2)).unwrap();
+        assert_eq!(two.stages[0].cam_from_obj, aside, "{:?}", two.stages[0]);
+        assert_eq!(two.stages[0].note.as_deref(), Some("start 1 of 2: the best final fit of the 2 best ranked"));
+        assert!(two.fit > one.fit + 0.05 && two.fit > 0.95, "final fits {} (two refined) {} (one)", two.fit, one.fit);
+        assert_eq!(two.starts, one.starts, "the ranking is the same");
+        // More refined starts than starts take them all.
+        assert_eq!(estimator.estimate(&model, &image, Init::Starts(starts), &options(5)).unwrap().cam_from_obj, two.cam_from_obj);
     }
 
     fn render_alpha(estimator: &mut Estimator, model: &ObjectModel, pose: &Se3, camera: &Camera) -> Vec<f32> {
