@@ -446,6 +446,13 @@ mod tests {
             let err = run(&[flag.as_str()]).err().map(|e| e.to_string()).unwrap_or_default();
             assert!(err.contains("--silhouette-weight"), "{bad}: {err}");
         }
+        assert_eq!(adapted.refined_starts, crate::REFINED_STARTS);
+        assert_eq!(run(&["--refined-starts", "3"]).unwrap().run.estimate.options(true).refined_starts, 3);
+        for bad in ["0", "65", "two"] {
+            let flag = format!("--refined-starts={bad}");
+            let err = run(&[flag.as_str()]).err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(err.contains("--refined-starts"), "{bad}: {err}");
+        }
     }
 
     #[test]
