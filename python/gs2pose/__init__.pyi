@@ -372,7 +372,7 @@ class Estimator:
         native_render_side: int = 512,
         silhouette_weight: float = 8.0,
         starts: int = 8,
-        refined_starts: int = 1,
+        refined_starts: int = 3,
     ) -> EstimateResult:
         """Estimates the pose of object ``obj_id`` (its ``model``) in one
         image: the coarse stage's hypotheses, aligned to ``mask`` and scored

@@ -1,7 +1,7 @@
 //! `gs2pose demo`, the README's main command, on what `assets/` ships: both
 //! of its passes score at least the README's tables less one target (of 16)
 //! in each column, so a change that loses accuracy on real frames fails here.
-//! About 6 minutes on lavapipe (2 cores).
+//! About 8 minutes on lavapipe (2 cores).
 
 use std::path::{Path, PathBuf};
 
@@ -9,9 +9,10 @@ mod common;
 
 use common::{fresh_dir, gs2pose, path_arg as s};
 
-/// The README's tables (the defaults of 0f1cbe3): ADD(-S), R<5°, R<5° &
-/// t<1 cm, MSSD, MSPD.
-const FULL_PIPELINE: [(&str, f64); 5] = [("ad", 1.0), ("re5", 0.812), ("re5_te1cm", 0.688), ("mssd", 0.938), ("mspd", 0.938)];
+/// The README's tables (the full pipeline at the defaults of 000bdd5's
+/// successor, three refined starts; the refiner alone at those of 0f1cbe3):
+/// ADD(-S), R<5°, R<5° & t<1 cm, MSSD, MSPD.
+const FULL_PIPELINE: [(&str, f64); 5] = [("ad", 0.938), ("re5", 0.875), ("re5_te1cm", 0.688), ("mssd", 0.938), ("mspd", 0.938)];
 const REFINER_ALONE: [(&str, f64); 5] = [("ad", 1.0), ("re5", 0.812), ("re5_te1cm", 0.688), ("mssd", 1.0), ("mspd", 1.0)];
 
 fn overall(json: &Path) -> serde_json::Value {

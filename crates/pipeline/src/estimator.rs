@@ -113,8 +113,9 @@ pub struct PipelineOptions {
     /// 0.50 → 0.38, and R<5° of the refiner from GT + 10°/10 mm 0.75 → 0.69;
     /// on a half-hidden synthetic object it is what keeps the pose.
     pub refine_occluders: bool,
-    /// Of several starts, the stages after the alignment run from this many
-    /// of the best ranked ([`ScoredStart::rank`]) and the answer is the one
+    /// Of several starts, the stages after the alignment (ICP, the refiner,
+    /// the realignment; where none runs, this is 1) run from this many of
+    /// the best ranked ([`ScoredStart::rank`]) and the answer is the one
     /// whose final pose fits best ([`Estimate::fit`]); 1: from the best
     /// ranked only.
     pub refined_starts: usize,
@@ -162,8 +163,13 @@ pub const LIGHT_SCHEDULE: LightSchedule = LightSchedule::Reference;
 /// a fixed LM-O sample"), at twice the refiner's time.
 pub const REFINE_ITERATIONS: u32 = 60;
 
-/// [`PipelineOptions::refined_starts`] by default.
-pub const REFINED_STARTS: usize = 1;
+/// [`PipelineOptions::refined_starts`] by default. On the fixed 74-target
+/// LM-O sample from the coarse stage (every 10th frame, RGB only), refining
+/// the best 1, 2 and 3 of the 8 ranked hypotheses gave ADD(-S) 0.716, 0.797,
+/// 0.824, R<5° & t<1 cm 0.486, 0.608, 0.635 and AR_MSPD 0.859, 0.900, 0.914
+/// (`docs/results/studies.md`, "Refining several hypotheses"), for about as
+/// many refiner runs per target.
+pub const REFINED_STARTS: usize = 3;
 
 impl PipelineOptions {
     /// The defaults, but with the reference's translation learning rates
@@ -341,7 +347,10 @@ impl Estimator {
         // The best ranked first (the first of equals first).
         let mut order: Vec<usize> = (0..started.len()).collect();
         order.sort_by(|&a, &b| scored.get(b).map(ScoredStart::rank).partial_cmp(&scored.get(a).map(ScoredStart::rank)).unwrap_or(std::cmp::Ordering::Equal));
-        let candidates = order.len().min(options.refined_starts.max(1));
+        // Without a stage after the alignment there is nothing new to judge
+        // them by: the rank decides.
+        let stages_after = options.stages.icp || options.stages.refines() || options.stages.realign;
+        let candidates = if stages_after { order.len().min(options.refined_starts.max(1)) } else { 1 };
         let mut best: Option<Estimate> = None;
         for &k in &order[..candidates] {
             let mut stages = std::mem::take(&mut started[k].0);
@@ -918,7 +927,11 @@ mod tests {
         assert!(two.fit > one.fit + 0.05 && two.fit > 0.95, "final fits {} (two refined) {} (one)", two.fit, one.fit);
         assert_eq!(two.starts, one.starts, "the ranking is the same");
         // More refined starts than starts take them all.
-        assert_eq!(estimator.estimate(&model, &image, Init::Starts(starts), &options(5)).unwrap().cam_from_obj, two.cam_from_obj);
+        assert_eq!(estimator.estimate(&model, &image, Init::Starts(starts.clone()), &options(5)).unwrap().cam_from_obj, two.cam_from_obj);
+        // Without a stage after the ranking the rank decides.
+        let unrefined = PipelineOptions { stages: Stages::none(), refined_starts: 2, ..PipelineOptions::default() };
+        let ranked = estimator.estimate(&model, &image, Init::Starts(starts), &unrefined).unwrap();
+        assert_eq!((ranked.cam_from_obj, ranked.stages[0].note.as_deref()), (turned, Some("start 2 of 2: the best fit")));
     }
 
     fn render_alpha(estimator: &mut Estimator, model: &ObjectModel, pose: &Se3, camera: &Camera) -> Vec<f32> {
