@@ -150,7 +150,8 @@ impl PyEstimator {
 
     /// Estimates the pose of object ``obj_id`` (its ``model``) in one
     /// image: the coarse stage's hypotheses, aligned to ``mask`` and scored
-    /// by their silhouette fit, then the stages of ``refine`` from the best.
+    /// by their silhouette fit, then the stages of ``refine`` from the
+    /// ``refined_starts`` best, keeping the best final fit.
     ///
     /// ``coarse``: where the hypotheses come from: ``"templates"`` (views
     /// rendered from ``model``, no trained net; the bank is built at the

@@ -58,7 +58,7 @@ pub struct RunArgs {
     pub coarse: CoarseSource,
     /// With --init coarse: each source gives up to this many distinct
     /// hypotheses; each is aligned to the mask, and the rest of the stages
-    /// run from the one whose silhouette fits it best.
+    /// run from the --refined-starts whose silhouettes fit it best.
     #[arg(long, default_value_t = crate::DEFAULT_COARSE_STARTS as u32, value_parser = clap::value_parser!(u32).range(1..=64))]
     pub coarse_starts: u32,
     /// Viewpoints of a template bank (each turned in-plane --template-turns times).

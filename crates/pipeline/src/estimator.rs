@@ -302,8 +302,10 @@ impl Estimator {
     /// starts (the coarse stage's hypotheses, or [`Init::Starts`]) each is
     /// aligned (when the stages align) and ranked by its silhouette fit to
     /// the mask less a little of its colour distance ([`ScoredStart::rank`]);
-    /// the other stages run from the best one only. No depth, because a
-    /// coarse start's depth is too far off for the depth to judge it.
+    /// the other stages run from the [`PipelineOptions::refined_starts`]
+    /// best ranked, and the one whose answer fits best wins. No depth in the
+    /// ranking, because a coarse start's depth is too far off for the depth
+    /// to judge it.
     pub fn estimate(&mut self, model: &ObjectModel, image: &TargetImage, init: Init, options: &PipelineOptions) -> Result<Estimate> {
         check_image(image)?;
         let starts = match init {
