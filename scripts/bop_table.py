@@ -134,11 +134,39 @@ def ray_split(t, truth):
     return abs(along), across
 
 
+# `ScoredStart::rank` of crates/pipeline/src/estimator.rs: the silhouette fit
+# less START_COLOUR_WEIGHT times the colour distance.
+START_COLOUR_WEIGHT = 0.1
+
+
+def best_ranked_start(entry):
+    """The start the coarse stage ranks first after its alignment (the first
+    of equals first, as the estimator sorts), or None for a single start."""
+    starts = entry.get("starts") or []
+    ranked = sorted(starts, key=lambda s: -(s["fit"] - START_COLOUR_WEIGHT * s["colour"]))
+    return ranked[0] if ranked else None
+
+
 def pose_after(entry, stage):
-    """The log's pose after `stage` (the final one if None), or None."""
+    """The log's pose after `stage` (the final one if None), or None.
+    "ranked" is the best ranked start after the alignment: what a run with
+    `--stages align` answers, read from a run with later stages, whose
+    final answer may have come from another of its refined starts."""
     if stage is None:
         return entry.get("final")
+    if stage == "ranked":
+        start = best_ranked_start(entry)
+        if start is not None:
+            return start["aligned"]
+        stage = "align"
     return next((st for st in entry.get("stages", []) if st["stage"] == stage), None)
+
+
+def score_after(entry, stage):
+    """The CSV score of the pose after `stage`: the start's silhouette fit
+    for "ranked", else the run's."""
+    start = best_ranked_start(entry) if stage == "ranked" else None
+    return start["fit"] if start is not None else entry.get("score", 1.0)
 
 
 def write_stage_csv(path, log, stage):
@@ -148,7 +176,7 @@ def write_stage_csv(path, log, stage):
             pose = pose_after(d, stage)
             if pose:
                 rot, t = " ".join(map(str, pose["R"])), " ".join(map(str, pose["t_mm"]))
-                f.write(f"{scene},{image},{obj},{d.get('score', 1.0)},{rot},{t},-1\n")
+                f.write(f"{scene},{image},{obj},{score_after(d, stage)},{rot},{t},-1\n")
 
 
 def median(xs):
@@ -162,7 +190,8 @@ def main():
     ap.add_argument("--log", required=True)
     ap.add_argument("--frames", help="JSON list of {scene_id, im_id}: score only these images")
     ap.add_argument("--exclude", action="store_true", help="score only the images NOT in --frames")
-    ap.add_argument("--stage", help="score the pose after this stage of the log (e.g. init, align) instead of the CSV's")
+    ap.add_argument("--stage", help="score the pose after this stage of the log (e.g. init, align) instead of the CSV's; "
+                    "'ranked': the best ranked start after the alignment, which is what --stages align answers")
     ap.add_argument("--gs2pose", default="target/release/gs2pose")
     args = ap.parse_args()
 
