@@ -640,6 +640,12 @@ impl GpuFrame {
         }
     }
 
+    /// Where view `view`'s pixels start in the whole image (row-major, its
+    /// band's first row).
+    pub fn view_first_pixel(&self, view: u32) -> u32 {
+        view * self.view_band_rows() * self.camera.map_or(0, |camera| camera.width)
+    }
+
     /// Each view's pose, `ViewPose` in `shaders/render_common.wgsl`.
     pub(crate) fn view_poses(&self) -> &wgpu::Buffer {
         self.view_poses.buffer()
@@ -713,10 +719,9 @@ impl GpuFrame {
     pub fn read_views(&self, ctx: &GpuContext) -> Result<Vec<RenderOutput>> {
         let camera = self.finished()?;
         let (width, height) = (camera.width, camera.height);
-        let band_rows = self.view_band_rows();
         let count = u64::from(width * height);
         let spans: Vec<Span> =
-            (0..self.views).map(|b| Span { buffer: self.pixels.buffer(), first: u64::from(b * band_rows * width), count }).collect();
+            (0..self.views).map(|b| Span { buffer: self.pixels.buffer(), first: u64::from(self.view_first_pixel(b)), count }).collect();
         let pixels: Vec<Pixel> = read_back(ctx, &spans)?;
         Ok(pixels.chunks_exact(count as usize).map(|view| render_output(width, height, view)).collect())
     }

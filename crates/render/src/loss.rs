@@ -186,8 +186,7 @@ impl<'a> RenderedPixels<'a> {
         if view >= frame.views() {
             return Err(LossError::NoView { view, views: frame.views() });
         }
-        let first = view * frame.view_band_rows() * camera.width;
-        Self::at(frame.pixels(), first, camera.width, camera.height)
+        Self::at(frame.pixels(), frame.view_first_pixel(view), camera.width, camera.height)
     }
 
     /// Any buffer in the `Pixel` layout, at least `44·width·height` bytes.
@@ -490,7 +489,7 @@ impl GpuLoss {
         let v_images = reused_or_zeros(ctx, self.v_images.take(), width, height)?;
         let recorded = self.record_to(ctx, encoder, rendered, observed, config, exposure, (v_images.buffer(), 0));
         self.v_images = Some(v_images);
-        recorded
+        recorded.map(|_| ())
     }
 
     /// [`Self::record`] with ∂L/∂images written to `v_images` from pixel
@@ -506,7 +505,7 @@ impl GpuLoss {
         config: &LossConfig,
         exposure: &Exposure,
         (v_images, first): (&wgpu::Buffer, u32),
-    ) -> Result<()> {
+    ) -> Result<Recorded> {
         self.recorded = None;
         let (width, height) = (rendered.width, rendered.height);
         if (width, height) != (observed.width, observed.height) {
@@ -580,13 +579,14 @@ impl GpuLoss {
         self.record_sum(ctx, &mut pass, n, slot::V_SCALE as u32, PARTIAL_PLANES);
         drop(pass);
 
-        self.recorded = Some(Recorded {
+        let recorded = Recorded {
             ssim_pixels: observed.known_pixels,
             l1_weight: config.l1_weight,
             depth_weight: config.depth_weight,
             silhouette_weight: config.silhouette_weight,
-        });
-        Ok(())
+        };
+        self.recorded = Some(recorded);
+        Ok(recorded)
     }
 
     /// Records, submits and reads back: the loss of `rendered` against
@@ -786,30 +786,28 @@ impl GpuLossBatch {
             self.losses.push(GpuLoss::with_kernels(ctx, kernels));
         }
         let v_images = reused_or_zeros(ctx, self.v_images.take(), width, height)?;
-        let mut recorded = Ok(());
+        let mut recorded = Ok(Vec::new());
         ctx.scoped("batch loss", || {
             let mut encoder = ctx.device.create_command_encoder(&Default::default());
-            recorded = (0..views).zip(&mut self.losses).zip(exposures).try_for_each(|((view, loss), exposure)| {
-                let rendered = RenderedPixels::of_view(frame, view)?;
-                loss.record_to(ctx, &mut encoder, rendered, observed, config, exposure, (v_images.buffer(), rendered.first))
-            });
+            recorded = (0..views)
+                .zip(&mut self.losses)
+                .zip(exposures)
+                .map(|((view, loss), exposure)| {
+                    let rendered = RenderedPixels::of_view(frame, view)?;
+                    loss.record_to(ctx, &mut encoder, rendered, observed, config, exposure, (v_images.buffer(), rendered.first))
+                })
+                .collect::<Result<Vec<_>>>();
             if recorded.is_ok() {
                 ctx.queue.submit([encoder.finish()]);
             }
             Ok(())
         })?;
         self.v_images = Some(v_images);
-        recorded?;
-        let losses = &self.losses[..views as usize];
-        let spans: Vec<Span> = losses.iter().map(GpuLoss::sums_span).collect();
+        let recorded = recorded?;
+        let spans: Vec<Span> = self.losses[..views as usize].iter().map(GpuLoss::sums_span).collect();
         let sums: Vec<f32> = read_back(ctx, &spans)?;
-        let values = losses
-            .iter()
-            .zip(sums.chunks_exact(slot::COUNT))
-            .map(|(loss, sums)| Ok(values_from_sums(&loss.recorded.ok_or(LossError::NotEvaluated)?, sums)))
-            .collect::<Result<Vec<_>>>()?;
         self.evaluated = true;
-        Ok(values)
+        Ok(recorded.iter().zip(sums.chunks_exact(slot::COUNT)).map(|(recorded, sums)| values_from_sums(recorded, sums)).collect())
     }
 
     /// ∂L/∂images of the last evaluation, every view in its band.

@@ -550,7 +550,7 @@ fn a_batch_of_poses_gets_the_twists_of_each_pose_alone() {
         // Each view's gradients in its band's rows, random values in the padding.
         let mut mosaic = random_linear_loss(&mut r, width, height);
         for (b, v) in losses.iter().enumerate() {
-            let first = (b as u32 * band * width) as usize;
+            let first = frame.view_first_pixel(b as u32) as usize;
             let n = v.depth.len();
             mosaic.rgb[first..first + n].copy_from_slice(&v.rgb);
             mosaic.depth[first..first + n].copy_from_slice(&v.depth);

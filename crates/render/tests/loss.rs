@@ -598,7 +598,7 @@ fn a_batch_of_views_gets_the_loss_of_each_view_alone() {
         let twists = backward.run(ctx, &gpu_model, &frame, v_images, &options).expect("backward").read_view_twists(ctx).expect("twists");
         for (b, (want, got)) in alone.iter().zip(values.iter().zip(&twists)).enumerate() {
             assert_eq!(got.0, &want.0, "view {b}: loss and exposure gradient");
-            let first = u64::from(b as u32 * frame.view_band_rows() * width);
+            let first = u64::from(frame.view_first_pixel(b as u32));
             let pixels: Vec<PixelGradient> =
                 read_back(ctx, &[Span { buffer: v_images.buffer(), first, count: want.1.len() as u64 }]).expect("read");
             assert!(pixels == want.1, "view {b}: image gradients");
