@@ -373,6 +373,7 @@ class Estimator:
         silhouette_weight: float = 8.0,
         starts: int = 8,
         refined_starts: int = 3,
+        confident_lead: Optional[float] = 0.03,
     ) -> EstimateResult:
         """Estimates the pose of object ``obj_id`` (its ``model``) in one
         image: the coarse stage's hypotheses, aligned to ``mask`` and scored
@@ -386,7 +387,9 @@ class Estimator:
         + PnP/RANSAC), or ``"both"``. Each source gives up to ``starts``
         (1 to 64) distinct hypotheses; the stages after ``align`` run from
         the ``refined_starts`` best-fitting of them (1 to 64), and the
-        answer is the one whose final pose fits the mask best. The other
+        answer is the one whose final pose fits the mask best; where the
+        best ranked leads the second by ``confident_lead`` or more
+        (``None``: never) it is refined alone. The other
         arguments are those of ``refine``. By default the coarse translation is first fitted to
         the mask's silhouette (``align``), and again after the refiner
         (``realign``); ``stages="none"`` returns the best-fitting

@@ -162,7 +162,9 @@ impl PyEstimator {
     /// ``"both"``. Each source gives up to ``starts`` (1 to 64) distinct
     /// hypotheses; the stages after ``align`` run from the
     /// ``refined_starts`` best-fitting of them (1 to 64), and the answer is
-    /// the one whose final pose fits the mask best. The other arguments
+    /// the one whose final pose fits the mask best; where the best ranked
+    /// leads the second by ``confident_lead`` or more (``None``: never) it
+    /// is refined alone. The other arguments
     /// are those of ``refine``. By
     /// default the coarse translation is first fitted to the mask's
     /// silhouette (``align``), and again after the refiner (``realign``);
@@ -174,7 +176,7 @@ impl PyEstimator {
     /// NoPoseError when no source yields a pose, ValueError for bad input
     /// or an object the net does not know. The GIL is released while it
     /// runs.
-    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=pipeline::SILHOUETTE_WEIGHT, starts=8, refined_starts=pipeline::REFINED_STARTS))]
+    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=pipeline::SILHOUETTE_WEIGHT, starts=8, refined_starts=pipeline::REFINED_STARTS, confident_lead=Some(pipeline::CONFIDENT_LEAD)))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -197,6 +199,7 @@ impl PyEstimator {
         silhouette_weight: f64,
         starts: usize,
         refined_starts: usize,
+        confident_lead: Option<f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
         let mut options =
@@ -207,6 +210,10 @@ impl PyEstimator {
             }
         }
         options.refined_starts = refined_starts;
+        if let Some(lead) = confident_lead.filter(|lead| !(lead.is_finite() && *lead >= 0.0)) {
+            return Err(PyValueError::new_err(format!("confident_lead must be a finite number ≥ 0 or None, got {lead}")));
+        }
+        options.confident_lead = confident_lead;
         let source: CoarseSource = coarse.parse().map_err(|e| PyValueError::new_err(format!("coarse: {e}")))?;
         let mut net = match (source, posenet) {
             (CoarseSource::Templates, _) => None,

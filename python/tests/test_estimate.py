@@ -484,6 +484,8 @@ def test_estimate_writes_the_nets_provenance_line_once_per_net(estimator, lmo_mo
         (dict(coarse="posenet", posenet="net.onnx"), TypeError, r"is not an instance of 'PoseNet'"),
         (dict(starts=0), ValueError, r"starts must be 1 to 64, got 0"),
         (dict(refined_starts=65), ValueError, r"refined_starts must be 1 to 64, got 65"),
+        (dict(confident_lead=-0.5), ValueError, r"confident_lead must be a finite number ≥ 0 or None, got -0.5"),
+        (dict(confident_lead=float("nan")), ValueError, r"confident_lead must be a finite number ≥ 0 or None, got NaN"),
     ],
 )  # fmt: skip
 def test_estimate_bad_input(estimator, lmo_models, posenet, lmo_targets, change, error, message):

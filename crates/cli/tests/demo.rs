@@ -9,10 +9,11 @@ mod common;
 
 use common::{fresh_dir, gs2pose, path_arg as s};
 
-/// The README's tables (the full pipeline at the defaults of d88fe50, three
-/// refined starts; the refiner alone at those of 0f1cbe3):
+/// The README's tables (the full pipeline at the defaults since
+/// `--confident-lead`, three refined starts where the ranking is not clear;
+/// the refiner alone at those of 0f1cbe3):
 /// ADD(-S), R<5°, R<5° & t<1 cm, MSSD, MSPD.
-const FULL_PIPELINE: [(&str, f64); 5] = [("ad", 0.938), ("re5", 0.875), ("re5_te1cm", 0.688), ("mssd", 0.938), ("mspd", 0.938)];
+const FULL_PIPELINE: [(&str, f64); 5] = [("ad", 1.0), ("re5", 0.875), ("re5_te1cm", 0.750), ("mssd", 0.938), ("mspd", 0.938)];
 const REFINER_ALONE: [(&str, f64); 5] = [("ad", 1.0), ("re5", 0.812), ("re5_te1cm", 0.688), ("mssd", 1.0), ("mspd", 1.0)];
 
 fn overall(json: &Path) -> serde_json::Value {

@@ -156,6 +156,21 @@ pub struct EstimateArgs {
     /// pose fits the mask best (each costs one more refiner run).
     #[arg(long, default_value_t = crate::REFINED_STARTS as u32, value_parser = clap::value_parser!(u32).range(1..=64))]
     pub refined_starts: u32,
+    /// Refine only the best-fitting start where its rank leads the second's
+    /// by at least this (`off`: always --refined-starts).
+    #[arg(long, default_value = "0.03", value_name = "LEAD|off", value_parser = lead_or_off)]
+    pub confident_lead: LeadOrOff,
+}
+
+/// `--confident-lead`: a finite lead ≥ 0, or none.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LeadOrOff(pub Option<f64>);
+
+fn lead_or_off(s: &str) -> Result<LeadOrOff, String> {
+    if s == "off" {
+        return Ok(LeadOrOff(None));
+    }
+    non_negative(s).map(|lead| LeadOrOff(Some(lead))).map_err(|e| format!("{e} (or `off`)"))
 }
 
 /// A finite weight ≥ 0.
@@ -191,6 +206,7 @@ impl EstimateArgs {
         options.icp_starts = self.icp_starts.clone();
         options.refine_occluders = self.refine_occluders;
         options.refined_starts = self.refined_starts as usize;
+        options.confident_lead = self.confident_lead.0;
         options.refine = options.refine.with_light_schedule(self.light_schedule);
         options
     }
@@ -452,6 +468,13 @@ mod tests {
             let flag = format!("--refined-starts={bad}");
             let err = run(&[flag.as_str()]).err().map(|e| e.to_string()).unwrap_or_default();
             assert!(err.contains("--refined-starts"), "{bad}: {err}");
+        }
+        assert_eq!(adapted.confident_lead, Some(crate::CONFIDENT_LEAD));
+        let lead = |value: &str| run(&[format!("--confident-lead={value}").as_str()]).map(|c| c.run.estimate.options(true).confident_lead);
+        assert_eq!((lead("0.1").unwrap(), lead("off").unwrap()), (Some(0.1), None));
+        for bad in ["-0.1", "nan", "inf", "none"] {
+            let err = lead(bad).err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(err.contains("--confident-lead") && err.contains("off"), "{bad}: {err}");
         }
     }
 

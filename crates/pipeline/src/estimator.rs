@@ -119,6 +119,11 @@ pub struct PipelineOptions {
     /// whose final pose fits best ([`Estimate::fit`]); 1: from the best
     /// ranked only.
     pub refined_starts: usize,
+    /// Only the best ranked start is refined when its rank leads the
+    /// second's by at least this much ([`ScoredStart::rank`]): a clear
+    /// ranking is seldom overturned by refining the others. `None`: always
+    /// [`Self::refined_starts`].
+    pub confident_lead: Option<f64>,
 }
 
 /// Weight of the depth L1 per metre of depth error. The reference's β =
@@ -171,6 +176,16 @@ pub const REFINE_ITERATIONS: u32 = 60;
 /// many refiner runs per target.
 pub const REFINED_STARTS: usize = 3;
 
+/// [`PipelineOptions::confident_lead`] by default. On the 74-target LM-O
+/// sample, against three refined starts everywhere, a lead of 0.03 left
+/// 23 targets with one refiner run (2.38 runs per target instead of 3) and
+/// no column lower (ADD(-S) 0.824 → 0.838, AR_MSSD 0.805 → 0.809, AR_MSPD
+/// 0.914 equal); 0.005–0.05 tried, 0.02 and less lowered AR. On the 71
+/// targets of the first fifth of the frames outside the sample: 2.15 runs
+/// per target, AR_MSSD 0.777 → 0.775, the rest equal (`docs/results/studies.md`,
+/// "Refining one start where the ranking is clear").
+pub const CONFIDENT_LEAD: f64 = 0.03;
+
 impl PipelineOptions {
     /// The defaults, but with the reference's translation learning rates
     /// scaled by `scale` instead of [`TRANSLATION_LR_SCALE`].
@@ -191,6 +206,7 @@ impl PipelineOptions {
             max_icp_fit_loss: Some(0.02),
             refine_occluders: false,
             refined_starts: REFINED_STARTS,
+            confident_lead: Some(CONFIDENT_LEAD),
         }
         .with_refine_iterations(REFINE_ITERATIONS)
     }
@@ -303,7 +319,9 @@ impl Estimator {
     /// aligned (when the stages align) and ranked by its silhouette fit to
     /// the mask less a little of its colour distance ([`ScoredStart::rank`]);
     /// the other stages run from the [`PipelineOptions::refined_starts`]
-    /// best ranked, and the one whose answer fits best wins. No depth in the
+    /// best ranked (from the best alone where it leads by
+    /// [`PipelineOptions::confident_lead`]), and the one whose answer fits
+    /// best wins. No depth in the
     /// ranking, because a coarse start's depth is too far off for the depth
     /// to judge it.
     pub fn estimate(&mut self, model: &ObjectModel, image: &TargetImage, init: Init, options: &PipelineOptions) -> Result<Estimate> {
@@ -352,12 +370,21 @@ impl Estimator {
         // Without a stage after the alignment there is nothing new to judge
         // them by: the rank decides.
         let stages_after = options.stages.icp || options.stages.refines() || options.stages.realign;
-        let candidates = if stages_after { order.len().min(options.refined_starts.max(1)) } else { 1 };
+        let wanted = if stages_after { order.len().min(options.refined_starts.max(1)) } else { 1 };
+        // NaN (no ranking) is no lead.
+        let lead = match order[..] {
+            [first, second, ..] if !scored.is_empty() => scored[first].rank() - scored[second].rank(),
+            _ => f64::NAN,
+        };
+        let confident = wanted > 1 && options.confident_lead.is_some_and(|min| lead >= min);
+        let candidates = if confident { 1 } else { wanted };
         let mut best: Option<Estimate> = None;
         for &k in &order[..candidates] {
             let mut stages = std::mem::take(&mut started[k].0);
             if !scored.is_empty() {
-                stages[0].note = Some(if candidates == 1 {
+                stages[0].note = Some(if confident {
+                    format!("start {} of {}: the best fit, {lead:.3} ahead of the next (refined alone)", k + 1, scored.len())
+                } else if candidates == 1 {
                     format!("start {} of {}: the best fit", k + 1, scored.len())
                 } else {
                     format!("start {} of {}: the best final fit of the {candidates} best ranked", k + 1, scored.len())
@@ -918,7 +945,12 @@ mod tests {
         let aside = Se3::new(So3::exp(&Vector3::new(0.0, 3f64.to_radians(), 0.0)), pose.translation + Vector3::new(0.015, 0.0, 0.0));
         let turned = Se3::new(So3::exp(&Vector3::new(0.0, 35f64.to_radians(), 0.0)), pose.translation);
         let starts = vec![aside, turned];
-        let options = |refined_starts| PipelineOptions { stages: Stages { realign: true, ..Stages::none() }, refined_starts, ..PipelineOptions::default() };
+        let options = |refined_starts| PipelineOptions {
+            stages: Stages { realign: true, ..Stages::none() },
+            refined_starts,
+            confident_lead: None,
+            ..PipelineOptions::default()
+        };
         let one = estimator.estimate(&model, &image, Init::Starts(starts.clone()), &options(1)).unwrap();
         assert!(one.starts[1].rank() > one.starts[0].rank(), "the turned start must rank first: {:?}", one.starts);
         assert_eq!(one.stages[0].cam_from_obj, turned);
@@ -932,8 +964,19 @@ mod tests {
         assert_eq!(estimator.estimate(&model, &image, Init::Starts(starts.clone()), &options(5)).unwrap().cam_from_obj, two.cam_from_obj);
         // Without a stage after the ranking the rank decides.
         let unrefined = PipelineOptions { stages: Stages::none(), refined_starts: 2, ..PipelineOptions::default() };
-        let ranked = estimator.estimate(&model, &image, Init::Starts(starts), &unrefined).unwrap();
+        let ranked = estimator.estimate(&model, &image, Init::Starts(starts.clone()), &unrefined).unwrap();
         assert_eq!((ranked.cam_from_obj, ranked.stages[0].note.as_deref()), (turned, Some("start 2 of 2: the best fit")));
+
+        // A lead at least `confident_lead` refines the best ranked alone;
+        // a lead short of it refines both, as without the rule.
+        let lead = one.starts[1].rank() - one.starts[0].rank();
+        let with_lead = |min: f64| PipelineOptions { confident_lead: Some(min), ..options(2) };
+        let alone = estimator.estimate(&model, &image, Init::Starts(starts.clone()), &with_lead(lead)).unwrap();
+        assert_eq!(alone.cam_from_obj, one.cam_from_obj, "the best ranked alone, as with one refined start");
+        let note = alone.stages[0].note.as_deref().unwrap_or_default();
+        assert_eq!(note, format!("start 2 of 2: the best fit, {lead:.3} ahead of the next (refined alone)"));
+        let both = estimator.estimate(&model, &image, Init::Starts(starts), &with_lead(lead * 1.01)).unwrap();
+        assert_eq!(both.cam_from_obj, two.cam_from_obj, "a smaller lead refines both");
     }
 
     fn render_alpha(estimator: &mut Estimator, model: &ObjectModel, pose: &Se3, camera: &Camera) -> Vec<f32> {
