@@ -56,9 +56,16 @@ def main():
     ap.add_argument("--one", required=True, help="folder of the --refined-starts 1 run's CSV and log")
     ap.add_argument("--many", required=True, help="folder of the --refined-starts N --confident-lead off run's")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--frames", help="JSON list of {scene_id, im_id}: only these images of the N-start run")
     args = ap.parse_args()
     header, one_rows, one_log = read_run(args.one)
     _, many_rows, many_log = read_run(args.many)
+    if args.frames:
+        try:
+            chosen = {(d["scene_id"], d["im_id"]) for d in json.load(open(args.frames))}
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            fail(args.frames, e)
+        many_log = {k: d for k, d in many_log.items() if k[:2] in chosen}
     rows, log, alone, missing = [], [], 0, 0
     for key, entry in sorted(many_log.items()):
         if key not in one_log or key not in one_rows or key not in many_rows:
