@@ -265,6 +265,19 @@ class StartRecord(TypedDict):
     deviations, over the pixels of both the mask and the silhouette."""
     rank: float
     """``fit`` − 0.1 · ``colour``: the start of highest rank goes on."""
+    refined: Optional[RefinedRecord]
+    """Where the stages after ``align`` took it, if it was one of the
+    refined starts; None otherwise."""
+
+class RefinedRecord(TypedDict):
+    """The answer of the stages after ``align`` from one start."""
+
+    cam_from_obj: _F64
+    """(4, 4) float64, t in mm."""
+    fit: float
+    """Its ``score``: the estimate is the refined start of best fit."""
+    seconds: float
+    """Wall time of those stages."""
 
 class EstimateResult(TypedDict):
     cam_from_obj: _F64

@@ -485,6 +485,17 @@ fn estimate_dict<'py>(py: Python<'py>, estimate: &Estimate) -> PyResult<Bound<'p
         item.set_item("fit", start.fit)?;
         item.set_item("colour", start.colour)?;
         item.set_item("rank", start.rank())?;
+        let refined = start
+            .refined
+            .map(|r| -> PyResult<_> {
+                let refined = PyDict::new(py);
+                refined.set_item("cam_from_obj", matrix_to_numpy(py, &matrix_mm(&r.cam_from_obj)))?;
+                refined.set_item("fit", r.fit)?;
+                refined.set_item("seconds", r.seconds)?;
+                Ok(refined)
+            })
+            .transpose()?;
+        item.set_item("refined", refined)?;
         starts.append(item)?;
     }
     result.set_item("starts", starts)?;

@@ -413,6 +413,13 @@ def test_estimate_refines_from_the_coarse_pose(estimator, lmo_models, lmo_target
     np.testing.assert_array_equal(stages[-1]["cam_from_obj"], result["cam_from_obj"])
     assert not np.array_equal(result["cam_from_obj"], coarse_only["cam_from_obj"]), "the refiner should move the pose"
     assert 0 < result["score"] < 1 and result["refine_seconds"] > 0
+    # The refined starts (the best alone where it leads clearly, else three)
+    # record their answers; the estimate is the one of best fit.
+    refined = [s["refined"] for s in result["starts"] if s["refined"] is not None]
+    assert len(refined) in (1, 3)
+    best = max(refined, key=lambda r: r["fit"])
+    np.testing.assert_array_equal(best["cam_from_obj"], result["cam_from_obj"])
+    assert best["fit"] == result["score"] and all(r["seconds"] > 0 for r in refined)
 
 
 def test_the_best_fitting_start_goes_on(estimator, lmo_models, lmo_targets):
@@ -435,6 +442,7 @@ def test_the_best_fitting_start_goes_on(estimator, lmo_models, lmo_targets):
         np.testing.assert_array_equal(init["cam_from_obj"], starts[best]["init"])
         np.testing.assert_array_equal(align["cam_from_obj"], starts[best]["aligned"])
         assert init["note"] == f"start {best + 1} of 4: the best fit"
+        assert all(s["refined"] is None for s in starts), "nothing ran after the alignment"
 
 
 def test_both_sources_give_the_templates_and_the_nets_hypotheses(estimator, lmo_models, lmo_targets, posenet):

@@ -261,6 +261,20 @@ pub struct ScoredStart {
     /// ([`colour_distance`]): what tells a view from its mirror twin,
     /// whose silhouettes fit alike.
     pub colour: f64,
+    /// Where the stages after the alignment took it, when it was one of
+    /// the refined starts (the estimate is the one of best `fit`).
+    pub refined: Option<RefinedStart>,
+}
+
+/// The answer of the stages after the alignment from one start.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RefinedStart {
+    /// Metres.
+    pub cam_from_obj: Se3,
+    /// [`Estimate::fit`] of `cam_from_obj`.
+    pub fit: f64,
+    /// Wall time of those stages.
+    pub seconds: f64,
 }
 
 impl ScoredStart {
@@ -361,7 +375,13 @@ impl Estimator {
             for (&init, (stages, rendered)) in starts.iter().zip(&started) {
                 let rendered = rendered.as_ref().expect("every start rendered");
                 let aligned = stages.last().expect("init is there").cam_from_obj;
-                scored.push(ScoredStart { init, aligned, fit: window.overlap(rendered, false), colour: window.colour_distance(rendered) });
+                scored.push(ScoredStart {
+                    init,
+                    aligned,
+                    fit: window.overlap(rendered, false),
+                    colour: window.colour_distance(rendered),
+                    refined: None,
+                });
             }
         }
         // The best ranked first (the first of equals first).
@@ -390,7 +410,12 @@ impl Estimator {
                     format!("start {} of {}: the best final fit of the {candidates} best ranked", k + 1, scored.len())
                 });
             }
+            let finish_started = Instant::now();
             let estimate = self.finish(model, image, &window, stages, options)?;
+            if let Some(start) = scored.get_mut(k).filter(|_| stages_after) {
+                let seconds = finish_started.elapsed().as_secs_f64();
+                start.refined = Some(RefinedStart { cam_from_obj: estimate.cam_from_obj, fit: estimate.fit, seconds });
+            }
             if best.as_ref().is_none_or(|b| estimate.fit > b.fit) {
                 best = Some(estimate);
             }
@@ -959,13 +984,21 @@ mod tests {
         assert_eq!(two.stages[0].cam_from_obj, aside, "{:?}", two.stages[0]);
         assert_eq!(two.stages[0].note.as_deref(), Some("start 1 of 2: the best final fit of the 2 best ranked"));
         assert!(two.fit > one.fit + 0.05 && two.fit > 0.95, "final fits {} (two refined) {} (one)", two.fit, one.fit);
-        assert_eq!(two.starts, one.starts, "the ranking is the same");
+        let unrefined = |starts: &[ScoredStart]| starts.iter().map(|s| ScoredStart { refined: None, ..s.clone() }).collect::<Vec<_>>();
+        assert_eq!(unrefined(&two.starts), unrefined(&one.starts), "the ranking is the same");
+        // Each refined start records its answer; the estimate is the best fit of them.
+        let refined: Vec<RefinedStart> = two.starts.iter().filter_map(|s| s.refined).collect();
+        assert_eq!((refined.len(), one.starts.iter().filter(|s| s.refined.is_some()).count()), (2, 1));
+        assert_eq!(two.starts[0].refined.map(|r| (r.cam_from_obj, r.fit)), Some((two.cam_from_obj, two.fit)));
+        assert!(refined.iter().all(|r| r.fit <= two.fit && r.seconds > 0.0), "{refined:?}");
+        assert_eq!(one.starts[1].refined.map(|r| r.cam_from_obj), Some(one.cam_from_obj));
         // More refined starts than starts take them all.
         assert_eq!(estimator.estimate(&model, &image, Init::Starts(starts.clone()), &options(5)).unwrap().cam_from_obj, two.cam_from_obj);
         // Without a stage after the ranking the rank decides.
         let unrefined = PipelineOptions { stages: Stages::none(), refined_starts: 2, ..PipelineOptions::default() };
         let ranked = estimator.estimate(&model, &image, Init::Starts(starts.clone()), &unrefined).unwrap();
         assert_eq!((ranked.cam_from_obj, ranked.stages[0].note.as_deref()), (turned, Some("start 2 of 2: the best fit")));
+        assert!(ranked.starts.iter().all(|s| s.refined.is_none()), "nothing ran after the ranking");
 
         // A lead at least `confident_lead` refines the best ranked alone;
         // a lead short of it refines both, as without the rule.

@@ -469,7 +469,14 @@ fn ok_record(job: &Job, init: &str, estimate: &Estimate, seconds: f64) -> Value 
     record["stages"] = Value::Array(estimate.stages.iter().map(|s| stage_record(s, job.truth.as_ref())).collect());
     if !estimate.starts.is_empty() {
         let start = |s: &ScoredStart| {
-            json!({"init": pose_fields(&s.init, job.truth.as_ref()), "aligned": pose_fields(&s.aligned, job.truth.as_ref()), "fit": s.fit, "colour": s.colour})
+            let mut v = json!({"init": pose_fields(&s.init, job.truth.as_ref()), "aligned": pose_fields(&s.aligned, job.truth.as_ref()), "fit": s.fit, "colour": s.colour});
+            if let Some(refined) = &s.refined {
+                let mut r = pose_fields(&refined.cam_from_obj, job.truth.as_ref());
+                r["fit"] = json!(refined.fit);
+                r["seconds"] = json!(refined.seconds);
+                v["refined"] = r;
+            }
+            v
         };
         record["starts"] = Value::Array(estimate.starts.iter().map(start).collect());
     }
