@@ -139,11 +139,15 @@ def ray_split(t, truth):
 START_COLOUR_WEIGHT = 0.1
 
 
+def start_rank(start):
+    """A log start's `ScoredStart::rank` (higher is better)."""
+    return start["fit"] - START_COLOUR_WEIGHT * start["colour"]
+
+
 def best_ranked_start(entry):
     """The start the coarse stage ranks first after its alignment (the first
     of equals first, as the estimator sorts), or None for a single start."""
-    starts = entry.get("starts") or []
-    ranked = sorted(starts, key=lambda s: -(s["fit"] - START_COLOUR_WEIGHT * s["colour"]))
+    ranked = sorted(entry.get("starts") or [], key=lambda s: -start_rank(s))
     return ranked[0] if ranked else None
 
 

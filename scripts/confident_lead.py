@@ -19,7 +19,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from bop_table import START_COLOUR_WEIGHT, fail  # noqa: E402
+from bop_table import fail, start_rank  # noqa: E402
 
 CSV, LOG = "gs2pose_lmo-test.csv", "log.jsonl"
 
@@ -46,7 +46,7 @@ def read_run(folder):
 
 def lead(entry):
     """How far the best ranked start leads the second (None: a single start)."""
-    ranks = sorted((s["fit"] - START_COLOUR_WEIGHT * s["colour"] for s in entry.get("starts") or []), reverse=True)
+    ranks = sorted((start_rank(s) for s in entry.get("starts") or []), reverse=True)
     return ranks[0] - ranks[1] if len(ranks) > 1 else None
 
 
