@@ -265,9 +265,12 @@ class StartRecord(TypedDict):
     deviations, over the pixels of both the mask and the silhouette."""
     rank: float
     """``fit`` − 0.1 · ``colour``: the start of highest rank goes on."""
+    race_fit: Optional[float]
+    """Its fit after ``race_iterations`` refiner iterations, if it was in
+    the race; None otherwise."""
     refined: Optional[RefinedRecord]
     """Where the stages after ``align`` took it, if it was one of the
-    refined starts; None otherwise."""
+    refined starts and ran to the end; None otherwise."""
 
 class RefinedRecord(TypedDict):
     """The answer of the stages after ``align`` from one start."""
@@ -387,6 +390,8 @@ class Estimator:
         starts: int = 8,
         refined_starts: int = 3,
         confident_lead: Optional[float] = 0.03,
+        race_iterations: Optional[int] = 20,
+        race_margin: float = 0.02,
     ) -> EstimateResult:
         """Estimates the pose of object ``obj_id`` (its ``model``) in one
         image: the coarse stage's hypotheses, aligned to ``mask`` and scored
@@ -402,8 +407,10 @@ class Estimator:
         the ``refined_starts`` best-fitting of them (1 to 64), and the
         answer is the one whose final pose fits the mask best; where the
         best ranked leads the second by ``confident_lead`` or more
-        (``None``: never) it is refined alone. The other
-        arguments are those of ``refine``. By default the coarse translation is first fitted to
+        (``None``: never) it is refined alone. Several refined starts
+        race: each runs ``race_iterations`` refiner iterations, then only
+        those that fit within ``race_margin`` of the best run on (``None``:
+        each runs to the end). The other arguments are those of ``refine``. By default the coarse translation is first fitted to
         the mask's silhouette (``align``), and again after the refiner
         (``realign``); ``stages="none"`` returns the best-fitting
         hypothesis.

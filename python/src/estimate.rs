@@ -164,7 +164,10 @@ impl PyEstimator {
     /// ``refined_starts`` best-fitting of them (1 to 64), and the answer is
     /// the one whose final pose fits the mask best; where the best ranked
     /// leads the second by ``confident_lead`` or more (``None``: never) it
-    /// is refined alone. The other arguments
+    /// is refined alone. Several refined starts race: each runs
+    /// ``race_iterations`` refiner iterations, then only those that fit
+    /// within ``race_margin`` of the best run on (``None``: each runs to
+    /// the end). The other arguments
     /// are those of ``refine``. By
     /// default the coarse translation is first fitted to the mask's
     /// silhouette (``align``), and again after the refiner (``realign``);
@@ -176,7 +179,7 @@ impl PyEstimator {
     /// NoPoseError when no source yields a pose, ValueError for bad input
     /// or an object the net does not know. The GIL is released while it
     /// runs.
-    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=pipeline::SILHOUETTE_WEIGHT, starts=8, refined_starts=pipeline::REFINED_STARTS, confident_lead=Some(pipeline::CONFIDENT_LEAD)))]
+    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=pipeline::SILHOUETTE_WEIGHT, starts=8, refined_starts=pipeline::REFINED_STARTS, confident_lead=Some(pipeline::CONFIDENT_LEAD), race_iterations=pipeline::RACE_ITERATIONS, race_margin=pipeline::RACE_MARGIN))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -200,6 +203,8 @@ impl PyEstimator {
         starts: usize,
         refined_starts: usize,
         confident_lead: Option<f64>,
+        race_iterations: Option<u32>,
+        race_margin: f64,
     ) -> PyResult<Bound<'py, PyDict>> {
         let target = TargetArgs::new(rgb, mask, K, depth, occluders)?;
         let mut options =
@@ -214,6 +219,11 @@ impl PyEstimator {
             return Err(PyValueError::new_err(format!("confident_lead must be a finite number ≥ 0 or None, got {lead}")));
         }
         options.confident_lead = confident_lead;
+        if !(race_margin.is_finite() && race_margin >= 0.0) {
+            return Err(PyValueError::new_err(format!("race_margin must be a finite number ≥ 0, got {race_margin}")));
+        }
+        options.race_iterations = race_iterations;
+        options.race_margin = race_margin;
         let source: CoarseSource = coarse.parse().map_err(|e| PyValueError::new_err(format!("coarse: {e}")))?;
         let mut net = match (source, posenet) {
             (CoarseSource::Templates, _) => None,
@@ -485,6 +495,7 @@ fn estimate_dict<'py>(py: Python<'py>, estimate: &Estimate) -> PyResult<Bound<'p
         item.set_item("fit", start.fit)?;
         item.set_item("colour", start.colour)?;
         item.set_item("rank", start.rank())?;
+        item.set_item("race_fit", start.race_fit)?;
         let refined = start
             .refined
             .map(|r| -> PyResult<_> {

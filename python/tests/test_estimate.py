@@ -404,7 +404,7 @@ def test_templates_give_rigid_poses_on_real_frames_mostly_within_15_degrees(esti
 def test_estimate_refines_from_the_coarse_pose(estimator, lmo_models, lmo_targets):
     ape = next(t for t in lmo_targets if (t["im_id"], t["obj_id"]) == (773, 1))
     coarse_only = coarse_outcome(estimator, lmo_models, ape, ape["mask"])
-    result = estimator.estimate(lmo_models[1], ape["rgb"], ape["mask"], ape["K"], obj_id=1, stages="camera,object", iters=6, crop_side=48)  # fmt: skip
+    result = estimator.estimate(lmo_models[1], ape["rgb"], ape["mask"], ape["K"], obj_id=1, stages="camera,object", iters=6, crop_side=48, race_iterations=3)  # fmt: skip
     stages = result["stages"]
     assert [s["stage"] for s in stages] == ["init", "camera", "object"]
     np.testing.assert_allclose(stages[0]["cam_from_obj"], coarse_only["cam_from_obj"], rtol=0, atol=1e-9)
@@ -413,10 +413,14 @@ def test_estimate_refines_from_the_coarse_pose(estimator, lmo_models, lmo_target
     np.testing.assert_array_equal(stages[-1]["cam_from_obj"], result["cam_from_obj"])
     assert not np.array_equal(result["cam_from_obj"], coarse_only["cam_from_obj"]), "the refiner should move the pose"
     assert 0 < result["score"] < 1 and result["refine_seconds"] > 0
-    # The refined starts (the best alone where it leads clearly, else three)
-    # record their answers; the estimate is the one of best fit.
+    # The refined starts (the best alone where it leads clearly, else the
+    # three raced for 3 iterations and those within 0.02 of the best fit
+    # then) record their answers; the estimate is the one of best fit.
+    raced = [s["race_fit"] for s in result["starts"] if s["race_fit"] is not None]
     refined = [s["refined"] for s in result["starts"] if s["refined"] is not None]
-    assert len(refined) in (1, 3)
+    assert (len(raced), len(refined)) == (0, 1) or (len(raced) == 3 and 1 <= len(refined) <= 3), (raced, refined)
+    finalists = [s["race_fit"] >= max(raced) - 0.02 for s in result["starts"] if s["race_fit"] is not None]
+    assert finalists == [s["refined"] is not None for s in result["starts"] if s["race_fit"] is not None]
     best = max(refined, key=lambda r: r["fit"])
     np.testing.assert_array_equal(best["cam_from_obj"], result["cam_from_obj"])
     assert best["fit"] == result["score"] and all(r["seconds"] > 0 for r in refined)
@@ -494,6 +498,7 @@ def test_estimate_writes_the_nets_provenance_line_once_per_net(estimator, lmo_mo
         (dict(refined_starts=65), ValueError, r"refined_starts must be 1 to 64, got 65"),
         (dict(confident_lead=-0.5), ValueError, r"confident_lead must be a finite number ≥ 0 or None, got -0.5"),
         (dict(confident_lead=float("nan")), ValueError, r"confident_lead must be a finite number ≥ 0 or None, got NaN"),
+        (dict(race_margin=-0.01), ValueError, r"race_margin must be a finite number ≥ 0, got -0.01"),
     ],
 )  # fmt: skip
 def test_estimate_bad_input(estimator, lmo_models, posenet, lmo_targets, change, error, message):

@@ -160,6 +160,15 @@ pub struct EstimateArgs {
     /// by at least this (`off`: always --refined-starts).
     #[arg(long, default_value = "0.03", value_name = "LEAD|off", value_parser = lead_or_off)]
     pub confident_lead: LeadOrOff,
+    /// Of several refined starts, refine each for this many iterations,
+    /// then only those whose pose fits the mask within --race-margin of the
+    /// best on to the end, where the best final fit wins (`off`: each to
+    /// the end).
+    #[arg(long, default_value = "20", value_name = "ITERATIONS|off", value_parser = iterations_or_off)]
+    pub race_iterations: IterationsOrOff,
+    /// See --race-iterations (a fit is 0 to 1).
+    #[arg(long, default_value_t = crate::RACE_MARGIN, value_parser = non_negative)]
+    pub race_margin: f64,
 }
 
 /// `--confident-lead`: a finite lead ≥ 0, or none.
@@ -171,6 +180,17 @@ fn lead_or_off(s: &str) -> Result<LeadOrOff, String> {
         return Ok(LeadOrOff(None));
     }
     non_negative(s).map(|lead| LeadOrOff(Some(lead))).map_err(|e| format!("{e} (or `off`)"))
+}
+
+/// `--race-iterations`: a count of iterations, or none.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IterationsOrOff(pub Option<u32>);
+
+fn iterations_or_off(s: &str) -> Result<IterationsOrOff, String> {
+    if s == "off" {
+        return Ok(IterationsOrOff(None));
+    }
+    s.parse().map(|n| IterationsOrOff(Some(n))).map_err(|e| format!("{e} (a count of iterations, or `off`)"))
 }
 
 /// A finite weight ≥ 0.
@@ -207,6 +227,8 @@ impl EstimateArgs {
         options.refine_occluders = self.refine_occluders;
         options.refined_starts = self.refined_starts as usize;
         options.confident_lead = self.confident_lead.0;
+        options.race_iterations = self.race_iterations.0;
+        options.race_margin = self.race_margin;
         options.refine = options.refine.with_light_schedule(self.light_schedule);
         options
     }
@@ -476,6 +498,16 @@ mod tests {
             let err = lead(bad).err().map(|e| e.to_string()).unwrap_or_default();
             assert!(err.contains("--confident-lead") && err.contains("off"), "{bad}: {err}");
         }
+        assert_eq!(adapted.race_iterations, crate::RACE_ITERATIONS);
+        let race = |value: &str| run(&[format!("--race-iterations={value}").as_str()]).map(|c| c.run.estimate.options(true).race_iterations);
+        assert_eq!((race("10").unwrap(), race("off").unwrap()), (Some(10), None));
+        for bad in ["-1", "2.5", "none"] {
+            let err = race(bad).err().map(|e| e.to_string()).unwrap_or_default();
+            assert!(err.contains("--race-iterations") && err.contains("off"), "{bad}: {err}");
+        }
+        assert_eq!(adapted.race_margin, crate::RACE_MARGIN);
+        assert_eq!(run(&["--race-margin", "0.05"]).unwrap().run.estimate.options(true).race_margin, 0.05);
+        assert!(run(&["--race-margin=-0.1"]).err().map(|e| e.to_string()).unwrap_or_default().contains("--race-margin"));
     }
 
     #[test]

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use icp::IcpOptions;
 use lie::{Camera, Se3};
-use refine::{LightSchedule, ObservedFrame, RefineOptions, RefineResult, Refiner, StageKind};
+use refine::{LightSchedule, ObservedFrame, RefineOptions, RefineResult, RefineRun, Refiner, StageKind};
 use render::GpuContext;
 use splat::RenderOutput;
 use serde::Serialize;
@@ -124,6 +124,13 @@ pub struct PipelineOptions {
     /// ranking is seldom overturned by refining the others. `None`: always
     /// [`Self::refined_starts`].
     pub confident_lead: Option<f64>,
+    /// With several starts to refine, each runs this many refiner
+    /// iterations, then only those whose pose fits within
+    /// [`Self::race_margin`] of the best ([`Estimator::fit_score`]) run on
+    /// to the end, where the best final fit wins. `None`: each runs to the end.
+    pub race_iterations: Option<u32>,
+    /// See [`Self::race_iterations`].
+    pub race_margin: f64,
 }
 
 /// Weight of the depth L1 per metre of depth error. The reference's β =
@@ -186,6 +193,12 @@ pub const REFINED_STARTS: usize = 3;
 /// "Refining one start where the ranking is clear").
 pub const CONFIDENT_LEAD: f64 = 0.03;
 
+/// [`PipelineOptions::race_iterations`] by default.
+pub const RACE_ITERATIONS: Option<u32> = Some(20);
+
+/// [`PipelineOptions::race_margin`] by default.
+pub const RACE_MARGIN: f64 = 0.02;
+
 impl PipelineOptions {
     /// The defaults, but with the reference's translation learning rates
     /// scaled by `scale` instead of [`TRANSLATION_LR_SCALE`].
@@ -207,6 +220,8 @@ impl PipelineOptions {
             refine_occluders: false,
             refined_starts: REFINED_STARTS,
             confident_lead: Some(CONFIDENT_LEAD),
+            race_iterations: RACE_ITERATIONS,
+            race_margin: RACE_MARGIN,
         }
         .with_refine_iterations(REFINE_ITERATIONS)
     }
@@ -261,9 +276,25 @@ pub struct ScoredStart {
     /// ([`colour_distance`]): what tells a view from its mirror twin,
     /// whose silhouettes fit alike.
     pub colour: f64,
+    /// The [`Estimator::fit_score`] of where the refiner had taken it after
+    /// [`PipelineOptions::race_iterations`], when it was in the race.
+    pub race_fit: Option<f64>,
     /// Where the stages after the alignment took it, when it was one of
-    /// the refined starts (the estimate is the one of best `fit`).
+    /// the refined starts and went on to the end (the estimate is the one
+    /// of best `fit`).
     pub refined: Option<RefinedStart>,
+}
+
+/// A start on its way through the stages after the alignment.
+struct Contender<'a> {
+    /// Its records so far, the initial pose first.
+    stages: Vec<StageRecord>,
+    /// Where the last stage left it (metres).
+    pose: Se3,
+    /// The refiner's run from `pose`, where the refiner runs.
+    run: Option<RefineRun<'a>>,
+    /// Wall time spent on it so far.
+    seconds: f64,
 }
 
 /// The answer of the stages after the alignment from one start.
@@ -334,8 +365,9 @@ impl Estimator {
     /// the mask less a little of its colour distance ([`ScoredStart::rank`]);
     /// the other stages run from the [`PipelineOptions::refined_starts`]
     /// best ranked (from the best alone where it leads by
-    /// [`PipelineOptions::confident_lead`]), and the one whose answer fits
-    /// best wins. No depth in the
+    /// [`PipelineOptions::confident_lead`]; those that fall behind early in
+    /// the refiner leave, [`PipelineOptions::race_iterations`]), and the one
+    /// whose answer fits best wins. No depth in the
     /// ranking, because a coarse start's depth is too far off for the depth
     /// to judge it.
     pub fn estimate(&mut self, model: &ObjectModel, image: &TargetImage, init: Init, options: &PipelineOptions) -> Result<Estimate> {
@@ -380,6 +412,7 @@ impl Estimator {
                     aligned,
                     fit: window.overlap(rendered, false),
                     colour: window.colour_distance(rendered),
+                    race_fit: None,
                     refined: None,
                 });
             }
@@ -398,22 +431,62 @@ impl Estimator {
         };
         let confident = wanted > 1 && options.confident_lead.is_some_and(|min| lead >= min);
         let candidates = if confident { 1 } else { wanted };
-        let mut best: Option<Estimate> = None;
+        let observed = ObservedFrame { rgb: image.rgb, depth: image.depth_m, mask: image.mask, occluders: image.occluders, camera: image.camera };
+        let refine_options = options.stages.refines().then(|| RefineOptions {
+            stages: options.stages.refine,
+            occluders_unknown: options.refine_occluders,
+            ..options.refine.clone()
+        });
+        let mut contenders = Vec::new();
         for &k in &order[..candidates] {
-            let mut stages = std::mem::take(&mut started[k].0);
+            let contend_started = Instant::now();
+            let mut contender = self.contend(model, image, &observed, std::mem::take(&mut started[k].0), refine_options.as_ref(), options)?;
+            contender.seconds = contend_started.elapsed().as_secs_f64();
+            contenders.push((k, contender));
+        }
+        // A race as long as the refiner's schedule would only drop finished runs.
+        let schedule = refine_options.as_ref().map_or(0, |o| o.plan().iter().map(|p| p.phase.iterations).sum::<u32>());
+        let race = options.race_iterations.filter(|&n| contenders.len() > 1 && n < schedule);
+        if let Some(iterations) = race {
+            let mut poses = Vec::new();
+            for (_, contender) in &mut contenders {
+                let started = Instant::now();
+                let run = contender.run.as_mut().expect("the refiner runs");
+                self.refiner.advance(&self.ctx, run, iterations)?;
+                poses.push(run.cam_from_obj());
+                contender.seconds += started.elapsed().as_secs_f64();
+            }
+            let fits = self.fit_scores(model, &window, &poses, true)?;
+            for ((k, _), &fit) in contenders.iter().zip(&fits) {
+                if let Some(start) = scored.get_mut(*k) {
+                    start.race_fit = Some(fit);
+                }
+            }
+            let leader = fits.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let mut fits = fits.into_iter();
+            contenders.retain(|_| fits.next().is_some_and(|fit| fit >= leader - options.race_margin));
+        }
+        let finalists = contenders.len();
+        let mut best: Option<Estimate> = None;
+        for (k, mut contender) in contenders {
             if !scored.is_empty() {
-                stages[0].note = Some(if confident {
-                    format!("start {} of {}: the best fit, {lead:.3} ahead of the next (refined alone)", k + 1, scored.len())
-                } else if candidates == 1 {
-                    format!("start {} of {}: the best fit", k + 1, scored.len())
-                } else {
-                    format!("start {} of {}: the best final fit of the {candidates} best ranked", k + 1, scored.len())
+                contender.stages[0].note = Some(match (confident, race) {
+                    (true, _) => format!("start {} of {}: the best fit, {lead:.3} ahead of the next (refined alone)", k + 1, scored.len()),
+                    _ if candidates == 1 => format!("start {} of {}: the best fit", k + 1, scored.len()),
+                    (false, Some(iterations)) => format!(
+                        "start {} of {}: the best final fit of the {finalists} of the {candidates} best ranked within {} of the best fit after {iterations} refiner iterations",
+                        k + 1,
+                        scored.len(),
+                        options.race_margin
+                    ),
+                    (false, None) => format!("start {} of {}: the best final fit of the {candidates} best ranked", k + 1, scored.len()),
                 });
             }
             let finish_started = Instant::now();
-            let estimate = self.finish(model, image, &window, stages, options)?;
+            let seconds_before = contender.seconds;
+            let estimate = self.finish(model, image, &window, contender, options)?;
             if let Some(start) = scored.get_mut(k).filter(|_| stages_after) {
-                let seconds = finish_started.elapsed().as_secs_f64();
+                let seconds = seconds_before + finish_started.elapsed().as_secs_f64();
                 start.refined = Some(RefinedStart { cam_from_obj: estimate.cam_from_obj, fit: estimate.fit, seconds });
             }
             if best.as_ref().is_none_or(|b| estimate.fit > b.fit) {
@@ -425,30 +498,37 @@ impl Estimator {
         Ok(estimate)
     }
 
-    /// The stages after the alignment (ICP, the refiner, the realignment)
-    /// from the last pose of `stages`, and the fit of their answer.
-    fn finish(&mut self, model: &ObjectModel, image: &TargetImage, window: &FitWindow, mut stages: Vec<StageRecord>, options: &PipelineOptions) -> Result<Estimate> {
+    /// ICP from the last pose of `stages` (where it runs), and the
+    /// refiner's run set up from its answer (where the refiner runs).
+    fn contend<'a>(
+        &mut self,
+        model: &'a ObjectModel,
+        image: &TargetImage,
+        observed: &ObservedFrame,
+        mut stages: Vec<StageRecord>,
+        refine_options: Option<&'a RefineOptions>,
+        options: &PipelineOptions,
+    ) -> Result<Contender<'a>> {
         let mut pose = stages.last().expect("init is there").cam_from_obj;
         if options.stages.icp {
             let record = self.icp_stage(model, image, pose, options)?;
             pose = record.cam_from_obj;
             stages.push(record);
         }
+        let run = match refine_options {
+            Some(refine_options) => Some(self.refiner.start(&self.ctx, observed, &model.gpu, &model.host, pose, refine_options)?),
+            None => None,
+        };
+        Ok(Contender { stages, pose, run, seconds: 0.0 })
+    }
+
+    /// The rest of the refiner's run (where it runs) and the realignment,
+    /// and the fit of their answer.
+    fn finish(&mut self, model: &ObjectModel, image: &TargetImage, window: &FitWindow, contender: Contender, options: &PipelineOptions) -> Result<Estimate> {
+        let Contender { mut stages, mut pose, run, .. } = contender;
         let (mut refine, mut refine_seconds) = (None, None);
-        if options.stages.refines() {
-            let observed = ObservedFrame {
-                rgb: image.rgb,
-                depth: image.depth_m,
-                mask: image.mask,
-                occluders: image.occluders,
-                camera: image.camera,
-            };
-            let refine_options = RefineOptions {
-                stages: options.stages.refine,
-                occluders_unknown: options.refine_occluders,
-                ..options.refine.clone()
-            };
-            let result = self.refiner.refine(&self.ctx, &observed, &model.gpu, &model.host, pose, &refine_options)?;
+        if let Some(run) = run {
+            let result = self.refiner.finish(&self.ctx, run)?;
             stages.extend(refine_stage_records(&result));
             pose = result.cam_from_obj;
             refine_seconds = Some(result.elapsed.as_secs_f64());
@@ -1010,6 +1090,56 @@ mod tests {
         assert_eq!(note, format!("start 2 of 2: the best fit, {lead:.3} ahead of the next (refined alone)"));
         let both = estimator.estimate(&model, &image, Init::Starts(starts), &with_lead(lead * 1.01)).unwrap();
         assert_eq!(both.cam_from_obj, two.cam_from_obj, "a smaller lead refines both");
+    }
+
+    #[test]
+    fn a_race_refines_on_only_the_starts_that_fit_within_the_margin() {
+        let mut estimator = Estimator::new(GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)"));
+        let (model, camera, pose, images) = plate_scene(&mut estimator);
+        let mask: Vec<bool> = images.alpha.iter().map(|&a| a >= 0.5).collect();
+        let image = TargetImage { rgb: &images.rgb, depth_m: None, mask: &mask, occluders: None, camera };
+        let aside = Se3::new(So3::exp(&Vector3::new(0.0, 3f64.to_radians(), 0.0)), pose.translation + Vector3::new(0.01, 0.0, 0.0));
+        let turned = Se3::new(So3::exp(&Vector3::new(0.0, 35f64.to_radians(), 0.0)), pose.translation);
+        let starts = vec![aside, turned];
+        let race = |iterations, race_margin| {
+            PipelineOptions {
+                stages: Stages { align: false, icp: false, ..Stages::all() },
+                refined_starts: 2,
+                confident_lead: None,
+                race_iterations: iterations,
+                race_margin,
+                ..PipelineOptions::default()
+            }
+            .with_refine_iterations(12)
+        };
+        let mut estimate = |options: PipelineOptions| estimator.estimate(&model, &image, Init::Starts(starts.clone()), &options).unwrap();
+        let raced = estimate(race(Some(4), 0.0));
+        let fits: Vec<f64> = raced.starts.iter().map(|s| s.race_fit.expect("both starts raced")).collect();
+        let leader = usize::from(fits[1] > fits[0]);
+        let refined: Vec<bool> = raced.starts.iter().map(|s| s.refined.is_some()).collect();
+        assert_eq!(refined, [leader == 0, leader == 1], "only the leader after 4 iterations runs on: fits {fits:?}");
+        assert_eq!(raced.starts[leader].refined.map(|r| (r.cam_from_obj, r.fit)), Some((raced.cam_from_obj, raced.fit)));
+        assert_eq!(raced.stages[0].cam_from_obj, starts[leader]);
+        let note = format!(
+            "start {} of 2: the best final fit of the 1 of the 2 best ranked within 0 of the best fit after 4 refiner iterations",
+            leader + 1
+        );
+        assert_eq!(raced.stages[0].note.as_deref(), Some(note.as_str()));
+        assert_eq!(raced.refine.as_ref().map(|r| r.history.len()), Some(12), "the leader ran all its iterations");
+        // A race as long as the schedule is no race.
+        let long = estimate(race(Some(12), 0.0));
+        assert!(long.starts.iter().all(|s| s.race_fit.is_none() && s.refined.is_some()), "{:?}", long.starts);
+        // A margin both fit within takes both to the end, where the runs
+        // end as they do without a race.
+        let wide = estimate(race(Some(4), 1.0));
+        let off = estimate(race(None, 0.0));
+        assert!(off.starts.iter().all(|s| s.race_fit.is_none()));
+        for (raced, alone) in wide.starts.iter().zip(&off.starts) {
+            let (raced, alone) = (raced.refined.expect("within the margin"), alone.refined.expect("no race"));
+            let degrees = raced.cam_from_obj.rotation.angle_to(&alone.cam_from_obj.rotation).to_degrees();
+            let metres = (raced.cam_from_obj.translation - alone.cam_from_obj.translation).norm();
+            assert!(degrees < 0.01 && metres < 1e-5, "{degrees}° {} mm apart", metres * 1e3);
+        }
     }
 
     fn render_alpha(estimator: &mut Estimator, model: &ObjectModel, pose: &Se3, camera: &Camera) -> Vec<f32> {

@@ -470,6 +470,9 @@ fn ok_record(job: &Job, init: &str, estimate: &Estimate, seconds: f64) -> Value 
     if !estimate.starts.is_empty() {
         let start = |s: &ScoredStart| {
             let mut v = json!({"init": pose_fields(&s.init, job.truth.as_ref()), "aligned": pose_fields(&s.aligned, job.truth.as_ref()), "fit": s.fit, "colour": s.colour});
+            if let Some(fit) = s.race_fit {
+                v["race_fit"] = json!(fit);
+            }
             if let Some(refined) = &s.refined {
                 let mut r = pose_fields(&refined.cam_from_obj, job.truth.as_ref());
                 r["fit"] = json!(refined.fit);

@@ -46,6 +46,16 @@
 //! SH), `light: false` freezes the SH. GS-ICP runs before the refiner, in
 //! the `pipeline` crate.
 //!
+//! # Runs that take turns
+//!
+//! [`Refiner::refine`] is [`Refiner::start`] (the crop cut, the observation
+//! uploaded), [`Refiner::advance`] (iterations up to a count) and
+//! [`Refiner::finish`] (the rest, and the pose of lowest loss) in one.
+//! Several runs may take turns on one refiner, each keeping its own
+//! optimisers, mask and GS-light colours, and end where each would alone
+//! (`tests/light.rs`): the pipeline races its refined starts through the
+//! first iterations and lets only those still in front go on.
+//!
 //! # The crop
 //!
 //! A window larger than [`RefineOptions::max_crop_side`] is compared at that
@@ -79,5 +89,5 @@ pub mod trace;
 pub use crop::{CropWindow, ObservedFrame};
 pub use error::{RefineError, Result};
 pub use options::{LightOptions, MAX_NATIVE_RENDER_SIDE, LightSchedule, OutlierRejection, Perturbation, Phase, PlannedPhase, RefineOptions, StageKind, Stages, StepAdaptation};
-pub use refiner::{IterationRecord, RefineResult, Refiner};
+pub use refiner::{IterationRecord, RefineResult, RefineRun, Refiner};
 pub use trace::{Trace, TraceFrame};

@@ -15,7 +15,7 @@ use splat::{GaussianModel, RenderSettings};
 use crate::adam::{Adam, StepRates};
 use crate::crop::{CroppedObservation, CropWindow, ObservedFrame};
 use crate::error::{RefineError, Result};
-use crate::options::{OutlierRejection, Perturbation, RefineOptions, StageKind};
+use crate::options::{OutlierRejection, Perturbation, Phase, PlannedPhase, RefineOptions, StageKind};
 use crate::trace::{Trace, TraceFrame};
 
 /// One iteration as it was run.
@@ -69,6 +69,11 @@ pub struct Refiner {
     /// GS-light's private copy of the model, whose SH buffer learns; the
     /// caller's model is never written.
     light_model: Option<GpuModel>,
+    /// The run whose model and colours `light_model` holds: runs taking
+    /// turns each put theirs back before they go on.
+    light_owner: Option<u64>,
+    /// The id of the next [`RefineRun`].
+    next_run: u64,
 }
 
 /// The kernels and the buffers of one iteration.
@@ -128,6 +133,8 @@ impl Refiner {
                 binned: false,
             },
             light_model: None,
+            light_owner: None,
+            next_run: 0,
         }
     }
 
@@ -149,6 +156,22 @@ impl Refiner {
         init: Se3,
         options: &RefineOptions,
     ) -> Result<RefineResult> {
+        let run = self.start(ctx, observed, model, host, init, options)?;
+        self.finish(ctx, run)
+    }
+
+    /// [`Self::refine`] set up but no iteration run: the crop cut and the
+    /// observation uploaded. Run it on with [`Self::advance`] and
+    /// [`Self::finish`].
+    pub fn start<'a>(
+        &mut self,
+        ctx: &GpuContext,
+        observed: &ObservedFrame,
+        model: &'a GpuModel,
+        host: &'a GaussianModel,
+        init: Se3,
+        options: &'a RefineOptions,
+    ) -> Result<RefineRun<'a>> {
         let started = Instant::now();
         options.validate()?;
         if !init.matrix().iter().all(|v| v.is_finite()) {
@@ -179,156 +202,293 @@ impl Refiner {
             options.max_crop_side,
             settings.near,
         )?;
-        let mut target = crop.resample(observed, options.filter_downscaled, options.occluders_unknown)?;
+        let target = crop.resample(observed, options.filter_downscaled, options.occluders_unknown)?;
         if !target.mask.iter().any(|&m| m) {
             return Err(RefineError::EmptyMask);
         }
-        let gpu = &mut self.gpu;
-        let mut observation = gpu.upload(ctx, &crop, &target)?;
-
-        let mut exposure = ExposureParams { log_scale: 0.0, offset: 0.0, adam: Adam::new(2) };
-        let mut current = Candidate { cam_from_obj: init, loss: f64::INFINITY, exposure: exposure.exposure() };
-        let mut best = current;
-        let mut history = Vec::new();
-        let mut stages_run: Vec<StageKind> = Vec::new();
-        let mut trace = (!options.trace_iterations.is_empty()).then(|| Trace {
+        let observation = self.gpu.upload(ctx, &crop, &target)?;
+        let exposure = ExposureParams { log_scale: 0.0, offset: 0.0, adam: Adam::new(2) };
+        let current = Candidate { cam_from_obj: init, loss: f64::INFINITY, exposure: exposure.exposure() };
+        let trace = (!options.trace_iterations.is_empty()).then(|| Trace {
             width: crop.camera.width,
             height: crop.camera.height,
             observed: target.rgb.clone(),
             frames: Vec::new(),
         });
-        let mut rejected_pixels = 0;
-        let mut iteration = 0u32;
-        let mut diverged = false;
+        self.next_run += 1;
+        Ok(RefineRun {
+            id: self.next_run,
+            model,
+            host,
+            options,
+            busy: started.elapsed(),
+            crop,
+            target,
+            observation,
+            exposure,
+            current,
+            best: current,
+            history: Vec::new(),
+            stages_run: Vec::new(),
+            trace,
+            rejected_pixels: 0,
+            iteration: 0,
+            diverged: false,
+            light: None,
+            plan: options.plan(),
+            phase: 0,
+            in_phase: None,
+        })
+    }
 
-        // What GS-light has learned carries over into a following light phase.
-        let mut light: Option<LightState> = None;
-        'phases: for planned in options.plan() {
-            if stages_run.last() != Some(&planned.stage()) {
-                stages_run.push(planned.stage());
-            }
-            if !planned.learns_light {
-                light = None;
-            } else if light.is_none() {
-                light = Some(start_light(ctx, &mut self.light_model, host)?);
-            }
-            let mut pose_adam = Adam::new(6);
-            // The twist is (ρ, φ): translation first.
-            let phase_rates: Vec<f64> = [planned.phase.lr_translation; 3].into_iter().chain([planned.phase.lr_rotation; 3]).collect();
-            let mut rates = StepRates::new(phase_rates.clone());
-            for _ in 0..planned.phase.iterations {
-                let iteration_started = Instant::now();
-                let render_model = match (&light, &self.light_model) {
-                    (Some(_), Some(copy)) => copy,
-                    _ => model,
-                };
-                current.exposure = exposure.exposure();
-                let values = gpu.evaluate(ctx, render_model, &current, &crop, &observation, options)?;
-                current.loss = values.terms.total;
-                if !current.loss.is_finite() {
-                    diverged = true;
-                    break 'phases;
-                }
-                if current.loss < best.loss {
-                    best = current;
-                }
-                if let Some(trace) = trace.as_mut().filter(|_| options.trace_iterations.contains(&iteration)) {
-                    trace.frames.push(gpu.trace_frame(ctx, iteration, &current.exposure)?);
-                }
+    /// Runs `run` on until it has made `until_iteration` iterations in all
+    /// (or its phases end, or it diverges). Runs may take turns on one
+    /// refiner: each keeps its own optimisers, mask and GS-light colours.
+    pub fn advance(&mut self, ctx: &GpuContext, run: &mut RefineRun, until_iteration: u32) -> Result<()> {
+        let entered = Instant::now();
+        let advanced = self.claim_light(ctx, run).and_then(|()| self.run_phases(ctx, run, until_iteration));
+        run.busy += entered.elapsed();
+        advanced
+    }
 
-                let evaluated_at = current.cam_from_obj;
-                let wanted = BackwardOptions { pose: planned.moves_pose, geometry: false, sh: light.is_some(), nocs_image: false };
-                let mut v_images = gpu.loss.image_gradients()?;
-                if gpu.binned {
-                    v_images = gpu.binning.spread(ctx, v_images)?;
-                }
-                gpu.backward.run_into(ctx, &mut gpu.grads, render_model, &gpu.frame, v_images, &wanted)?;
-                let step_norm = if planned.moves_pose {
-                    let (left, right) = gpu.grads.read_twists(ctx)?;
-                    let gradient = match planned.phase.perturbation {
-                        Perturbation::Left => left,
-                        Perturbation::Right => right,
-                    };
-                    if !gradient.iter().all(|g| g.is_finite()) {
-                        diverged = true;
-                        break 'phases;
-                    }
-                    let lr = match options.step_adaptation {
-                        Some(a) => rates.update(gradient.as_slice(), a.shrink, a.grow),
-                        None => &phase_rates,
-                    };
-                    let step = pose_adam.step(gradient.as_slice(), |i| lr[i]);
-                    let tau = Vector6::from_column_slice(&step);
-                    current.cam_from_obj = match planned.phase.perturbation {
-                        Perturbation::Left => current.cam_from_obj.left_perturb(&tau),
-                        Perturbation::Right => current.cam_from_obj.right_perturb(&tau),
-                    };
-                    tau.norm()
-                } else {
-                    0.0
-                };
-                exposure.step(&values, options.lr_exposure);
-                if let (Some(light), Some(copy)) = (light.as_mut(), self.light_model.as_ref()) {
-                    let v_sh = gpu.grads.read(ctx)?.model.sh;
-                    light.step(ctx, copy, &v_sh, options);
-                }
-                history.push(IterationRecord {
-                    iteration,
-                    stage: planned.stage(),
-                    loss: current.loss,
-                    step_norm,
-                    cam_from_obj: evaluated_at,
-                    seconds: iteration_started.elapsed().as_secs_f64(),
-                });
-                iteration += 1;
-                if planned.moves_pose && step_norm < options.min_step {
-                    break;
-                }
-            }
-            if let Some(rejection) = options.outliers.filter(|o| o.after_phase == planned.index) {
-                let render_model = self.light_model.as_ref().filter(|_| light.is_some()).unwrap_or(model);
-                current.exposure = exposure.exposure();
-                gpu.evaluate(ctx, render_model, &current, &crop, &observation, options)?;
-                let dropped = gpu.reject_outliers(ctx, &current, &crop, &mut target, &rejection)?;
-                if dropped > 0 {
-                    rejected_pixels += dropped;
-                    observation = gpu.upload(ctx, &crop, &target)?;
-                    // The objective changed: losses before and after do not compare.
-                    best.loss = gpu.evaluate(ctx, render_model, &best, &crop, &observation, options)?.terms.total;
-                }
+    /// Puts `run`'s model and learned colours into GS-light's copy where
+    /// another run has had it since.
+    fn claim_light(&mut self, ctx: &GpuContext, run: &RefineRun) -> Result<()> {
+        if let (Some(light), Some(copy)) = (&run.light, self.light_model.as_mut()) {
+            if self.light_owner != Some(run.id) {
+                copy.update(ctx, run.host)?;
+                light.write(ctx, copy);
+                self.light_owner = Some(run.id);
             }
         }
+        Ok(())
+    }
 
+    /// Runs what is left of `run`, scores its last step and returns the
+    /// pose of lowest loss it saw.
+    pub fn finish(&mut self, ctx: &GpuContext, mut run: RefineRun) -> Result<RefineResult> {
+        self.advance(ctx, &mut run, u32::MAX)?;
+        let entered = Instant::now();
+        let (gpu, light_copy) = (&mut self.gpu, self.light_model.as_ref());
+        let (model, options) = (run.model, run.options);
+        // GS-light's colours, where the last stage learned them.
+        let render_model = match (&run.light, light_copy) {
+            (Some(_), Some(copy)) if run.stages_run.last() == Some(&StageKind::Light) => copy,
+            _ => model,
+        };
         // The last step's pose has not been scored yet.
-        if !diverged && !history.is_empty() {
-            let render_model = self.light_model.as_ref().filter(|_| stages_run.last() == Some(&StageKind::Light));
-            current.exposure = exposure.exposure();
-            let loss = gpu.evaluate(ctx, render_model.unwrap_or(model), &current, &crop, &observation, options)?;
-            current.loss = loss.terms.total;
-            if current.loss < best.loss {
-                best = current;
+        if !run.diverged && !run.history.is_empty() {
+            run.current.exposure = run.exposure.exposure();
+            let loss = gpu.evaluate(ctx, render_model, &run.current, &run.crop, &run.observation, options)?;
+            run.current.loss = loss.terms.total;
+            if run.current.loss < run.best.loss {
+                run.best = run.current;
             }
         }
-        if best.loss.is_infinite() {
+        if run.best.loss.is_infinite() {
             // No phase ran: score the initial pose so the result says what it is.
-            best.loss = gpu.evaluate(ctx, model, &best, &crop, &observation, options)?.terms.total;
+            run.best.loss = gpu.evaluate(ctx, model, &run.best, &run.crop, &run.observation, options)?.terms.total;
         }
-        if let Some(trace) = trace.as_mut() {
-            let render_model = self.light_model.as_ref().filter(|_| stages_run.last() == Some(&StageKind::Light));
-            gpu.evaluate(ctx, render_model.unwrap_or(model), &best, &crop, &observation, options)?;
-            trace.frames.push(gpu.trace_frame(ctx, iteration, &best.exposure)?);
+        if let Some(trace) = run.trace.as_mut() {
+            gpu.evaluate(ctx, render_model, &run.best, &run.crop, &run.observation, options)?;
+            trace.frames.push(gpu.trace_frame(ctx, run.iteration, &run.best.exposure)?);
         }
         Ok(RefineResult {
-            cam_from_obj: best.cam_from_obj,
-            loss: best.loss,
-            exposure: best.exposure,
-            history,
-            stages_run,
-            crop,
-            rejected_pixels,
-            elapsed: started.elapsed(),
-            trace,
+            cam_from_obj: run.best.cam_from_obj,
+            loss: run.best.loss,
+            exposure: run.best.exposure,
+            history: run.history,
+            stages_run: run.stages_run,
+            crop: run.crop,
+            rejected_pixels: run.rejected_pixels,
+            elapsed: run.busy + entered.elapsed(),
+            trace: run.trace,
         })
+    }
+
+    fn run_phases(&mut self, ctx: &GpuContext, run: &mut RefineRun, until_iteration: u32) -> Result<()> {
+        while !run.diverged && run.phase < run.plan.len() {
+            let planned = run.plan[run.phase].clone();
+            let phase = match run.in_phase.take() {
+                Some(phase) => phase,
+                None => {
+                    if run.stages_run.last() != Some(&planned.stage()) {
+                        run.stages_run.push(planned.stage());
+                    }
+                    // What GS-light has learned carries over into a following light phase.
+                    if !planned.learns_light {
+                        run.light = None;
+                    } else if run.light.is_none() {
+                        run.light = Some(start_light(ctx, &mut self.light_model, run.host)?);
+                        self.light_owner = Some(run.id);
+                    }
+                    PhaseState::new(&planned.phase)
+                }
+            };
+            if phase.iterations_run < planned.phase.iterations && !phase.converged {
+                if run.iteration >= until_iteration {
+                    run.in_phase = Some(phase);
+                    return Ok(());
+                }
+                run.in_phase = Some(self.iterate(ctx, run, &planned, phase)?);
+                continue;
+            }
+            if let Some(rejection) = run.options.outliers.filter(|o| o.after_phase == planned.index) {
+                let render_model = self.light_model.as_ref().filter(|_| run.light.is_some()).unwrap_or(run.model);
+                let (gpu, options) = (&mut self.gpu, run.options);
+                run.current.exposure = run.exposure.exposure();
+                gpu.evaluate(ctx, render_model, &run.current, &run.crop, &run.observation, options)?;
+                let dropped = gpu.reject_outliers(ctx, &run.current, &run.crop, &mut run.target, &rejection)?;
+                if dropped > 0 {
+                    run.rejected_pixels += dropped;
+                    run.observation = gpu.upload(ctx, &run.crop, &run.target)?;
+                    // The objective changed: losses before and after do not compare.
+                    run.best.loss = gpu.evaluate(ctx, render_model, &run.best, &run.crop, &run.observation, options)?.terms.total;
+                }
+            }
+            run.phase += 1;
+        }
+        Ok(())
+    }
+
+    /// One iteration of `planned` for `run`: render, loss, backward, step.
+    fn iterate(&mut self, ctx: &GpuContext, run: &mut RefineRun, planned: &PlannedPhase, mut phase: PhaseState) -> Result<PhaseState> {
+        let iteration_started = Instant::now();
+        let (gpu, options) = (&mut self.gpu, run.options);
+        let render_model = match (&run.light, &self.light_model) {
+            (Some(_), Some(copy)) => copy,
+            _ => run.model,
+        };
+        run.current.exposure = run.exposure.exposure();
+        let values = gpu.evaluate(ctx, render_model, &run.current, &run.crop, &run.observation, options)?;
+        run.current.loss = values.terms.total;
+        if !run.current.loss.is_finite() {
+            run.diverged = true;
+            return Ok(phase);
+        }
+        if run.current.loss < run.best.loss {
+            run.best = run.current;
+        }
+        if let Some(trace) = run.trace.as_mut().filter(|_| options.trace_iterations.contains(&run.iteration)) {
+            trace.frames.push(gpu.trace_frame(ctx, run.iteration, &run.current.exposure)?);
+        }
+
+        let evaluated_at = run.current.cam_from_obj;
+        let wanted = BackwardOptions { pose: planned.moves_pose, geometry: false, sh: run.light.is_some(), nocs_image: false };
+        let mut v_images = gpu.loss.image_gradients()?;
+        if gpu.binned {
+            v_images = gpu.binning.spread(ctx, v_images)?;
+        }
+        gpu.backward.run_into(ctx, &mut gpu.grads, render_model, &gpu.frame, v_images, &wanted)?;
+        let step_norm = if planned.moves_pose {
+            let (left, right) = gpu.grads.read_twists(ctx)?;
+            let gradient = match planned.phase.perturbation {
+                Perturbation::Left => left,
+                Perturbation::Right => right,
+            };
+            if !gradient.iter().all(|g| g.is_finite()) {
+                run.diverged = true;
+                return Ok(phase);
+            }
+            let lr = match options.step_adaptation {
+                Some(a) => phase.rates.update(gradient.as_slice(), a.shrink, a.grow),
+                None => &phase.phase_rates,
+            };
+            let step = phase.pose_adam.step(gradient.as_slice(), |i| lr[i]);
+            let tau = Vector6::from_column_slice(&step);
+            run.current.cam_from_obj = match planned.phase.perturbation {
+                Perturbation::Left => run.current.cam_from_obj.left_perturb(&tau),
+                Perturbation::Right => run.current.cam_from_obj.right_perturb(&tau),
+            };
+            tau.norm()
+        } else {
+            0.0
+        };
+        run.exposure.step(&values, options.lr_exposure);
+        if let (Some(light), Some(copy)) = (run.light.as_mut(), self.light_model.as_ref()) {
+            let v_sh = gpu.grads.read(ctx)?.model.sh;
+            light.step(ctx, copy, &v_sh, options);
+        }
+        run.history.push(IterationRecord {
+            iteration: run.iteration,
+            stage: planned.stage(),
+            loss: run.current.loss,
+            step_norm,
+            cam_from_obj: evaluated_at,
+            seconds: iteration_started.elapsed().as_secs_f64(),
+        });
+        run.iteration += 1;
+        phase.iterations_run += 1;
+        phase.converged = planned.moves_pose && step_norm < options.min_step;
+        Ok(phase)
+    }
+}
+
+/// A refinement under way, paused between two iterations. Runs made by
+/// [`Refiner::start`] on one refiner may be advanced in turns (the
+/// pipeline races its starts through the first iterations and lets the
+/// best fitting go on alone); [`Refiner::refine`] is start and finish in one.
+pub struct RefineRun<'a> {
+    /// Tells the runs of one refiner apart.
+    id: u64,
+    model: &'a GpuModel,
+    host: &'a GaussianModel,
+    options: &'a RefineOptions,
+    /// Time spent in this run's calls (not while others ran).
+    busy: Duration,
+    crop: CropWindow,
+    target: CroppedObservation,
+    observation: GpuObservation,
+    exposure: ExposureParams,
+    current: Candidate,
+    best: Candidate,
+    history: Vec<IterationRecord>,
+    stages_run: Vec<StageKind>,
+    trace: Option<Trace>,
+    rejected_pixels: usize,
+    iteration: u32,
+    diverged: bool,
+    light: Option<LightState>,
+    plan: Vec<PlannedPhase>,
+    /// Index into `plan` of the phase under way.
+    phase: usize,
+    /// That phase's optimiser, once it has begun.
+    in_phase: Option<PhaseState>,
+}
+
+impl RefineRun<'_> {
+    /// Iterations run so far.
+    pub fn iterations(&self) -> u32 {
+        self.iteration
+    }
+
+    /// Where the next iteration starts (metres): the pose after the last step.
+    pub fn cam_from_obj(&self) -> Se3 {
+        self.current.cam_from_obj
+    }
+
+    /// The crop it compares in.
+    pub fn crop(&self) -> &CropWindow {
+        &self.crop
+    }
+}
+
+/// The pose optimiser of the phase under way. Adam's moments restart with
+/// every phase: a twist means something else under the other perturbation.
+struct PhaseState {
+    pose_adam: Adam,
+    /// The twist is (ρ, φ): translation first.
+    phase_rates: Vec<f64>,
+    rates: StepRates,
+    iterations_run: u32,
+    /// An update fell under `min_step`: the phase is over.
+    converged: bool,
+}
+
+impl PhaseState {
+    fn new(phase: &Phase) -> Self {
+        let phase_rates: Vec<f64> = [phase.lr_translation; 3].into_iter().chain([phase.lr_rotation; 3]).collect();
+        Self { pose_adam: Adam::new(6), rates: StepRates::new(phase_rates.clone()), phase_rates, iterations_run: 0, converged: false }
     }
 }
 
@@ -464,6 +624,11 @@ impl LightState {
         for (value, delta) in self.sh.iter_mut().flatten().zip(step) {
             *value += delta as f32;
         }
+        self.write(ctx, copy);
+    }
+
+    /// Puts these SH into the private GPU copy.
+    fn write(&self, ctx: &GpuContext, copy: &GpuModel) {
         let [.., sh_buffer] = copy.buffers();
         ctx.queue.write_buffer(sh_buffer, 0, bytemuck::cast_slice(&self.sh));
     }

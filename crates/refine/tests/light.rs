@@ -79,3 +79,53 @@ fn gs_light_lowers_the_error_under_a_changed_light() {
     assert!(lit[1] < plain[1], "mean translation error {:.2} mm with GS-light, {:.2} mm without", lit[1], plain[1]);
     assert!(lower_loss >= 6, "GS-light's loss below the frozen one's in only {lower_loss} of {scenes} scenes");
 }
+
+/// Runs of two objects that take turns on one refiner, paused inside their
+/// GS-light phases, end where each ends refined alone: each keeps its own
+/// optimisers, mask and learned colours while the other runs.
+#[test]
+fn runs_taking_turns_end_where_each_ends_alone() {
+    let mut gpu = gpu();
+    let camera = camera();
+    let light = synth::Light::default();
+    let mut options = short_options(24, 64).with_light_schedule(LightSchedule::ObjectPhases);
+    for phase in &mut options.phases {
+        phase.lr_translation *= 0.1;
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut scenes = Vec::new();
+    for (obj_id, gaussians) in [(1, 3000), (5, 2500)] {
+        let Some(mesh) = load_mesh(obj_id) else { return };
+        let truth = pose([2.4, 0.2, -0.3], [0.01, -0.02, 0.75]);
+        let host = lit_model_from_mesh(&mesh, gaussians, obj_id.into(), &light, &truth);
+        let model = GpuModel::upload(&gpu.ctx, &host).unwrap();
+        let target = synth_target(&mesh, &truth, &camera, &light);
+        let init = perturb(&mut rng, &truth, 6.0, 0.006, true);
+        scenes.push((host, model, target, init));
+    }
+    fn observed(target: &Target, camera: lie::Camera) -> ObservedFrame<'_> {
+        ObservedFrame { rgb: &target.rgb, depth: Some(&target.depth), mask: &target.mask, occluders: None, camera }
+    }
+    let Gpu { ctx, refiner, .. } = &mut *gpu;
+    let alone: Vec<_> =
+        scenes.iter().map(|(host, model, target, init)| refiner.refine(ctx, &observed(target, camera), model, host, *init, &options).unwrap()).collect();
+    let mut runs: Vec<_> =
+        scenes.iter().map(|(host, model, target, init)| refiner.start(ctx, &observed(target, camera), model, host, *init, &options).unwrap()).collect();
+    // The object phases (and GS-light) begin at iteration 7.
+    for until in [4, 9, 13, 20] {
+        for run in &mut runs {
+            refiner.advance(ctx, run, until).unwrap();
+            assert!(run.iterations() <= until);
+        }
+    }
+    for (run, alone) in runs.into_iter().zip(&alone) {
+        let turns = refiner.finish(ctx, run).unwrap();
+        assert_eq!(turns.stages_run, alone.stages_run);
+        assert_eq!(turns.stages_run.last(), Some(&refine::StageKind::Light));
+        assert_eq!(turns.history.len(), alone.history.len());
+        let (degrees, metres) = pose_error(&turns.cam_from_obj, &alone.cam_from_obj);
+        // Only the float atomics' rounding tells them apart.
+        assert!(degrees < 0.01 && metres < 1e-5, "{degrees}° {} mm apart", metres * 1e3);
+        assert!((turns.loss - alone.loss).abs() < 1e-3 * alone.loss, "loss {} in turns, {} alone", turns.loss, alone.loss);
+    }
+}
