@@ -390,8 +390,8 @@ class Estimator:
         starts: int = 8,
         refined_starts: int = 3,
         confident_lead: Optional[float] = 0.03,
-        race_iterations: Optional[int] = 20,
-        race_margin: float = 0.02,
+        race_iterations: Optional[int] = None,
+        race_margin: float = 0.03,
     ) -> EstimateResult:
         """Estimates the pose of object ``obj_id`` (its ``model``) in one
         image: the coarse stage's hypotheses, aligned to ``mask`` and scored
@@ -407,10 +407,10 @@ class Estimator:
         the ``refined_starts`` best-fitting of them (1 to 64), and the
         answer is the one whose final pose fits the mask best; where the
         best ranked leads the second by ``confident_lead`` or more
-        (``None``: never) it is refined alone. Several refined starts
-        race: each runs ``race_iterations`` refiner iterations, then only
-        those that fit within ``race_margin`` of the best run on (``None``:
-        each runs to the end). The other arguments are those of ``refine``. By default the coarse translation is first fitted to
+        (``None``: never) it is refined alone. With ``race_iterations`` the
+        refined starts race: each runs that many refiner iterations, then
+        only those that fit within ``race_margin`` of the best run on
+        (``None``, the default: each runs to the end). The other arguments are those of ``refine``. By default the coarse translation is first fitted to
         the mask's silhouette (``align``), and again after the refiner
         (``realign``); ``stages="none"`` returns the best-fitting
         hypothesis.

@@ -164,10 +164,10 @@ impl PyEstimator {
     /// ``refined_starts`` best-fitting of them (1 to 64), and the answer is
     /// the one whose final pose fits the mask best; where the best ranked
     /// leads the second by ``confident_lead`` or more (``None``: never) it
-    /// is refined alone. Several refined starts race: each runs
-    /// ``race_iterations`` refiner iterations, then only those that fit
-    /// within ``race_margin`` of the best run on (``None``: each runs to
-    /// the end). The other arguments
+    /// is refined alone. With ``race_iterations`` the refined starts race:
+    /// each runs that many refiner iterations, then only those that fit
+    /// within ``race_margin`` of the best run on (``None``, the default:
+    /// each runs to the end). The other arguments
     /// are those of ``refine``. By
     /// default the coarse translation is first fitted to the mask's
     /// silhouette (``align``), and again after the refiner (``realign``);

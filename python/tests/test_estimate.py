@@ -414,12 +414,12 @@ def test_estimate_refines_from_the_coarse_pose(estimator, lmo_models, lmo_target
     assert not np.array_equal(result["cam_from_obj"], coarse_only["cam_from_obj"]), "the refiner should move the pose"
     assert 0 < result["score"] < 1 and result["refine_seconds"] > 0
     # The refined starts (the best alone where it leads clearly, else the
-    # three raced for 3 iterations and those within 0.02 of the best fit
+    # three raced for 3 iterations and those within 0.03 of the best fit
     # then) record their answers; the estimate is the one of best fit.
     raced = [s["race_fit"] for s in result["starts"] if s["race_fit"] is not None]
     refined = [s["refined"] for s in result["starts"] if s["refined"] is not None]
     assert (len(raced), len(refined)) == (0, 1) or (len(raced) == 3 and 1 <= len(refined) <= 3), (raced, refined)
-    finalists = [s["race_fit"] >= max(raced) - 0.02 for s in result["starts"] if s["race_fit"] is not None]
+    finalists = [s["race_fit"] >= max(raced) - 0.03 for s in result["starts"] if s["race_fit"] is not None]
     assert finalists == [s["refined"] is not None for s in result["starts"] if s["race_fit"] is not None]
     best = max(refined, key=lambda r: r["fit"])
     np.testing.assert_array_equal(best["cam_from_obj"], result["cam_from_obj"])

@@ -164,7 +164,7 @@ pub struct EstimateArgs {
     /// then only those whose pose fits the mask within --race-margin of the
     /// best on to the end, where the best final fit wins (`off`: each to
     /// the end).
-    #[arg(long, default_value = "20", value_name = "ITERATIONS|off", value_parser = iterations_or_off)]
+    #[arg(long, default_value = "off", value_name = "ITERATIONS|off", value_parser = iterations_or_off)]
     pub race_iterations: IterationsOrOff,
     /// See --race-iterations (a fit is 0 to 1).
     #[arg(long, default_value_t = crate::RACE_MARGIN, value_parser = non_negative)]

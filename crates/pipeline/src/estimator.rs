@@ -193,11 +193,18 @@ pub const REFINED_STARTS: usize = 3;
 /// "Refining one start where the ranking is clear").
 pub const CONFIDENT_LEAD: f64 = 0.03;
 
-/// [`PipelineOptions::race_iterations`] by default.
-pub const RACE_ITERATIONS: Option<u32> = Some(20);
+/// [`PipelineOptions::race_iterations`] by default: no race. A race of 20
+/// iterations with a margin of 0.03 kept every column of the 74-target
+/// LM-O sample it was chosen on (2.0 starts per target run to the end
+/// instead of 2.38), but on 70 targets of other frames two fell out of
+/// ADD(-S) (0.800 → 0.771) and on the demo one did: the start that ends
+/// best may trail by 0.065 after 20 iterations (`docs/results/studies.md`,
+/// "Racing the refined starts").
+pub const RACE_ITERATIONS: Option<u32> = None;
 
-/// [`PipelineOptions::race_margin`] by default.
-pub const RACE_MARGIN: f64 = 0.02;
+/// [`PipelineOptions::race_margin`] by default, for a race asked for with
+/// [`PipelineOptions::race_iterations`].
+pub const RACE_MARGIN: f64 = 0.03;
 
 impl PipelineOptions {
     /// The defaults, but with the reference's translation learning rates
@@ -365,9 +372,10 @@ impl Estimator {
     /// the mask less a little of its colour distance ([`ScoredStart::rank`]);
     /// the other stages run from the [`PipelineOptions::refined_starts`]
     /// best ranked (from the best alone where it leads by
-    /// [`PipelineOptions::confident_lead`]; those that fall behind early in
-    /// the refiner leave, [`PipelineOptions::race_iterations`]), and the one
-    /// whose answer fits best wins. No depth in the
+    /// [`PipelineOptions::confident_lead`]; where they race, those that
+    /// fall behind early in the refiner leave,
+    /// [`PipelineOptions::race_iterations`]), and the one whose answer fits
+    /// best wins. No depth in the
     /// ranking, because a coarse start's depth is too far off for the depth
     /// to judge it.
     pub fn estimate(&mut self, model: &ObjectModel, image: &TargetImage, init: Init, options: &PipelineOptions) -> Result<Estimate> {
