@@ -50,6 +50,7 @@ pub struct RefineResult {
     pub crop: CropWindow,
     /// Mask pixels (render resolution) dropped as outliers.
     pub rejected_pixels: usize,
+    /// Wall time of the run's own calls (not of other runs' turns between them).
     pub elapsed: Duration,
     /// The renders at [`RefineOptions::trace_iterations`], when any were asked for.
     pub trace: Option<Trace>,
@@ -465,11 +466,6 @@ impl RefineRun<'_> {
     /// Where the next iteration starts (metres): the pose after the last step.
     pub fn cam_from_obj(&self) -> Se3 {
         self.current.cam_from_obj
-    }
-
-    /// The crop it compares in.
-    pub fn crop(&self) -> &CropWindow {
-        &self.crop
     }
 }
 
