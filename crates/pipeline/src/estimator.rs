@@ -447,10 +447,7 @@ impl Estimator {
         });
         let mut contenders = Vec::new();
         for &k in &order[..candidates] {
-            let contend_started = Instant::now();
-            let mut contender = self.contend(model, image, &observed, std::mem::take(&mut started[k].0), refine_options.as_ref(), options)?;
-            contender.seconds = contend_started.elapsed().as_secs_f64();
-            contenders.push((k, contender));
+            contenders.push((k, self.contend(model, image, &observed, std::mem::take(&mut started[k].0), refine_options.as_ref(), options)?));
         }
         // A race as long as the refiner's schedule would only drop finished runs.
         let schedule = refine_options.as_ref().map_or(0, |o| o.plan().iter().map(|p| p.phase.iterations).sum::<u32>());
@@ -471,8 +468,7 @@ impl Estimator {
                 }
             }
             let leader = fits.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            let mut fits = fits.into_iter();
-            contenders.retain(|_| fits.next().is_some_and(|fit| fit >= leader - options.race_margin));
+            contenders = contenders.into_iter().zip(fits).filter(|(_, fit)| *fit >= leader - options.race_margin).map(|(c, _)| c).collect();
         }
         let finalists = contenders.len();
         let mut best: Option<Estimate> = None;
@@ -517,6 +513,7 @@ impl Estimator {
         refine_options: Option<&'a RefineOptions>,
         options: &PipelineOptions,
     ) -> Result<Contender<'a>> {
+        let started = Instant::now();
         let mut pose = stages.last().expect("init is there").cam_from_obj;
         if options.stages.icp {
             let record = self.icp_stage(model, image, pose, options)?;
@@ -527,7 +524,7 @@ impl Estimator {
             Some(refine_options) => Some(self.refiner.start(&self.ctx, observed, &model.gpu, &model.host, pose, refine_options)?),
             None => None,
         };
-        Ok(Contender { stages, pose, run, seconds: 0.0 })
+        Ok(Contender { stages, pose, run, seconds: started.elapsed().as_secs_f64() })
     }
 
     /// The rest of the refiner's run (where it runs) and the realignment,

@@ -270,13 +270,9 @@ impl Refiner {
     pub fn finish(&mut self, ctx: &GpuContext, mut run: RefineRun) -> Result<RefineResult> {
         self.advance(ctx, &mut run, u32::MAX)?;
         let entered = Instant::now();
-        let (gpu, light_copy) = (&mut self.gpu, self.light_model.as_ref());
-        let (model, options) = (run.model, run.options);
+        let (gpu, model, options) = (&mut self.gpu, run.model, run.options);
         // GS-light's colours, where the last stage learned them.
-        let render_model = match (&run.light, light_copy) {
-            (Some(_), Some(copy)) if run.stages_run.last() == Some(&StageKind::Light) => copy,
-            _ => model,
-        };
+        let render_model = run.render_model(self.light_model.as_ref());
         // The last step's pose has not been scored yet.
         if !run.diverged && !run.history.is_empty() {
             run.current.exposure = run.exposure.exposure();
@@ -335,7 +331,7 @@ impl Refiner {
                 continue;
             }
             if let Some(rejection) = run.options.outliers.filter(|o| o.after_phase == planned.index) {
-                let render_model = self.light_model.as_ref().filter(|_| run.light.is_some()).unwrap_or(run.model);
+                let render_model = run.render_model(self.light_model.as_ref());
                 let (gpu, options) = (&mut self.gpu, run.options);
                 run.current.exposure = run.exposure.exposure();
                 gpu.evaluate(ctx, render_model, &run.current, &run.crop, &run.observation, options)?;
@@ -356,10 +352,7 @@ impl Refiner {
     fn iterate(&mut self, ctx: &GpuContext, run: &mut RefineRun, planned: &PlannedPhase, mut phase: PhaseState) -> Result<PhaseState> {
         let iteration_started = Instant::now();
         let (gpu, options) = (&mut self.gpu, run.options);
-        let render_model = match (&run.light, &self.light_model) {
-            (Some(_), Some(copy)) => copy,
-            _ => run.model,
-        };
+        let render_model = run.render_model(self.light_model.as_ref());
         run.current.exposure = run.exposure.exposure();
         let values = gpu.evaluate(ctx, render_model, &run.current, &run.crop, &run.observation, options)?;
         run.current.loss = values.terms.total;
@@ -457,7 +450,18 @@ pub struct RefineRun<'a> {
     in_phase: Option<PhaseState>,
 }
 
-impl RefineRun<'_> {
+impl<'a> RefineRun<'a> {
+    /// The model it renders: GS-light's copy while a phase learns its colours.
+    fn render_model<'m>(&self, light_copy: Option<&'m GpuModel>) -> &'m GpuModel
+    where
+        'a: 'm,
+    {
+        match (&self.light, light_copy) {
+            (Some(_), Some(copy)) => copy,
+            _ => self.model,
+        }
+    }
+
     /// Iterations run so far.
     pub fn iterations(&self) -> u32 {
         self.iteration
