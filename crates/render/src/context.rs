@@ -151,8 +151,10 @@ impl GpuContext {
         result
     }
 
-    /// Blocks until all submitted work is done.
-    pub(crate) fn wait(&self) -> Result<()> {
+    /// Blocks until all submitted work is done (the renderer's reads do
+    /// this themselves; a caller that shares the device until `exit`
+    /// leaves it idle with this).
+    pub fn wait(&self) -> Result<()> {
         self.device.poll(wgpu::PollType::wait_indefinitely())?;
         self.check_alive()
     }

@@ -8,6 +8,7 @@
 //! crate's folder), else `<repository>/../shared/data` when it exists.
 
 pub mod fuzz;
+pub mod shared;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -3,13 +3,13 @@
 #![allow(dead_code)] // each test binary uses a different subset
 
 use std::path::{Path, PathBuf};
-use std::sync::{Mutex, MutexGuard, OnceLock};
 
 use lie::{Camera, Se3, So3, Vector3, Vector6};
 use rand::Rng;
 use refine::Refiner;
 use render::{GpuContext, GpuModel, Renderer};
 use splat::{GaussianModel, InitOptions, RenderSettings};
+use testdata::shared::{PerBinary, Shared};
 
 pub struct Gpu {
     pub ctx: GpuContext,
@@ -19,17 +19,18 @@ pub struct Gpu {
 
 /// The device, a refiner and a renderer (for targets), shared by the tests
 /// of one binary; lavapipe on two cores gains nothing from parallel tests.
-pub fn gpu() -> MutexGuard<'static, Gpu> {
-    static GPU: OnceLock<Mutex<Gpu>> = OnceLock::new();
-    GPU.get_or_init(|| {
+pub fn gpu() -> Shared<Gpu> {
+    static GPU: PerBinary<Gpu> = PerBinary::new(|gpu| {
+        // A lost device has nothing left in flight.
+        let _ = gpu.ctx.wait();
+    });
+    GPU.get(|| {
         let ctx = GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)");
         eprintln!("adapter: {}", ctx.describe());
         let refiner = Refiner::new(&ctx);
         let renderer = Renderer::new(&ctx);
-        Mutex::new(Gpu { ctx, refiner, renderer })
+        Gpu { ctx, refiner, renderer }
     })
-    .lock()
-    .unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
 /// The LM-O mesh of `obj_id` in the test data folder; `None` (the test

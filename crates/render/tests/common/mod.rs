@@ -4,27 +4,27 @@
 
 pub mod raw_device;
 
-use std::sync::{Mutex, MutexGuard, OnceLock};
-
 use lie::{Camera, Intrinsics, Se3, So3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use render::{GpuContext, Renderer, TileSize};
 use splat::reference::Frame;
 use splat::{GaussianModel, RenderOutput};
+use testdata::shared::{PerBinary, Shared};
 
 /// The device and a renderer, shared by the tests of one binary; lavapipe on
 /// two cores gains nothing from rendering in parallel.
-pub fn gpu() -> MutexGuard<'static, (GpuContext, Renderer)> {
-    static GPU: OnceLock<Mutex<(GpuContext, Renderer)>> = OnceLock::new();
-    GPU.get_or_init(|| {
+pub fn gpu() -> Shared<(GpuContext, Renderer)> {
+    static GPU: PerBinary<(GpuContext, Renderer)> = PerBinary::new(|(ctx, _)| {
+        // A lost device has nothing left in flight.
+        let _ = ctx.wait();
+    });
+    GPU.get(|| {
         let ctx = GpuContext::new().expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)");
         eprintln!("adapter: {}", ctx.describe());
         let renderer = Renderer::new(&ctx);
-        Mutex::new((ctx, renderer))
+        (ctx, renderer)
     })
-    .lock()
-    .unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
 /// The tiles of [`gpu`]'s renderer ([`Renderer::new`]'s).
