@@ -179,7 +179,7 @@ impl PyEstimator {
     /// NoPoseError when no source yields a pose, ValueError for bad input
     /// or an object the net does not know. The GIL is released while it
     /// runs.
-    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=pipeline::SILHOUETTE_WEIGHT, starts=8, refined_starts=pipeline::REFINED_STARTS, confident_lead=Some(pipeline::CONFIDENT_LEAD), race_iterations=pipeline::RACE_ITERATIONS, race_margin=pipeline::RACE_MARGIN))]
+    #[pyo3(signature = (model, rgb, mask, K, depth=None, *, obj_id, coarse="templates", posenet=None, occluders=None, refine_occluders=false, stages="align,icp,camera,object,light,realign", iters=None, crop_side=128, filter_downscale=true, native_render_side=refine::MAX_NATIVE_RENDER_SIDE, silhouette_weight=pipeline::SILHOUETTE_WEIGHT, starts=8, refined_starts=pipeline::REFINED_STARTS, confident_lead=Some(pipeline::CONFIDENT_LEAD), race_iterations=pipeline::RACE.map(|race| race.iterations), race_margin=pipeline::RACE_MARGIN))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn estimate<'py>(
         &mut self,
@@ -222,8 +222,7 @@ impl PyEstimator {
         if !(race_margin.is_finite() && race_margin >= 0.0) {
             return Err(PyValueError::new_err(format!("race_margin must be a finite number ≥ 0, got {race_margin}")));
         }
-        options.race_iterations = race_iterations;
-        options.race_margin = race_margin;
+        options.race = race_iterations.map(|iterations| pipeline::Race { iterations, margin: race_margin });
         let source: CoarseSource = coarse.parse().map_err(|e| PyValueError::new_err(format!("coarse: {e}")))?;
         let mut net = match (source, posenet) {
             (CoarseSource::Templates, _) => None,

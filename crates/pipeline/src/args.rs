@@ -227,8 +227,7 @@ impl EstimateArgs {
         options.refine_occluders = self.refine_occluders;
         options.refined_starts = self.refined_starts as usize;
         options.confident_lead = self.confident_lead.0;
-        options.race_iterations = self.race_iterations.0;
-        options.race_margin = self.race_margin;
+        options.race = self.race_iterations.0.map(|iterations| crate::Race { iterations, margin: self.race_margin });
         options.refine = options.refine.with_light_schedule(self.light_schedule);
         options
     }
@@ -498,15 +497,17 @@ mod tests {
             let err = lead(bad).err().map(|e| e.to_string()).unwrap_or_default();
             assert!(err.contains("--confident-lead") && err.contains("off"), "{bad}: {err}");
         }
-        assert_eq!(adapted.race_iterations, crate::RACE_ITERATIONS);
-        let race = |value: &str| run(&[format!("--race-iterations={value}").as_str()]).map(|c| c.run.estimate.options(true).race_iterations);
-        assert_eq!((race("10").unwrap(), race("off").unwrap()), (Some(10), None));
+        assert_eq!(adapted.race, crate::RACE);
+        let race = |value: &str| run(&[format!("--race-iterations={value}").as_str()]).map(|c| c.run.estimate.options(true).race);
+        let ten = crate::Race { iterations: 10, margin: crate::RACE_MARGIN };
+        assert_eq!((race("10").unwrap(), race("off").unwrap()), (Some(ten), None));
         for bad in ["-1", "2.5", "none"] {
             let err = race(bad).err().map(|e| e.to_string()).unwrap_or_default();
             assert!(err.contains("--race-iterations") && err.contains("off"), "{bad}: {err}");
         }
-        assert_eq!(adapted.race_margin, crate::RACE_MARGIN);
-        assert_eq!(run(&["--race-margin", "0.05"]).unwrap().run.estimate.options(true).race_margin, 0.05);
+        let margin = |args: &[&str]| run(args).unwrap().run.estimate.options(true).race.map(|race| race.margin);
+        assert_eq!(margin(&["--race-iterations", "10", "--race-margin", "0.05"]), Some(0.05));
+        assert_eq!(margin(&["--race-margin", "0.05"]), None, "a margin alone is no race");
         assert!(run(&["--race-margin=-0.1"]).err().map(|e| e.to_string()).unwrap_or_default().contains("--race-margin"));
     }
 

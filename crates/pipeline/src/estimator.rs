@@ -124,13 +124,19 @@ pub struct PipelineOptions {
     /// ranking is seldom overturned by refining the others. `None`: always
     /// [`Self::refined_starts`].
     pub confident_lead: Option<f64>,
-    /// With several starts to refine, each runs this many refiner
-    /// iterations, then only those whose pose fits within
-    /// [`Self::race_margin`] of the best ([`Estimator::fit_score`]) run on
-    /// to the end, where the best final fit wins. `None`: each runs to the end.
-    pub race_iterations: Option<u32>,
-    /// See [`Self::race_iterations`].
-    pub race_margin: f64,
+    /// With several starts to refine, a race drops those that trail early.
+    /// `None`: each runs to the end.
+    pub race: Option<Race>,
+}
+
+/// A race of the refined starts: each runs [`Self::iterations`] refiner
+/// iterations, then only those whose pose fits within [`Self::margin`] of
+/// the best ([`Estimator::fit_score`], 0 to 1) run on to the end, where the
+/// best final fit wins.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Race {
+    pub iterations: u32,
+    pub margin: f64,
 }
 
 /// Weight of the depth L1 per metre of depth error. The reference's β =
@@ -193,17 +199,17 @@ pub const REFINED_STARTS: usize = 3;
 /// "Refining one start where the ranking is clear").
 pub const CONFIDENT_LEAD: f64 = 0.03;
 
-/// [`PipelineOptions::race_iterations`] by default: no race. A race of 20
+/// [`PipelineOptions::race`] by default: none. A race of 20
 /// iterations with a margin of 0.03 kept every column of the 74-target
 /// LM-O sample it was chosen on (2.0 starts per target run to the end
 /// instead of 2.38), but on 70 targets of other frames two fell out of
 /// ADD(-S) (0.800 → 0.771) and on the demo one did: the start that ends
 /// best may trail by 0.065 after 20 iterations (`docs/results/studies.md`,
 /// "Racing the refined starts").
-pub const RACE_ITERATIONS: Option<u32> = None;
+pub const RACE: Option<Race> = None;
 
-/// [`PipelineOptions::race_margin`] by default, for a race asked for with
-/// [`PipelineOptions::race_iterations`].
+/// The margin of a race asked for by its iterations alone (the CLI's
+/// `--race-iterations`, Python's `race_iterations=`).
 pub const RACE_MARGIN: f64 = 0.03;
 
 impl PipelineOptions {
@@ -227,8 +233,7 @@ impl PipelineOptions {
             refine_occluders: false,
             refined_starts: REFINED_STARTS,
             confident_lead: Some(CONFIDENT_LEAD),
-            race_iterations: RACE_ITERATIONS,
-            race_margin: RACE_MARGIN,
+            race: RACE,
         }
         .with_refine_iterations(REFINE_ITERATIONS)
     }
@@ -284,7 +289,7 @@ pub struct ScoredStart {
     /// whose silhouettes fit alike.
     pub colour: f64,
     /// The [`Estimator::fit_score`] of where the refiner had taken it after
-    /// [`PipelineOptions::race_iterations`], when it was in the race.
+    /// [`Race::iterations`], when it was in the race.
     pub race_fit: Option<f64>,
     /// Where the stages after the alignment took it, when it was one of
     /// the refined starts and went on to the end (the estimate is the one
@@ -374,7 +379,7 @@ impl Estimator {
     /// best ranked (from the best alone where it leads by
     /// [`PipelineOptions::confident_lead`]; where they race, those that
     /// fall behind early in the refiner leave,
-    /// [`PipelineOptions::race_iterations`]), and the one whose answer fits
+    /// [`PipelineOptions::race`]), and the one whose answer fits
     /// best wins. No depth in the
     /// ranking, because a coarse start's depth is too far off for the depth
     /// to judge it.
@@ -451,8 +456,8 @@ impl Estimator {
         }
         // A race as long as the refiner's schedule would only drop finished runs.
         let schedule = refine_options.as_ref().map_or(0, |o| o.plan().iter().map(|p| p.phase.iterations).sum::<u32>());
-        let race = options.race_iterations.filter(|&n| contenders.len() > 1 && n < schedule);
-        if let Some(iterations) = race {
+        let race = options.race.filter(|race| contenders.len() > 1 && race.iterations < schedule);
+        if let Some(Race { iterations, margin }) = race {
             let mut poses = Vec::new();
             for (_, contender) in &mut contenders {
                 let started = Instant::now();
@@ -468,7 +473,7 @@ impl Estimator {
                 }
             }
             let leader = fits.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            contenders = contenders.into_iter().zip(fits).filter(|(_, fit)| *fit >= leader - options.race_margin).map(|(c, _)| c).collect();
+            contenders = contenders.into_iter().zip(fits).filter(|(_, fit)| *fit >= leader - margin).map(|(c, _)| c).collect();
         }
         let finalists = contenders.len();
         let mut best: Option<Estimate> = None;
@@ -477,11 +482,10 @@ impl Estimator {
                 contender.stages[0].note = Some(match (confident, race) {
                     (true, _) => format!("start {} of {}: the best fit, {lead:.3} ahead of the next (refined alone)", k + 1, scored.len()),
                     _ if candidates == 1 => format!("start {} of {}: the best fit", k + 1, scored.len()),
-                    (false, Some(iterations)) => format!(
-                        "start {} of {}: the best final fit of the {finalists} of the {candidates} best ranked within {} of the best fit after {iterations} refiner iterations",
+                    (false, Some(Race { iterations, margin })) => format!(
+                        "start {} of {}: the best final fit of the {finalists} of the {candidates} best ranked within {margin} of the best fit after {iterations} refiner iterations",
                         k + 1,
                         scored.len(),
-                        options.race_margin
                     ),
                     (false, None) => format!("start {} of {}: the best final fit of the {candidates} best ranked", k + 1, scored.len()),
                 });
@@ -1106,19 +1110,18 @@ mod tests {
         let aside = Se3::new(So3::exp(&Vector3::new(0.0, 3f64.to_radians(), 0.0)), pose.translation + Vector3::new(0.01, 0.0, 0.0));
         let turned = Se3::new(So3::exp(&Vector3::new(0.0, 35f64.to_radians(), 0.0)), pose.translation);
         let starts = vec![aside, turned];
-        let race = |iterations, race_margin| {
+        let race = |race| {
             PipelineOptions {
                 stages: Stages { align: false, icp: false, ..Stages::all() },
                 refined_starts: 2,
                 confident_lead: None,
-                race_iterations: iterations,
-                race_margin,
+                race,
                 ..PipelineOptions::default()
             }
             .with_refine_iterations(12)
         };
         let mut estimate = |options: PipelineOptions| estimator.estimate(&model, &image, Init::Starts(starts.clone()), &options).unwrap();
-        let raced = estimate(race(Some(4), 0.0));
+        let raced = estimate(race(Some(Race { iterations: 4, margin: 0.0 })));
         let fits: Vec<f64> = raced.starts.iter().map(|s| s.race_fit.expect("both starts raced")).collect();
         let leader = usize::from(fits[1] > fits[0]);
         let refined: Vec<bool> = raced.starts.iter().map(|s| s.refined.is_some()).collect();
@@ -1132,12 +1135,12 @@ mod tests {
         assert_eq!(raced.stages[0].note.as_deref(), Some(note.as_str()));
         assert_eq!(raced.refine.as_ref().map(|r| r.history.len()), Some(12), "the leader ran all its iterations");
         // A race as long as the schedule is no race.
-        let long = estimate(race(Some(12), 0.0));
+        let long = estimate(race(Some(Race { iterations: 12, margin: 0.0 })));
         assert!(long.starts.iter().all(|s| s.race_fit.is_none() && s.refined.is_some()), "{:?}", long.starts);
         // A margin both fit within takes both to the end, where the runs
         // end as they do without a race.
-        let wide = estimate(race(Some(4), 1.0));
-        let off = estimate(race(None, 0.0));
+        let wide = estimate(race(Some(Race { iterations: 4, margin: 1.0 })));
+        let off = estimate(race(None));
         assert!(off.starts.iter().all(|s| s.race_fit.is_none()));
         for (raced, alone) in wide.starts.iter().zip(&off.starts) {
             let (raced, alone) = (raced.refined.expect("within the margin"), alone.refined.expect("no race"));

@@ -34,7 +34,7 @@ pub mod vis;
 
 pub use args::{images_of, EstimateArgs, ImageKey, ImageList, ImageSelection, RunArgs, RunCommand, Shard};
 pub use error::{PipelineError, Result};
-pub use estimator::{Estimate, Estimator, IcpStarts, PipelineOptions, RefinedStart, ScoredStart, Stage, StageRecord, TargetImage, DEPTH_WEIGHT_PER_M, CONFIDENT_LEAD, LIGHT_SCHEDULE, RACE_ITERATIONS, RACE_MARGIN, REFINED_STARTS, REFINE_ITERATIONS, SILHOUETTE_WEIGHT, TRANSLATION_LR_SCALE};
+pub use estimator::{Estimate, Estimator, IcpStarts, PipelineOptions, Race, RefinedStart, ScoredStart, Stage, StageRecord, TargetImage, DEPTH_WEIGHT_PER_M, CONFIDENT_LEAD, LIGHT_SCHEDULE, RACE, RACE_MARGIN, REFINED_STARTS, REFINE_ITERATIONS, SILHOUETTE_WEIGHT, TRANSLATION_LR_SCALE};
 pub use init::{DEFAULT_COARSE_STARTS, Init, CoarseInit, CoarseSource, CoarseSources, CoarseStage, CsvPoses, GtNoise, InstanceKey};
 pub use masks::{nearest_to_pose, CandidateMask, Detections};
 pub use models::{ModelLibrary, ModelUnits, ObjectModel, ICP_HIT_RULE};
